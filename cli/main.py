@@ -1,0 +1,217 @@
+"""The ``trajgen`` command line: a thin front end over the :mod:`trajgen` API.
+
+Exit codes: 0 ok, 2 user error (one line ``file:line:col: message`` on stderr, no traceback),
+1 internal error (set ``TRAJGEN_DEBUG=1`` for the traceback). Heavy modules are imported inside
+the commands so that ``trajgen --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from pathlib import Path
+from typing import List, Optional
+
+import typer
+
+app = typer.Typer(
+    add_completion=False,
+    pretty_exceptions_enable=False,
+    no_args_is_help=True,
+    help="Retime, map and pre-warp G-code toolpaths into servo command files.",
+)
+
+RETIME_CHOICES = ["feed"]
+COMPENSATE_CHOICES = ["none"]
+FORMAT_CHOICES = ["csv", "npz", "gcode"]
+
+
+def _err(line: str) -> None:
+    typer.echo(line, err=True)
+
+
+def _user_errors():
+    from trajgen.errors import USER_ERRORS
+
+    return USER_ERRORS
+
+
+def _fail_internal(exc: BaseException) -> None:
+    if os.environ.get("TRAJGEN_DEBUG"):
+        import traceback
+
+        traceback.print_exception(exc)
+    _err(f"trajgen: internal error: {type(exc).__name__}: {exc} "
+         "(set TRAJGEN_DEBUG=1 for the traceback)")
+
+
+def _parse_limits(items: list[str]) -> dict:
+    out = {}
+    for item in items or []:
+        key, sep, value = item.partition("=")
+        try:
+            if not sep:
+                raise ValueError
+            out[key.strip()] = float(value)
+        except ValueError:
+            raise typer.BadParameter(f"--limit {item!r}: expected AXIS.QUANTITY=NUMBER "
+                                     "(e.g. C.j_max=3600)") from None
+    return out
+
+
+def _progress(quiet: bool, total: int):
+    """A rich progress bar on stderr (None when quiet or not a terminal)."""
+    if quiet or not sys.stderr.isatty():
+        return None
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
+
+    return Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                    console=Console(stderr=True), transient=True)
+
+
+@app.command()
+def convert(
+    inputs: List[Path] = typer.Argument(..., help="G-code programs to convert."),
+    machine: Optional[Path] = typer.Option(None, "-m", "--machine",
+                                           help="Machine file (default: the Sato XYC apparatus)."),
+    outdir: Path = typer.Option(Path("out"), "-o", "--outdir", help="Output folder."),
+    period: float = typer.Option(1e-3, "--period", help="Servo period, s."),
+    fmt: str = typer.Option("csv", "--format", help="csv, npz or gcode."),
+    retime: str = typer.Option("feed", "--retime", help="Time law: " + ", ".join(RETIME_CHOICES)),
+    compensate: str = typer.Option("none", "--compensate",
+                                   help="Pre-warp: " + ", ".join(COMPENSATE_CHOICES)),
+    limit: List[str] = typer.Option([], "--limit", help="Override a limit: C.j_max=3600."),
+    gcode_tol: float = typer.Option(0.0, "--gcode-tol",
+                                    help="gcode format: merge samples within this mm/deg."),
+    max_samples: int = typer.Option(100_000_000, "--max-samples",
+                                    help="Refuse command files longer than this."),
+    quiet: bool = typer.Option(False, "-q", "--quiet", help="No progress, no summary lines."),
+):
+    """Convert programs into command files (one per input, written atomically)."""
+    _check_choice("--format", fmt, FORMAT_CHOICES)
+    _check_choice("--retime", retime, RETIME_CHOICES)
+    _check_choice("--compensate", compensate, COMPENSATE_CHOICES)
+    if not period > 0:
+        raise typer.BadParameter("--period must be > 0")
+    limits = _parse_limits(limit)
+    failures = 0
+    try:
+        import trajgen
+
+        mach = trajgen.pipeline.resolve_machine(machine)
+        if limits:
+            mach = mach.with_limits(limits)
+    except _user_errors() as exc:
+        _err(str(exc))
+        raise typer.Exit(2)
+    except Exception as exc:  # noqa: BLE001
+        _fail_internal(exc)
+        raise typer.Exit(1)
+    bar = _progress(quiet, len(inputs))
+    task = bar.add_task("converting", total=len(inputs)) if bar else None
+    if bar:
+        bar.start()
+    try:
+        for path in inputs:
+            if bar:
+                bar.update(task, description=f"converting {path.name}")
+            try:
+                result = trajgen.convert(path, mach, period=period, retime=retime,
+                                         compensate=compensate, max_samples=max_samples)
+                options = {"tolerance": gcode_tol} if fmt == "gcode" else {}
+                written = result.write(outdir / (path.stem + trajgen.io.extension(fmt)), fmt,
+                                       **options)
+                if not quiet:
+                    s = result.summary
+                    typer.echo(f"{written}: {s['samples']} samples, {s['duration_s']:.3f} s, "
+                               f"{s['moves']} moves ({retime}, {compensate})")
+            except _user_errors() as exc:
+                failures += 1
+                _err(str(exc))
+            except Exception as exc:  # noqa: BLE001
+                _fail_internal(exc)
+                raise typer.Exit(1)
+            if bar:
+                bar.advance(task)
+    finally:
+        if bar:
+            bar.stop()
+    if failures:
+        raise typer.Exit(2)
+
+
+@app.command()
+def check(
+    inputs: List[Path] = typer.Argument(..., help="G-code programs to check."),
+    machine: Optional[Path] = typer.Option(None, "-m", "--machine", help="Machine file."),
+    retime: str = typer.Option("feed", "--retime", help="Time law for the cycle time and peaks."),
+    period: float = typer.Option(1e-3, "--period", help="Servo period, s."),
+    max_samples: int = typer.Option(100_000_000, "--max-samples",
+                                    help="Refuse programs longer than this many samples."),
+    as_json: bool = typer.Option(False, "--json", help="One JSON object per input."),
+    quiet: bool = typer.Option(False, "-q", "--quiet", help="Only errors."),
+):
+    """Parse and validate programs against a machine and print their summary."""
+    _check_choice("--retime", retime, RETIME_CHOICES)
+    failures = 0
+    try:
+        import trajgen
+
+        mach = trajgen.pipeline.resolve_machine(machine)
+    except _user_errors() as exc:
+        _err(str(exc))
+        raise typer.Exit(2)
+    for path in inputs:
+        try:
+            result = trajgen.convert(path, mach, period=period, retime=retime,
+                                     max_samples=max_samples)
+        except _user_errors() as exc:
+            failures += 1
+            if as_json:
+                typer.echo(json.dumps({"input": str(path), "status": "error", "error": str(exc)}))
+            else:
+                _err(str(exc))
+            continue
+        except Exception as exc:  # noqa: BLE001
+            _fail_internal(exc)
+            raise typer.Exit(1)
+        if as_json:
+            typer.echo(json.dumps({"input": str(path), "status": "ok", **result.summary,
+                                   "warnings": result.warnings}, sort_keys=True))
+        elif not quiet:
+            _print_summary(path, result)
+    if failures:
+        raise typer.Exit(2)
+
+
+def _print_summary(path: Path, result) -> None:
+    s = result.summary
+    typer.echo(f"{path}: ok: {s['moves']} moves, path {s['path_length_mm']:.3f} mm, "
+               f"cycle time {s['duration_s']:.3f} s ({s['retime']})")
+    for name, a in s["axes"].items():
+        u = a["units"]
+        typer.echo(f"  {name}: {a['min']:.4f} .. {a['max']:.4f} {u}; peak v {a['v_peak']:.4g} "
+                   f"(max {a['v_max']:g}) a {a['a_peak']:.4g} (max {a['a_max']:g}) "
+                   f"j {a['j_peak']:.4g} (max {a['j_max']:g}) {u}/s^k")
+    for w in result.warnings:
+        typer.echo(f"  note: {w}")
+
+
+def _check_choice(option: str, value: str, choices: list[str]) -> None:
+    if value not in choices:
+        raise typer.BadParameter(f"{option} {value!r}: choose one of {', '.join(choices)}")
+
+
+def main() -> None:
+    """Console-script entry point."""
+    try:
+        app()
+    except KeyboardInterrupt:
+        _err("trajgen: interrupted")
+        sys.exit(130)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,51 @@
+"""Shared fixtures: shipped data, the golden-file switch, the corpus location."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+DATA = ROOT / "data"
+TOOLPATHS = DATA / "toolpaths"
+MACHINES = DATA / "machines"
+GOLDEN = DATA / "golden"
+
+
+def pytest_addoption(parser):
+    parser.addoption("--update-golden", action="store_true", default=False,
+                     help="rewrite the golden files under data/golden instead of comparing")
+
+
+@pytest.fixture
+def update_golden(request) -> bool:
+    return bool(request.config.getoption("--update-golden"))
+
+
+def corpus_dir() -> Path | None:
+    """The shared corpus of real programs (TRAJGEN_CORPUS or ../shared/corpus), if present."""
+    env = os.environ.get("TRAJGEN_CORPUS")
+    for cand in ([Path(env)] if env else []) + [ROOT.parent / "shared" / "corpus"]:
+        if cand.is_dir():
+            return cand
+    return None
+
+
+def compare_golden(path: Path, text: str, update: bool) -> None:
+    """Exact text comparison with a golden file (or rewrite it with --update-golden)."""
+    if update:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(text, encoding="utf-8", newline="\n")
+        return
+    assert path.exists(), f"{path} missing: run pytest --update-golden and review the diff"
+    expected = path.read_text(encoding="utf-8")
+    if text != expected:
+        a, b = expected.splitlines(), text.splitlines()
+        first = next((i for i, (x, y) in enumerate(zip(a, b)) if x != y), min(len(a), len(b)))
+        raise AssertionError(
+            f"{path.name} differs from its golden file at line {first + 1}:\n"
+            f"  golden: {a[first] if first < len(a) else '<end>'}\n"
+            f"  now:    {b[first] if first < len(b) else '<end>'}\n"
+            "(if the change is intended: pytest --update-golden, and review the diff)")

@@ -1,0 +1,94 @@
+"""The console script, run as a user runs it: exit codes, one-line errors, outputs."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from conftest import TOOLPATHS
+
+EXE = shutil.which("trajgen") or str(Path(sys.executable).parent / "trajgen")
+
+
+def run(*args, cwd=None):
+    return subprocess.run([EXE, *map(str, args)], capture_output=True, text=True, cwd=cwd,
+                          timeout=120)
+
+
+def test_help_lists_the_commands():
+    r = run("--help")
+    assert r.returncode == 0
+    assert "convert" in r.stdout and "check" in r.stdout
+
+
+def test_convert_writes_a_command_file(tmp_path):
+    r = run("convert", TOOLPATHS / "sato_xc_circle.nc", "-o", tmp_path, "--period", "0.01")
+    assert r.returncode == 0, r.stderr
+    out = tmp_path / "sato_xc_circle.csv"
+    assert out.exists()
+    assert out.read_text().startswith("# format: trajgen-commands 1")
+    assert str(out) in r.stdout
+
+
+@pytest.mark.parametrize("fmt,ext", [("npz", ".npz"), ("gcode", ".ngc")])
+def test_convert_formats(tmp_path, fmt, ext):
+    r = run("convert", TOOLPATHS / "sato_ellipse.nc", "-o", tmp_path, "--format", fmt,
+            "--period", "0.01", "-q")
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / f"sato_ellipse{ext}").exists()
+    assert r.stdout == ""
+
+
+def test_bad_program_one_line_error_exit_2_no_output(tmp_path):
+    bad = tmp_path / "bad.nc"
+    bad.write_text("G21 G0 X0 Y0\nG1 X1 F100\nG2 X5 Y1 K1\n")
+    r = run("convert", bad, "-o", tmp_path / "out")
+    assert r.returncode == 2
+    assert r.stderr.strip() == f"{bad}:3:10: K word given for an arc in the XY (G17) plane: " \
+                               "that plane takes I and J (select another plane with G17, G18 or G19)"
+    assert "Traceback" not in r.stderr
+    assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
+
+
+def test_bad_machine_file_one_line(tmp_path):
+    m = tmp_path / "m.toml"
+    m.write_text('name = "x"\n[kinematics]\ntype = "xyc"\n[axes.X]\nunits = "mm"\n')
+    r = run("convert", TOOLPATHS / "sato_ellipse.nc", "-m", m, "-o", tmp_path)
+    assert r.returncode == 2
+    assert r.stderr.strip() == "m.toml: axes.X.v_max: missing (required)"
+
+
+def test_missing_input_file(tmp_path):
+    r = run("check", tmp_path / "nope.nc")
+    assert r.returncode == 2
+    assert "nope.nc: cannot read" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_check_json_and_good_and_bad_inputs(tmp_path):
+    bad = tmp_path / "bad.nc"
+    bad.write_text("G1 X1 X2 F10\n")
+    r = run("check", TOOLPATHS / "sato_xc_circle.nc", bad, "--json")
+    assert r.returncode == 2
+    lines = [json.loads(x) for x in r.stdout.splitlines()]
+    assert lines[0]["status"] == "ok" and lines[0]["moves"] > 1000
+    assert lines[0]["axes"]["C"]["v_peak"] > 180  # the programmed feed exceeds the C limit
+    assert lines[1]["status"] == "error" and ":1:7: repeated word" in lines[1]["error"]
+
+
+def test_unknown_option_value_is_a_usage_error():
+    r = run("convert", TOOLPATHS / "sato_xc_circle.nc", "--retime", "magic")
+    assert r.returncode == 2 and "magic" in r.stderr
+
+
+def test_limit_override_parsing(tmp_path):
+    r = run("convert", TOOLPATHS / "sato_ellipse.nc", "-o", tmp_path, "--limit", "C.j_max=100",
+            "--period", "0.01", "-q")
+    assert r.returncode == 0, r.stderr
+    assert "C v=180 a=360 j=100 deg/s^k" in (tmp_path / "sato_ellipse.csv").read_text()
+    r = run("convert", TOOLPATHS / "sato_ellipse.nc", "--limit", "C.j_max")
+    assert r.returncode == 2

@@ -1,0 +1,34 @@
+"""Golden files: every shipped toolpath converted with the default machine, compared as text.
+
+The goldens are sampled at 10 ms to keep them small; ``pytest --update-golden`` rewrites them
+(review the diff in the same commit).
+"""
+
+from __future__ import annotations
+
+import pytest
+
+import trajgen
+
+from conftest import GOLDEN, TOOLPATHS, compare_golden
+
+SATO = ["sato_3axis_nonuniform", "sato_xc_circle", "sato_ellipse"]
+GOLDEN_PERIOD = 0.01
+
+
+@pytest.mark.parametrize("name", SATO)
+def test_feed_golden(name, tmp_path, update_golden):
+    result = trajgen.convert(TOOLPATHS / f"{name}.nc", period=GOLDEN_PERIOD)
+    out = result.write(tmp_path / f"{name}.csv")
+    compare_golden(GOLDEN / f"{name}.feed.csv", out.read_text(), update_golden)
+
+
+def test_shipped_toolpaths_are_what_the_generator_makes():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("make_toolpaths",
+                                                  TOOLPATHS / "make_toolpaths.py")
+    gen = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(gen)
+    for name, make in gen.PROGRAMS.items():
+        assert (TOOLPATHS / name).read_text() == make(), f"{name}: regenerate the toolpaths"

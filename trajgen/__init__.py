@@ -1,0 +1,29 @@
+"""trajgen: G-code toolpaths into retimed, compensated servo command files.
+
+The public API::
+
+    program = trajgen.parse("part.nc")               # G-code -> Program (numpy arrays)
+    machine = trajgen.load_machine("machine.toml")   # kinematics + limits + servo models
+    result = trajgen.convert(program, machine, period=1e-3, retime="feed")
+    result.write("out/")                             # CSV with a metadata header
+"""
+
+from .errors import (GCodeError, InputFileError, KinematicsError, LimitError,
+                     MachineConfigError, TrajgenError, USER_ERRORS)
+from .gcode import Program, parse
+from .io import read, write
+from .machine import AxisLimits, Machine, default_machine, load_machine, machine_from_dict
+from .path import Path, build_path
+from .pipeline import ConvertResult, convert
+from .retime import TimeLaw, retime
+from .trajectory import Trajectory
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "parse", "Program", "build_path", "Path", "load_machine", "default_machine",
+    "machine_from_dict", "Machine", "AxisLimits", "convert", "ConvertResult", "retime",
+    "TimeLaw", "Trajectory", "read", "write",
+    "GCodeError", "MachineConfigError", "KinematicsError", "LimitError", "InputFileError",
+    "TrajgenError", "USER_ERRORS", "__version__",
+]

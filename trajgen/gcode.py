@@ -1,0 +1,1032 @@
+"""G-code front end: RS274-style programs into a :class:`Program` of numpy arrays.
+
+The whole file is read with vectorised passes: regular expressions remove comments and
+whitespace and check that every line is a sequence of words, numpy extracts the words and carries
+the modal state (motion, plane, units, distance modes, feed) from line to line by forward fills
+and cumulative sums. No Python loop runs per word or per line; the only per-line code is the exact
+lexer of :mod:`trajgen.gcode_lex`, run on a line that has an error (to explain it with a column)
+or on the rare line with a bracket expression.
+
+Internal units: mm, rad, s. G20 scales the linear words (X Y Z I J K R), F and the G64 tolerance
+by 25.4, never A, B or C, which are always degrees.
+
+Conventions chosen where RS274 dialects differ (each is stated in the Program's notes when met):
+
+- the start position of an axis is its first absolute coordinate in the program (0 when the axis
+  is first moved incrementally or never), so the first rapid does not travel from a made-up origin;
+- G61 and G61.1 both request an exact stop at the end of every move (Fanuc's G61);
+- M0 and M1 end the program like M2 and M30; lines after the end are ignored;
+- G40, G49, G80, G43 (tool length from the machine file), G54 (one work offset, taken as the
+  workpiece frame), G17-G19, G96/G97 and G98/G99 are accepted; every other G code is refused with
+  its name;
+- a feed set in one unit mode keeps its physical value when the units change; switching from G93
+  to G94 clears the feed, so the next feed move needs an F.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import re
+from dataclasses import dataclass, field
+from pathlib import Path as FsPath
+
+import numpy as np
+
+from .errors import GCodeError, InputFileError
+from .gcode_lex import column_of, format_number, lex_line
+
+__all__ = [
+    "Program", "parse", "RAPID", "LINE", "CW", "CCW", "DWELL", "KIND_NAMES", "AXES",
+    "FEED_PER_MINUTE", "INVERSE_TIME", "PLANE_AXES",
+]
+
+RAPID, LINE, CW, CCW, DWELL = 0, 1, 2, 3, 4
+KIND_NAMES = ("rapid", "line", "cw", "ccw", "dwell")
+AXES = ("X", "Y", "Z", "A", "B", "C")
+ROTARY = np.array([False, False, False, True, True, True])
+FEED_PER_MINUTE, INVERSE_TIME = 0, 1
+#: plane index -> (first in-plane axis, second in-plane axis, normal axis); G17, G18, G19
+PLANE_AXES = ((0, 1, 2), (2, 0, 1), (1, 2, 0))
+_PLANE_NAMES = ("XY (G17)", "XZ (G18)", "YZ (G19)")
+_PLANE_OFFSETS = ("IJ", "KI", "JK")  # offset letters of the first and second in-plane axes
+
+# Tolerances of the centre-format radius check and of R arcs (LinuxCNC's, in mm; x25.4 in inch).
+_ARC_ABS_TOL_MM = 2 * 0.01 * np.sqrt(2.0)      # 0.02828 mm
+_ARC_ABS_TOL_IN = 2 * 0.001 * np.sqrt(2.0)     # 0.002828 in
+_ARC_REL_TOL = 0.001
+_RADIUS_TOL_MM = 0.00127
+_RADIUS_TOL_IN = 0.00005
+
+_SEMICOLON_COMMENT = re.compile(rb";[^\n]*")
+_UPPER = bytes.maketrans(b"abcdefghijklmnopqrstuvwxyz", b"ABCDEFGHIJKLMNOPQRSTUVWXYZ")
+# lines that start with '%' (tape framing) or '/' (block delete), found after a newline
+_FRAMING = ((b"\n%", "'%' framing lines ignored"), (b"\n/", "block-deleted lines ('/') skipped"))
+_PROGRAM_NUMBER_RE = re.compile(rb"^O\d+$", re.M)
+_END_RE = re.compile(rb"M0*(?:30|2|1|0)(?![0-9.])")
+_NONBLANK_RE = re.compile(rb"[^\n]")
+
+# G codes: code*10 -> (modal group, status, name). status: "ok", "ignore" (accepted, noted) or
+# the message of the refusal. Groups as RS274NGC: 0 non-modal, 1 motion, 2 plane, 3 distance,
+# 4 arc distance, 5 feed mode, 6 units, 7 cutter comp, 8 tool length, 10 canned return,
+# 12 coordinate system, 13 path control, 14 spindle speed mode, 15 lathe diameter mode.
+_G: dict[int, tuple[int, str, str]] = {
+    0: (1, "ok", "rapid"), 10: (1, "ok", "line"), 20: (1, "ok", "cw arc"), 30: (1, "ok", "ccw arc"),
+    40: (0, "ok", "dwell"),
+    170: (2, "ok", "XY plane"), 180: (2, "ok", "XZ plane"), 190: (2, "ok", "YZ plane"),
+    900: (3, "ok", "absolute"), 910: (3, "ok", "incremental"),
+    901: (4, "ok", "absolute arc centre"), 911: (4, "ok", "incremental arc centre"),
+    930: (5, "ok", "inverse time feed"), 940: (5, "ok", "units per minute feed"),
+    200: (6, "ok", "inch"), 210: (6, "ok", "mm"),
+    610: (13, "ok", "exact stop"), 611: (13, "ok", "exact stop"), 640: (13, "ok", "blending"),
+    800: (1, "ok", "motion off"),
+    400: (7, "ignore", "G40 cutter compensation off"),
+    490: (8, "ignore", "G49 tool length offset off"),
+    430: (8, "ignore", "G43 tool length offset: the tool length comes from the machine file"),
+    970: (14, "ignore", "G97 spindle speed mode"),
+    960: (14, "ignore", "G96 constant surface speed (spindle only)"),
+    980: (10, "ignore", "G98 canned cycle return level"),
+    990: (10, "ignore", "G99 canned cycle return level"),
+    50: (1, "G5 cubic spline is not supported", ""),
+    51: (1, "G5.1 quadratic spline is not supported", ""),
+    52: (1, "G5.2 NURBS is not supported", ""),
+    53: (1, "G5.3 NURBS is not supported", ""),
+    70: (15, "G7 lathe diameter mode is not supported", ""),
+    80: (15, "G8 lathe radius mode is not supported", ""),
+    100: (0, "G10 setting offsets and tool data is not supported", ""),
+    121: (0, "G12.1 polar coordinate interpolation is not supported", ""),
+    131: (0, "G13.1 polar coordinate interpolation is not supported", ""),
+    150: (0, "G15 polar coordinates are not supported", ""),
+    160: (0, "G16 polar coordinates are not supported", ""),
+    171: (2, "G17.1 UV plane is not supported", ""),
+    181: (2, "G18.1 WU plane is not supported", ""),
+    191: (2, "G19.1 VW plane is not supported", ""),
+    280: (0, "G28 return to the reference position is not supported (remove it: trajgen works "
+             "in workpiece coordinates)", ""),
+    281: (0, "G28.1 setting the reference position is not supported", ""),
+    300: (0, "G30 return to the reference position is not supported (remove it: trajgen works "
+             "in workpiece coordinates)", ""),
+    301: (0, "G30.1 setting the reference position is not supported", ""),
+    330: (1, "G33 spindle-synchronised motion is not supported", ""),
+    331: (1, "G33.1 rigid tapping is not supported", ""),
+    382: (1, "G38.2 probing is not supported", ""),
+    383: (1, "G38.3 probing is not supported", ""),
+    384: (1, "G38.4 probing is not supported", ""),
+    385: (1, "G38.5 probing is not supported", ""),
+    410: (7, "G41 cutter radius compensation is not supported (post-process with compensation "
+             "in the CAM system)", ""),
+    411: (7, "G41.1 cutter radius compensation is not supported", ""),
+    420: (7, "G42 cutter radius compensation is not supported (post-process with compensation "
+             "in the CAM system)", ""),
+    421: (7, "G42.1 cutter radius compensation is not supported", ""),
+    431: (8, "G43.1 dynamic tool length offset is not supported", ""),
+    432: (8, "G43.2 additional tool length offset is not supported", ""),
+    500: (0, "G50 scaling is not supported", ""),
+    510: (0, "G51 scaling is not supported", ""),
+    520: (0, "G52 local coordinate offset is not supported", ""),
+    530: (0, "G53 machine coordinates are not supported", ""),
+    680: (0, "G68 coordinate rotation is not supported", ""),
+    690: (0, "G69 coordinate rotation is not supported", ""),
+    730: (1, "G73 canned drilling cycle is not supported", ""),
+    760: (1, "G76 threading cycle is not supported", ""),
+    920: (0, "G92 coordinate offsets are not supported", ""),
+    921: (0, "G92.1 coordinate offsets are not supported", ""),
+    922: (0, "G92.2 coordinate offsets are not supported", ""),
+    923: (0, "G92.3 coordinate offsets are not supported", ""),
+    950: (5, "G95 feed per revolution is not supported", ""),
+}
+for _code in range(540, 600, 10):
+    _G[_code] = (12, "wcs", f"G{_code // 10} work offset")
+for _code in (591, 592, 593):
+    _G[_code] = (12, "wcs", f"G59.{_code % 10} work offset")
+for _code in range(810, 900, 10):
+    _G[_code] = (1, f"G{_code // 10} canned cycles are not supported", "")
+
+_G_GROUP = np.full(1000, -1, dtype=np.int16)
+_G_OK = np.zeros(1000, dtype=np.int8)  # 1 supported, 2 ignored with a note, 3 work offset, 0 refused
+for _code, (_grp, _status, _name) in _G.items():
+    _G_GROUP[_code] = _grp
+    _G_OK[_code] = {"ok": 1, "ignore": 2, "wcs": 3}.get(_status, 0)
+
+_M_GROUPS = {3: 7, 4: 7, 5: 7, 7: 8, 8: 8, 9: 8, 0: 4, 1: 4, 2: 4, 30: 4, 60: 4}
+_M_GROUP_LUT = np.full(100, -1, dtype=np.int64)
+for _code, _grp in _M_GROUPS.items():
+    _M_GROUP_LUT[_code] = _grp
+_IGNORED_LETTERS = {"S": "S (spindle speed)", "T": "T (tool select)", "D": "D (tool radius index)",
+                    "H": "H (tool length index)"}
+_UNKNOWN_LETTERS = {
+    "E": "unknown word E: extruder axes (3-D printer G-code) are not supported",
+    "U": "axis U is not supported (only X Y Z A B C)",
+    "V": "axis V is not supported (only X Y Z A B C)",
+    "W": "axis W is not supported (only X Y Z A B C)",
+    "L": "L word is not supported (it belongs to G10 and canned cycles)",
+    "O": "not supported: O-word subroutines and control flow",
+    "G": "", "M": "",
+}
+_USED = "XYZABCIJKRPQFNSTDHGM"
+_LETTER_INDEX = {c: i for i, c in enumerate(_USED)}
+_LETTER_LUT = np.zeros(256, dtype=np.int16)
+_KNOWN_LETTER = np.zeros(256, dtype=bool)
+for _c, _i in _LETTER_INDEX.items():
+    _LETTER_LUT[ord(_c)] = _i
+    _KNOWN_LETTER[ord(_c)] = True
+
+
+@dataclass(frozen=True, eq=False)
+class Program:
+    """A parsed program: one row a move, in internal units (mm, rad, s).
+
+    Attributes
+    ----------
+    kind : ndarray of int8, shape (n,)
+        ``RAPID`` (G0), ``LINE`` (G1), ``CW`` (G2), ``CCW`` (G3) or ``DWELL`` (G4).
+    start, end : ndarray, shape (n, 6)
+        X Y Z in mm and A B C in rad at the start and end of the move, in the program
+        (workpiece) frame.
+    feed : ndarray, shape (n,)
+        Programmed speed under G94: tool-tip speed in mm/s for moves with X, Y or Z motion, and
+        the rotary speed in rad/s (F in deg/min) for moves where only A, B, C turn. NaN for
+        rapids, dwells and G93 moves.
+    duration : ndarray, shape (n,)
+        Move time in s: 60/F for G93 (inverse-time) moves, the P time for dwells, NaN otherwise.
+    feed_mode : ndarray of int8
+        ``FEED_PER_MINUTE`` (G94) or ``INVERSE_TIME`` (G93).
+    center : ndarray, shape (n, 3)
+        Absolute arc centre (XYZ, mm; the normal coordinate is the start's), NaN if not an arc.
+    turns : ndarray of int16
+        Number of turns of an arc (P, default 1); 0 for other moves.
+    plane : ndarray of int8
+        0 XY (G17), 1 XZ (G18), 2 YZ (G19): see ``PLANE_AXES``.
+    line : ndarray of int32
+        1-based source line of the move.
+    exact_stop : ndarray of bool
+        True where the program asks to stop at the end of the move (G61, G61.1, dwell).
+    blend_tol, blend_q : ndarray
+        G64 P and Q of the move in mm, NaN where no tolerance is set.
+    notes : tuple of str
+        Ignored words and conventions applied, each listed once.
+    source : str or None
+        File name (None for program text); ``sha256`` the digest of its bytes.
+    """
+
+    kind: np.ndarray
+    start: np.ndarray
+    end: np.ndarray
+    feed: np.ndarray
+    duration: np.ndarray
+    feed_mode: np.ndarray
+    center: np.ndarray
+    turns: np.ndarray
+    plane: np.ndarray
+    line: np.ndarray
+    exact_stop: np.ndarray
+    blend_tol: np.ndarray
+    blend_q: np.ndarray
+    notes: tuple[str, ...] = ()
+    source: str | None = None
+    sha256: str = ""
+    lines: int = 0
+    metadata: dict = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return int(self.kind.shape[0])
+
+    def __repr__(self) -> str:
+        counts = ", ".join(f"{np.count_nonzero(self.kind == k)} {n}"
+                           for k, n in enumerate(KIND_NAMES) if np.any(self.kind == k))
+        return f"Program({self.source or '<text>'}: {len(self)} moves: {counts})"
+
+    @property
+    def uses_axes(self) -> tuple[str, ...]:
+        """Program axes that move somewhere in the program."""
+        moved = np.any(self.start != self.end, axis=0) if len(self) else np.zeros(6, bool)
+        return tuple(a for a, m in zip(AXES, moved) if m)
+
+
+def _read(source, name):
+    """(text, display name, sha256) of a path or of program text."""
+    if isinstance(source, (bytes, bytearray)):
+        data = bytes(source)
+        return _decode(data), name or "<program>", hashlib.sha256(data).hexdigest()
+    is_path = isinstance(source, os.PathLike)
+    if isinstance(source, str) and "\n" not in source and len(source) < 4096:
+        if os.path.isfile(source) or re.search(r"\.(nc|ngc|gcode|tap|cnc|txt|iso|mpf|h)$",
+                                               source, re.I):
+            is_path = True
+    if is_path:
+        path = FsPath(source)
+        try:
+            data = path.read_bytes()
+        except OSError as exc:
+            raise InputFileError(str(path), f"cannot read: {exc.strerror or exc}") from None
+        return _decode(data), name or str(path), hashlib.sha256(data).hexdigest()
+    text = str(source)
+    return text, name or "<program>", hashlib.sha256(text.encode("utf-8", "replace")).hexdigest()
+
+
+def _decode(data: bytes) -> str:
+    # Bytes that are not UTF-8 become U+FFFD: harmless inside comments, a located
+    # "bad character" error anywhere else.
+    return data.decode("utf-8-sig", errors="replace")
+
+
+def parse(source, *, name: str | None = None) -> Program:
+    """Parse a G-code program into a :class:`Program`.
+
+    Parameters
+    ----------
+    source : str, os.PathLike or bytes
+        A file path, or the program text itself.
+    name : str, optional
+        Name used in error messages and metadata (defaults to the path, or ``<program>``).
+
+    Returns
+    -------
+    Program
+        ``len(program)`` is the number of moves.
+
+    Raises
+    ------
+    GCodeError
+        ``file:line:col: message`` for anything the program gets wrong or uses that trajgen does
+        not support. The first error in file order is reported.
+
+    Examples
+    --------
+    >>> prog = parse("G21 G90 G1 X10 Y5 F600\\nG2 X20 Y5 I5 J0\\nM2")
+    >>> len(prog), prog.feed[0]
+    (2, 10.0)
+    """
+    text, display, digest = _read(source, name)
+    try:
+        program = _Parser(text).parse()
+    except GCodeError as err:
+        raise err.with_file(display) from None
+    return Program(**{**program, "source": display, "sha256": digest})
+
+
+class _Parser:
+    """Whole-file passes; see the module docstring."""
+
+    def __init__(self, text: str):
+        if text.startswith("\ufeff"):
+            text = text[1:]
+        if "\r" in text:
+            text = text.replace("\r\n", "\n").replace("\r", "\n")
+        self.text = text
+        self._raw_lines: list[str] | None = None
+        self.notes: dict[str, None] = {}
+        self.offset = 0  # first line (0-based) of the chunk being interpreted
+
+    @property
+    def raw_lines(self) -> list[str]:
+        """The source lines, split only when an error or an expression needs them."""
+        if self._raw_lines is None:
+            self._raw_lines = self.text.split("\n")
+        return self._raw_lines
+
+    # ------------------------------------------------------------------ lexical stage
+    def clean(self) -> bytes:
+        """The program as bytes: upper case, no comments, no blanks; one line per source line."""
+        # one pass to upper case and drop blanks (comments are removed whole after it)
+        data = b"\n" + self.text.encode("utf-8", errors="replace").translate(_UPPER, b" \t\f\v")
+        for marker, note in _FRAMING:
+            if marker in data:
+                data = _drop_lines_starting(data, marker)
+                self.notes[note] = None
+        data = _strip_comments(data[1:])
+        if b"O" in data:
+            data, n = _PROGRAM_NUMBER_RE.subn(b"", data)
+            if n:
+                self.notes["program number (O word) ignored"] = None
+        if b"[" in data:
+            data = self._evaluate_expressions(data)
+        return data
+
+    def _evaluate_expressions(self, data: bytes) -> bytes:
+        lines = data.split(b"\n")
+        for i, ln in enumerate(lines):
+            if b"[" in ln:
+                try:
+                    words = lex_line(self.raw_lines[i], i + 1)
+                except GCodeError:
+                    continue  # left as is: the word check reports it
+                lines[i] = "".join(f"{w}{format_number(v)}" for w, v, _ in words).encode()
+                self.notes["constant bracket expressions evaluated"] = None
+        return b"\n".join(lines)
+
+    def parse(self) -> dict:
+        data = self.clean()
+        end = _END_RE.search(data)
+        if end is not None:
+            end_line = data.count(b"\n", 0, end.start())
+            cut = data.find(b"\n", end.end())
+            if cut >= 0:
+                if _NONBLANK_RE.search(data, cut):
+                    self.notes[f"lines after the program end on line {end_line + 1} ignored"] = None
+                data = data[:cut]
+        else:
+            self.notes["no program end (M2 or M30): the program ends at the last line"] = None
+        state = _ModalState()
+        parts = []
+        for offset, chunk in _chunks(data, _CHUNK_BYTES):
+            self.offset = offset
+            local = _first_bad_line(chunk, _byte_classes(chunk))
+            if local is not None:
+                line0 = offset + local
+                raise self._earliest(line0, lambda: self._lexical_error(line0))
+            parts.append(self.interpret(chunk, state, parts))
+        self.offset = 0
+        if not state.units_given and state.xyz_given:
+            self.notes["no G20/G21: millimetres assumed"] = None
+        if np.any(state.first_position != 0):
+            self.notes["start position taken from the first coordinates of each axis"] = None
+        program = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+        program.update(notes=tuple(sorted(self.notes)), lines=self.text.count("\n") + 1)
+        return program
+
+    def _lexical_error(self, line0: int) -> GCodeError:
+        try:
+            lex_line(self.raw_lines[line0], line0 + 1)
+        except GCodeError as err:
+            return err
+        return GCodeError(line0 + 1, 1, "cannot read this line")
+
+    def _earliest(self, line0: int, make_error) -> GCodeError:
+        """The error at ``line0``, unless the lines before it hold an earlier one."""
+        prefix = _Parser("\n".join(self.raw_lines[:line0]))
+        try:
+            prefix.parse()
+        except GCodeError as err:
+            return err
+        return make_error()
+
+    # ------------------------------------------------------------------ words
+    def words(self, data: bytes):
+        """Letters, values and 0-based line of every word, in file order.
+
+        Byte deletion and translation (``bytes.translate``) do the heavy lifting: the letters are
+        the bytes left when the numbers and newlines are deleted; the line of each word comes from
+        the letters-and-newlines skeleton; the values from one ``fromstring`` over the numbers.
+        """
+        letters = np.frombuffer(data.translate(None, b"0123456789.+-\n"), dtype=np.uint8)
+        skeleton = np.frombuffer(data.translate(_SKELETON, b"0123456789.+-"), dtype=np.uint8)
+        is_newline = skeleton == 0
+        line = np.cumsum(is_newline)[~is_newline]
+        values = np.fromstring(data.translate(_NUMBERS_ONLY), sep=" ")  # noqa: NPY201 (text mode)
+        return letters, values, line, data.count(b"\n") + 1
+
+    def error_at(self, line0: int, letter: str | None, msg: str, nth: int = 0) -> GCodeError:
+        """The error at line ``line0`` of the current chunk, located at its ``nth`` ``letter``."""
+        line0 += self.offset
+        raw = self.raw_lines[line0] if line0 < len(self.raw_lines) else ""
+        return GCodeError(line0 + 1, column_of(raw, line0 + 1, letter, nth), msg)
+
+    def raise_first(self, errors: list[tuple[int, int, object]]):
+        """Raise the earliest of ``(line0, order, make_error)``, checking the prefix first."""
+        if errors:
+            line0, _, make = min(errors, key=lambda e: (e[0], e[1]))
+            raise self._earliest(line0 + self.offset, make)
+
+    # ------------------------------------------------------------------ interpretation
+    def interpret(self, data: bytes, state: "_ModalState", done: list[dict]) -> dict:
+        """Moves of one chunk of lines, continuing the modal ``state`` of the chunks ``done``."""
+        letters, values, wline, n_lines = self.words(data)
+        errors: list = []
+
+        def char(k: int) -> str:
+            return chr(int(letters[k]))
+
+        # unknown letters
+        known = _KNOWN_LETTER[letters]
+        if not np.all(known):
+            k = int(np.argmin(known))
+            ch = char(k)
+            msg = _UNKNOWN_LETTERS.get(ch) or f"unknown word letter {ch}"
+            errors.append((int(wline[k]), 4, lambda k=k, ch=ch, msg=msg:
+                           self.error_at(int(wline[k]), ch, msg)))
+        finite = np.isfinite(values)
+        if not np.all(finite):
+            k = int(np.argmin(finite))
+            errors.append((int(wline[k]), 0, lambda k=k: self.error_at(
+                int(wline[k]), char(k), f"{char(k)} word: value is not finite")))
+
+        lidx = _LETTER_LUT[letters]
+        is_g = letters == ord("G")
+        is_m = letters == ord("M")
+        single = ~(is_g | is_m) & known
+
+        # repeated words (G and M may repeat; their modal groups are checked below): a line
+        # repeats a letter where the sum of the letters' bits differs from their OR
+        sl = wline[single]
+        bits = np.left_shift(np.int64(1), lidx[single].astype(np.int64))
+        if sl.size:
+            starts = np.flatnonzero(np.concatenate(([True], sl[1:] != sl[:-1])))
+            repeat = np.add.reduceat(bits, starts) != np.bitwise_or.reduceat(bits, starts)
+            if np.any(repeat):
+                j = int(np.argmax(repeat))
+                first = int(sl[starts[j]])
+                seg = lidx[single][starts[j]:(starts[j + 1] if j + 1 < len(starts) else None)]
+                counts = np.bincount(seg, minlength=len(_USED))
+                ch = _USED[int(np.argmax(counts > 1))]
+                errors.append((first, 1, lambda first=first, ch=ch: self.error_at(
+                    first, ch, f"repeated word: {ch} appears twice on the line", nth=1)))
+
+        # per-line values of the single letters (only the letters the program uses)
+        P: dict[str, np.ndarray] = {}
+        V: dict[str, np.ndarray] = {}
+        absent_p = np.zeros(n_lines, dtype=bool)
+        absent_v = np.full(n_lines, np.nan)
+        absent_p.flags.writeable = False
+        absent_v.flags.writeable = False
+        si = lidx[single]
+        by_letter = np.argsort(si, kind="stable")
+        bounds = np.concatenate(([0], np.cumsum(np.bincount(si, minlength=len(_USED)))))
+        sv = values[single][by_letter]
+        sl_sorted = sl[by_letter]
+        for c in _USED:
+            i = _LETTER_INDEX[c]
+            lo, hi = bounds[i], bounds[i + 1]
+            if c in "GM" or lo == hi:
+                P[c], V[c] = absent_p, absent_v
+                continue
+            pc = np.zeros(n_lines, dtype=bool)
+            vc = np.full(n_lines, np.nan)
+            pc[sl_sorted[lo:hi]] = True
+            vc[sl_sorted[lo:hi]] = sv[lo:hi]
+            P[c], V[c] = pc, vc
+
+        # G codes
+        gv = values[is_g]
+        gl = wline[is_g]
+        g10 = np.rint(gv * 10).astype(np.int64)
+        bad_g = (gv < 0) | (np.abs(gv * 10 - g10) > 1e-6) | (g10 >= 1000) | (g10 < 0)
+        g10c = np.clip(g10, 0, 999)
+        group = np.where(bad_g, -1, _G_GROUP[g10c])
+        okc = np.where(bad_g, 0, _G_OK[g10c])
+        unknown = group < 0
+        if np.any(unknown):
+            k = int(np.flatnonzero(unknown)[0])
+            ln = int(gl[k])
+            txt = format_number(float(gv[k]))
+            msg = f"negative G code G{txt}" if gv[k] < 0 else f"unknown G code G{txt}"
+            nth = int(np.count_nonzero(gl[:k] == ln))
+            errors.append((ln, 2, lambda ln=ln, msg=msg, nth=nth: self.error_at(ln, "G", msg, nth)))
+        refused = (okc == 0) & ~unknown
+        if np.any(refused):
+            k = int(np.flatnonzero(refused)[0])
+            ln = int(gl[k])
+            msg = _G[int(g10[k])][1]
+            nth = int(np.count_nonzero(gl[:k] == ln))
+            errors.append((ln, 2, lambda ln=ln, msg=msg, nth=nth: self.error_at(ln, "G", msg, nth)))
+        # G80 beside another motion code on its line (a common CAM habit) is redundant: drop it
+        motion_g = (group == 1) & ~bad_g
+        with_other = np.isin(gl, gl[motion_g & (g10 != 800)])
+        group = np.where(motion_g & (g10 == 800) & with_other, -2, group)
+        modal = (group > 0)
+        gkey = gl[modal] * 16 + group[modal]
+        order = np.argsort(gkey, kind="stable")
+        gks = gkey[order]
+        gdup = np.flatnonzero(gks[1:] == gks[:-1])
+        if len(gdup):
+            j = gdup[np.argmin(gks[gdup] // 16)]
+            ln = int(gks[j] // 16)
+            codes = g10[modal][order][j:j + 2]
+            names = " and ".join("G" + format_number(c / 10) for c in codes)
+            errors.append((ln, 3, lambda ln=ln, names=names: self.error_at(
+                ln, "G", f"two G codes of one modal group on a line: {names}", 1)))
+        # group 0 (non-modal): only G4 is supported; two of them is a repeat
+        g4_lines = gl[(g10 == 40) & ~bad_g]
+        if len(g4_lines) != len(np.unique(g4_lines)):
+            u, c = np.unique(g4_lines, return_counts=True)
+            ln = int(u[c > 1][0])
+            errors.append((ln, 3, lambda ln=ln: self.error_at(ln, "G", "G4 twice on a line", 1)))
+        for c in np.unique(g10[okc == 2]):
+            self.notes[f"ignored: {_G[int(c)][2]}"] = None
+        wcs_codes = g10[okc == 3]
+        if wcs_codes.size:
+            if state.wcs is None:
+                state.wcs = int(wcs_codes[0])
+                self.notes[f"{_G[state.wcs][2]}: program coordinates are taken as the workpiece "
+                           "frame"] = None
+            other = np.flatnonzero((okc == 3) & (g10 != state.wcs))
+            if other.size:
+                ln = int(gl[other[0]])
+                errors.append((ln, 2, lambda ln=ln: self.error_at(
+                    ln, "G", "switching work offsets (G54-G59) within a program is not supported")))
+
+        # M codes
+        mv = values[is_m]
+        ml = wline[is_m]
+        m_int = np.rint(mv).astype(np.int64)
+        bad_m = (mv < 0) | (np.abs(mv - m_int) > 1e-9)
+        if np.any(bad_m):
+            k = int(np.flatnonzero(bad_m)[0])
+            ln = int(ml[k])
+            errors.append((ln, 2, lambda ln=ln, v=mv[k]: self.error_at(
+                ln, "M", f"bad M code M{format_number(float(v))}")))
+        if len(mv):
+            mg = _M_GROUP_LUT[np.clip(m_int, 0, len(_M_GROUP_LUT) - 1)]
+            mg = np.where(m_int >= len(_M_GROUP_LUT), -1, mg)
+            sel = mg >= 0
+            mks = np.sort(ml[sel] * 16 + mg[sel])
+            mdup = np.flatnonzero(mks[1:] == mks[:-1])
+            if len(mdup):
+                ln = int(mks[mdup[0]] // 16)
+                errors.append((ln, 3, lambda ln=ln: self.error_at(
+                    ln, "M", "two M codes of one modal group on a line", 1)))
+            for c in np.unique(m_int):
+                if int(c) not in (0, 1, 2, 30):
+                    self.notes[f"ignored: M{int(c)}"] = None
+        for c, txt in _IGNORED_LETTERS.items():
+            if np.any(P[c]):
+                self.notes[f"ignored: {txt}"] = None
+        self.raise_first(errors)
+
+        def line_code(grp: int) -> np.ndarray:
+            """code*10 of group ``grp`` on each line, -1 where absent."""
+            out = np.full(n_lines, -1, dtype=np.int64)
+            sel = (group == grp) & ~bad_g
+            out[gl[sel]] = g10[sel]
+            return out
+
+        def modal(grp: int, name: str) -> np.ndarray:
+            """Code*10 of modal group ``grp`` in effect on each line, carried in ``state``."""
+            code = line_code(grp)
+            value = _ffill(code, code >= 0, getattr(state, name))
+            if value.size:
+                setattr(state, name, int(value[-1]))
+            return value
+
+        motion = modal(1, "motion")
+        plane_c = modal(2, "plane")
+        dist = modal(3, "dist")
+        arcdist = modal(4, "arcdist")
+        fmode_before = state.fmode
+        fmode = modal(5, "fmode")
+        units_set = line_code(6)
+        units = modal(6, "units")
+        path_set = line_code(13)
+        has_g4 = np.zeros(n_lines, dtype=bool)
+        has_g4[g4_lines] = True
+        state.units_given |= bool(np.any(units_set >= 0))
+        state.xyz_given |= bool(np.any(P["X"] | P["Y"] | P["Z"]))
+
+        scale = np.where(units == 200, 25.4, 1.0)
+        inch = units == 200
+        plane = np.select([plane_c == 180, plane_c == 190], [1, 2], 0)
+        incremental = dist == 910
+
+        # ---- which lines move
+        has_axis = P["X"] | P["Y"] | P["Z"] | P["A"] | P["B"] | P["C"]
+        arc_mode = (motion == 20) | (motion == 30)
+        has_ijk = P["I"] | P["J"] | P["K"]
+        arc_line = arc_mode & (has_axis | has_ijk | P["R"]) & ~has_g4
+        move_line = (has_axis & (motion >= 0) & (motion != 800) & ~has_g4) | arc_line
+        bad = has_axis & ((motion < 0) | (motion == 800)) & ~has_g4
+        self._first(errors, bad, 10, None,
+                    "axis words with no motion mode in effect (G0, G1, G2 or G3)")
+        self._first(errors, has_g4 & has_axis, 10, "G",
+                    "G4 dwell on a line with axis words: put the dwell on its own line")
+        self._first(errors, has_g4 & ~P["P"], 10, "G", "G4 dwell without its time P (seconds)")
+        self._first(errors, has_g4 & P["P"] & (V["P"] < 0), 10, "P", "negative dwell time P")
+        for c in "IJK":
+            self._first(errors, P[c] & ~arc_line, 11, c, f"{c} word with no arc (G2/G3) to use it")
+        self._first(errors, P["R"] & ~arc_line, 11, "R", "R word with no arc (G2/G3) to use it")
+        m_with_p = np.zeros(n_lines, dtype=bool)  # M62-M68 (digital/analog I/O) take P and Q
+        m_with_p[ml[(m_int >= 62) & (m_int <= 68)]] = True
+        p_user = has_g4 | arc_line | (path_set == 640) | m_with_p
+        self._first(errors, P["P"] & ~p_user, 11, "P",
+                    "P word with no G code that uses it (G4, G2/G3 or G64)")
+        self._first(errors, P["Q"] & (path_set != 640) & ~m_with_p, 11, "Q", "Q word without G64")
+        self._first(errors, P["F"] & (V["F"] < 0), 11, "F", "negative feed rate F")
+        self._first(errors, P["P"] & (path_set == 640) & (V["P"] < 0), 11, "P",
+                    "negative G64 blending tolerance P")
+
+        # ---- feed: carried forward, cleared when switching from G93 to G94
+        switch_to_94 = (fmode == 940) & (np.concatenate(([fmode_before], fmode[:-1])) == 930)
+        f_event = P["F"] | switch_to_94
+        f_lin = _ffill(np.where(P["F"], V["F"] * scale, 0.0), f_event, state.f_lin)  # mm/min
+        f_raw = _ffill(np.where(P["F"], V["F"], 0.0), f_event, state.f_raw)  # deg/min (rotary)
+        if n_lines:
+            state.f_lin, state.f_raw = float(f_lin[-1]), float(f_raw[-1])
+        feed_move = move_line & (motion != 0)
+        g93 = fmode == 930
+        self._first(errors, feed_move & g93 & ~P["F"], 12, None,
+                    "G93 inverse-time move without F on its line")
+        self._first(errors, feed_move & g93 & P["F"] & (V["F"] == 0), 12, "F",
+                    "G93 inverse-time move with F0")
+        self._first(errors, feed_move & ~g93 & (f_raw <= 0), 12, None,
+                    "feed move with no feed rate set (F)")
+
+        # ---- path control (exact stop, G64 P Q)
+        pc = modal(13, "path_control")
+        exact = (pc == 610) | (pc == 611)
+        g64p = (path_set == 640)
+        tol = _ffill(np.where(g64p & P["P"], V["P"] * scale, np.nan), g64p, state.tol)
+        tq = _ffill(np.where(g64p & P["Q"], V["Q"] * scale, np.nan), g64p, state.tq)
+        if n_lines:
+            state.tol, state.tq = float(tol[-1]), float(tq[-1])
+
+        # ---- positions: absolute words reset, incremental words accumulate
+        self.raise_first(errors)
+
+        # ---- moves; positions change only on move lines, so each move starts where the
+        # previous one ended: absolute words reset an axis, incremental words accumulate
+        mlines = np.flatnonzero(move_line | has_g4)
+        n = len(mlines)
+        mot = motion[mlines]
+        kind = np.select([has_g4[mlines], mot == 0, mot == 10, mot == 20, mot == 30],
+                         [DWELL, RAPID, LINE, CW, CCW], -1).astype(np.int8)
+        end = np.empty((n, 6))
+        start_pos = state.position
+        inc_m = incremental[mlines]
+        scale_m = scale[mlines]
+        for a, name in enumerate(AXES):
+            if P[name] is absent_p or n == 0:
+                end[:, a] = start_pos[a]
+                continue
+            w = P[name][mlines]
+            v = V[name][mlines] * (np.deg2rad(1.0) if ROTARY[a] else scale_m)
+            absw = w & ~inc_m
+            if not state.seen[a]:
+                # an axis starts at its first absolute coordinate; moves already made in
+                # earlier chunks held it there too
+                first_w = int(np.argmax(w))
+                if absw[first_w]:
+                    start_pos[a] = state.first_position[a] = v[first_w]
+                    for part in done:
+                        part["start"][:, a] = part["end"][:, a] = v[first_w]
+                state.seen[a] = True
+            csum = np.cumsum(np.where(w & inc_m, v, 0.0))
+            j = _last_index(absw)
+            jj = np.maximum(j, 0)
+            end[:, a] = np.where(j >= 0, v[jj] - csum[jj], start_pos[a]) + csum
+        start = np.empty_like(end)
+        if n:
+            start[0] = start_pos
+            start[1:] = end[:-1]
+            state.position = end[-1].copy()
+        moved = end != start
+        rotary_only = ~(moved[:, 0] | moved[:, 1] | moved[:, 2]) & \
+            (moved[:, 3] | moved[:, 4] | moved[:, 5]) & (kind != CW) & (kind != CCW)
+        feed_mode = np.where(g93[mlines], INVERSE_TIME, FEED_PER_MINUTE).astype(np.int8)
+        is_feed = (kind == LINE) | (kind == CW) | (kind == CCW)
+        feed = np.where(rotary_only, np.deg2rad(f_raw[mlines]) / 60.0, f_lin[mlines] / 60.0)
+        feed = np.where(is_feed & (feed_mode == FEED_PER_MINUTE), feed, np.nan)
+        duration = np.full(n, np.nan)
+        inv = is_feed & (feed_mode == INVERSE_TIME)
+        duration[inv] = 60.0 / V["F"][mlines][inv]
+        dw = kind == DWELL
+        duration[dw] = V["P"][mlines][dw]
+        exact_stop = exact[mlines] | dw
+        center = np.full((n, 3), np.nan)
+        turns = np.zeros(n, dtype=np.int16)
+        arcs = np.flatnonzero((kind == CW) | (kind == CCW))
+        if len(arcs):
+            self._arcs(errors, arcs, mlines, start, end, center, turns, plane, arcdist, scale,
+                       inch, kind, P, V)
+        self.raise_first(errors)
+        return dict(
+            kind=kind, start=start, end=end, feed=feed, duration=duration, feed_mode=feed_mode,
+            center=center, turns=turns, plane=plane[mlines].astype(np.int8),
+            line=(mlines + 1 + self.offset).astype(np.int32), exact_stop=exact_stop,
+            blend_tol=tol[mlines], blend_q=tq[mlines],
+        )
+
+    def _first(self, errors, mask, order, letter, msg):
+        hit = np.flatnonzero(mask)
+        if len(hit):
+            ln = int(hit[0])
+            errors.append((ln, order, lambda: self.error_at(ln, letter, msg)))
+
+    # ------------------------------------------------------------------ arcs
+    def _arcs(self, errors, arcs, mlines, start, end, center, turns, plane, arcdist, scale,
+              inch, kind, P, V):
+        ln = mlines[arcs]
+        pl = plane[ln]
+        iu = np.choose(pl, [0, 2, 1])
+        iv = np.choose(pl, [1, 0, 2])
+        rows = np.arange(len(arcs))
+        s = start[arcs]
+        e = end[arcs]
+        u0, v0 = s[rows, iu], s[rows, iv]
+        u1, v1 = e[rows, iu], e[rows, iv]
+        sc = scale[ln]
+        off = {c: V[c][ln] * sc for c in "IJK"}
+        has = {c: P[c][ln] for c in "IJK"}
+        # wrong-plane offset words (e.g. K on a G17 arc)
+        for p, letters_ok in enumerate(_PLANE_OFFSETS):
+            for c in "IJK":
+                if c in letters_ok:
+                    continue
+                hit = np.flatnonzero((pl == p) & has[c])
+                if len(hit):
+                    line0 = int(ln[hit[0]])
+                    pair = " and ".join(sorted(letters_ok))
+                    msg = (f"{c} word given for an arc in the {_PLANE_NAMES[p]} plane: that plane "
+                           f"takes {pair} (select another plane with G17, G18 or G19)")
+                    errors.append((line0, 20, lambda line0=line0, c=c, msg=msg:
+                                   self.error_at(line0, c, msg)))
+        has_r = P["R"][ln]
+        any_ijk = has["I"] | has["J"] | has["K"]
+        self._first_rows(errors, ln, has_r & any_ijk, 20, "R",
+                         "mixed R and I/J/K on one arc: use one format")
+        self._first_rows(errors, ln, ~has_r & ~any_ijk, 20, "G",
+                         "arc with neither I/J/K nor R")
+        # turns
+        p_arc = P["P"][ln]
+        pv = V["P"][ln]
+        bad_p = p_arc & ((pv < 1) | (np.abs(pv - np.rint(pv)) > 1e-9))
+        self._first_rows(errors, ln, bad_p, 20, "P",
+                         "arc P (number of turns) must be an integer of 1 or more")
+        turns[arcs] = np.where(p_arc & ~bad_p, np.rint(np.nan_to_num(pv, nan=1)), 1)
+        # endpoint words in the plane
+        letters = np.array(AXES)
+        end_u = P["X"][ln] * (iu == 0) | P["Y"][ln] * (iu == 1) | P["Z"][ln] * (iu == 2)
+        end_v = P["X"][ln] * (iv == 0) | P["Y"][ln] * (iv == 1) | P["Z"][ln] * (iv == 2)
+        missing = has_r & ~end_u & ~end_v
+        hit = np.flatnonzero(missing)
+        if len(hit):
+            r0 = hit[0]
+            msg = (f"arc endpoint words missing: an R arc in the {_PLANE_NAMES[pl[r0]]} plane needs "
+                   f"{letters[iu[r0]]} or {letters[iv[r0]]}")
+            errors.append((int(ln[r0]), 20, lambda: self.error_at(int(ln[r0]), "R", msg)))
+        # absolute centre (G90.1): in-plane offsets required
+        absc = arcdist[ln] == 901
+        ou_letter = np.array([_PLANE_OFFSETS[p][0] for p in range(3)])[pl]
+        ov_letter = np.array([_PLANE_OFFSETS[p][1] for p in range(3)])[pl]
+        ou = np.select([ou_letter == c for c in "IJK"], [off[c] for c in "IJK"])
+        ov = np.select([ov_letter == c for c in "IJK"], [off[c] for c in "IJK"])
+        hu = np.select([ou_letter == c for c in "IJK"], [has[c] for c in "IJK"])
+        hv = np.select([ov_letter == c for c in "IJK"], [has[c] for c in "IJK"])
+        for miss, lett in ((absc & any_ijk & ~hu, ou_letter), (absc & any_ijk & ~hv, ov_letter)):
+            hit = np.flatnonzero(miss)
+            if len(hit):
+                r0 = hit[0]
+                msg = f"{lett[r0]} word missing in an absolute-centre (G90.1) arc"
+                errors.append((int(ln[r0]), 21, lambda r0=r0, msg=msg:
+                               self.error_at(int(ln[r0]), "G", msg)))
+        ou = np.nan_to_num(ou)
+        ov = np.nan_to_num(ov)
+        cu = np.where(absc, ou, u0 + ou)
+        cv = np.where(absc, ov, v0 + ov)
+        in_mm = ~inch[ln]
+        unit_name = np.where(in_mm, "mm", "in")
+        div = np.where(in_mm, 1.0, 25.4)
+        # R format: centre from the radius (negative R: the long way round)
+        r_word = V["R"][ln] * sc
+        ccw = kind[arcs] == CCW
+        du, dv = u1 - u0, v1 - v0
+        d = np.hypot(du, dv)
+        rtol = np.where(in_mm, _RADIUS_TOL_MM, _RADIUS_TOL_IN * 25.4)
+        rf = has_r & ~any_ijk
+        same = rf & (d <= rtol)
+        self._first_rows(errors, ln, same, 22, "R",
+                         "R arc whose end point equals its start: use I/J/K for a full circle")
+        half = np.abs(np.nan_to_num(r_word))
+        short = rf & ~same & (half < d / 2 - rtol)
+        hit = np.flatnonzero(short)
+        if len(hit):
+            r0 = hit[0]
+            msg = (f"arc radius too small to reach the end point: R {abs(r_word[r0]) / div[r0]:.4f} "
+                   f"{unit_name[r0]}, half the chord {d[r0] / 2 / div[r0]:.4f} {unit_name[r0]}")
+            errors.append((int(ln[r0]), 22, lambda: self.error_at(int(ln[r0]), "R", msg)))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            h = np.sqrt(np.maximum(half ** 2 - (d / 2) ** 2, 0.0))
+            nu, nv = -dv / d, du / d  # left normal of the chord
+        side = np.where(ccw, 1.0, -1.0) * np.where(np.nan_to_num(r_word) < 0, -1.0, 1.0)
+        rcu = (u0 + u1) / 2 + side * h * nu
+        rcv = (v0 + v1) / 2 + side * h * nv
+        cu = np.where(rf, rcu, cu)
+        cv = np.where(rf, rcv, cv)
+        # centre format: radius check (LinuxCNC's tolerance)
+        r1 = np.hypot(u0 - cu, v0 - cv)
+        r2 = np.hypot(u1 - cu, v1 - cv)
+        cf = any_ijk & ~has_r
+        zero = cf & ((r1 < rtol) | (r2 < rtol))
+        hit = np.flatnonzero(zero)
+        if len(hit):
+            r0 = hit[0]
+            msg = (f"zero-radius arc: start radius {r1[r0] / div[r0]:.4f} {unit_name[r0]}, "
+                   f"end radius {r2[r0] / div[r0]:.4f} {unit_name[r0]}")
+            errors.append((int(ln[r0]), 22, lambda: self.error_at(int(ln[r0]), "G", msg)))
+        abs_err = np.abs(r1 - r2)
+        rel_err = abs_err / np.maximum(np.maximum(r1, r2), 1e-300)
+        atol = np.where(in_mm, _ARC_ABS_TOL_MM, _ARC_ABS_TOL_IN * 25.4)
+        mismatch = cf & ~zero & ((abs_err > 100 * atol) | ((abs_err > atol) &
+                                                           (rel_err > _ARC_REL_TOL)))
+        hit = np.flatnonzero(mismatch)
+        if len(hit):
+            r0 = hit[0]
+            f = div[r0]
+            un = unit_name[r0]
+            msg = (f"arc radius mismatch: radius to the start {r1[r0] / f:.4f} {un}, to the end "
+                   f"{r2[r0] / f:.4f} {un} (difference {abs_err[r0] / f:.5g} {un}, "
+                   f"{100 * rel_err[r0]:.4g} %; allowed {atol[r0] / f:.5g} {un} or "
+                   f"{100 * _ARC_REL_TOL:g} %)")
+            errors.append((int(ln[r0]), 22, lambda: self.error_at(int(ln[r0]), "G", msg)))
+        c3 = s[:, :3].copy()
+        c3[rows, iu] = cu
+        c3[rows, iv] = cv
+        center[arcs] = c3
+
+    def _first_rows(self, errors, ln, mask, order, letter, msg):
+        hit = np.flatnonzero(mask)
+        if len(hit):
+            line0 = int(ln[hit[0]])
+            errors.append((line0, order, lambda: self.error_at(line0, letter, msg)))
+
+
+# byte classes of the cleaned program text, and which class may follow which
+_BAD, _LETTER, _DIGIT, _DOT, _SIGN, _NEWLINE = range(6)
+_CLASS = bytearray(256)
+_CLASS[ord("A"):ord("Z") + 1] = bytes([_LETTER]) * 26
+_CLASS[ord("0"):ord("9") + 1] = bytes([_DIGIT]) * 10
+_CLASS[ord(".")] = _DOT
+_CLASS[ord("+")] = _CLASS[ord("-")] = _SIGN
+_CLASS[ord("\n")] = _NEWLINE
+_CLASS = bytes(_CLASS)
+_PAIR_OK = bytearray(256)
+for _a, _b in [(_LETTER, _DIGIT), (_LETTER, _DOT), (_LETTER, _SIGN),
+               (_SIGN, _DIGIT), (_SIGN, _DOT),
+               (_DIGIT, _DIGIT), (_DIGIT, _DOT), (_DIGIT, _LETTER), (_DIGIT, _NEWLINE),
+               (_DOT, _DIGIT), (_DOT, _LETTER), (_DOT, _NEWLINE),
+               (_NEWLINE, _LETTER), (_NEWLINE, _NEWLINE)]:
+    _PAIR_OK[_a * 8 + _b] = 1
+_PAIR_OK = bytes(_PAIR_OK)
+_DIGITS = b"0123456789"
+_SKELETON = bytes.maketrans(b"\n", b"\0")  # newline -> 0, letters stay (> 0)
+_NUMBERS_ONLY = bytes.maketrans(b"ABCDEFGHIJKLMNOPQRSTUVWXYZ\n", b" " * 27)
+
+
+def _drop_lines_starting(data: bytes, marker: bytes) -> bytes:
+    """``data`` without the text of the lines that start with ``marker`` (newline + char)."""
+    out = []
+    i = 0
+    while True:
+        j = data.find(marker, i)
+        if j < 0:
+            out.append(data[i:])
+            return b"".join(out)
+        out.append(data[i:j + 1])
+        k = data.find(b"\n", j + 1)
+        i = len(data) if k < 0 else k
+
+
+def _strip_comments(data: bytes) -> bytes:
+    """Remove ``( )`` and ``;`` comments; leave a malformed one for the word check to report.
+
+    Parenthesised comments go first, so a ``;`` inside one is part of it. A comment with no ``)``
+    before the end of its line, or with a ``(`` inside, is put back untouched: the byte check then
+    finds its ``(`` and the exact lexer explains it (unclosed or nested comment).
+    """
+    if b"(" in data:
+        parts = data.split(b"(")
+        out = [parts[0]]
+        for piece in parts[1:]:
+            close = piece.find(b")")
+            newline = piece.find(b"\n")
+            if close < 0 or 0 <= newline < close:
+                out.append(b"(")
+                out.append(piece)
+            else:
+                out.append(piece[close + 1:])
+        data = b"".join(out)
+    if b";" in data:
+        data = _SEMICOLON_COMMENT.sub(b"", data)
+    return data
+
+
+def _byte_classes(data: bytes) -> np.ndarray:
+    """Class of every byte of ``data`` (``bytes.translate`` is far faster than a numpy lookup)."""
+    return np.frombuffer(data.translate(_CLASS), dtype=np.uint8)
+
+
+def _first_bad_line(data: bytes, cls: np.ndarray) -> int | None:
+    """0-based line of the first line that is not ``(letter [+-] number)*``, or None.
+
+    ``data`` is the cleaned program (upper case, no blanks or comments) and ``cls`` its byte
+    classes. A number is ``digits[.digits]`` or ``.digits``, a sign only directly after the
+    letter. Each pair of neighbouring bytes is checked (with a newline before the start and after
+    the end), then the two things pairs cannot see: a dot with no digit beside it, and two dots in
+    one number.
+    """
+    if not data:
+        return None
+    c = np.empty(cls.size + 2, dtype=np.uint8)
+    c[0] = c[-1] = _NEWLINE
+    c[1:-1] = cls
+    pair = (c[:-1] << 3) | c[1:]
+    ok = np.frombuffer(pair.tobytes().translate(_PAIR_OK), dtype=np.uint8)
+    bad = ok[:-1] == 0          # pair (byte i-1, byte i) is blamed on byte i,
+    bad[-1] |= ok[-1] == 0      # the pair (last byte, end) on the last byte
+    first = int(np.argmax(bad)) if bad.any() else None
+    if b"." in data:
+        dot = cls == _DOT
+        lone = dot & (c[:-2] != _DIGIT) & (c[2:] != _DIGIT)
+        if lone.any():
+            k = int(np.argmax(lone))
+            first = k if first is None else min(first, k)
+        no_digits = data.translate(None, _DIGITS)   # two dots with only digits between
+        k2 = no_digits.find(b"..")
+        if k2 >= 0:
+            line2 = no_digits.count(b"\n", 0, k2)
+            line1 = None if first is None else data.count(b"\n", 0, first)
+            return line2 if line1 is None else min(line1, line2)
+    return None if first is None else data.count(b"\n", 0, first)
+
+
+_CHUNK_BYTES = 1 << 20  # lines are interpreted in chunks of about 1 MiB: memory stays flat
+
+
+@dataclass
+class _ModalState:
+    """What one chunk of lines hands to the next: the modal state at its last line."""
+
+    motion: int = -1        # code*10 of each modal group; -1 no motion mode
+    plane: int = 170
+    dist: int = 900
+    arcdist: int = 911
+    fmode: int = 940
+    units: int = 210
+    path_control: int = 640
+    tol: float = np.nan
+    tq: float = np.nan
+    f_lin: float = 0.0
+    f_raw: float = 0.0
+    wcs: int | None = None
+    units_given: bool = False
+    xyz_given: bool = False
+    position: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    first_position: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    seen: np.ndarray = field(default_factory=lambda: np.zeros(6, dtype=bool))
+
+
+def _chunks(data: bytes, size: int):
+    """``(first line, bytes)`` pieces of about ``size`` bytes that end at line ends."""
+    start, line = 0, 0
+    n = len(data)
+    while True:
+        stop = n if n - start <= size else data.find(b"\n", start + size)
+        if stop < 0:
+            stop = n
+        piece = data[start:stop]
+        yield line, piece
+        if stop >= n:
+            return
+        line += piece.count(b"\n") + 1
+        start = stop + 1
+
+
+def _ffill(values: np.ndarray, mask: np.ndarray, initial):
+    """Carry ``values`` forward from the positions where ``mask`` is True."""
+    j = _last_index(mask)
+    out = values[np.maximum(j, 0)]
+    return np.where(j >= 0, out, initial)
+
+
+def _last_index(mask: np.ndarray) -> np.ndarray:
+    """For each position, the index of the last True at or before it (-1 if none)."""
+    idx = np.where(mask, np.arange(len(mask)), -1)
+    return np.maximum.accumulate(idx) if len(idx) else idx
