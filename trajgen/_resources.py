@@ -10,10 +10,11 @@ def data_path(*parts: str) -> Path:
     try:
         from importlib.resources import files
 
-        base = Path(str(files("trajgen.data")))
-        candidate = base.joinpath(*parts)
-        if candidate.exists():
-            return candidate
-    except (ModuleNotFoundError, TypeError):
+        candidate = files("trajgen.data")  # a namespace package: may be a MultiplexedPath
+        for part in parts:
+            candidate = candidate.joinpath(part)
+        if candidate.is_file():
+            return Path(str(candidate))
+    except (ModuleNotFoundError, TypeError, ValueError, OSError):
         pass
     return Path(__file__).resolve().parent.parent.joinpath("data", *parts)
