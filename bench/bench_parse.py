@@ -10,24 +10,15 @@ from __future__ import annotations
 
 import resource
 import sys
-import time
 import tracemalloc
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).parent))
 
 from gen_program import cam_like_program  # noqa: E402
+from timing import best_of  # noqa: E402
 
 import trajgen  # noqa: E402
-
-
-def best_of(fn, repeat: int) -> float:
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
 
 
 def main(n_lines: int = 1_000_000) -> None:

@@ -71,6 +71,40 @@ class Kinematics(ABC):
         """The geometry, for output-file headers (internal units)."""
         return {"type": self.type}
 
+    # ---------------------------------------------------------------- program words
+    def program_to_pose(self, words: np.ndarray, mapping: dict) -> np.ndarray:
+        """Program coordinates (n, 6: X Y Z mm, A B C rad) -> poses (n, k).
+
+        ``mapping`` is program word -> pose name; the default takes each pose coordinate
+        straight from its word (a model whose pose is not a selection of words overrides this).
+        """
+        words = np.asarray(words, dtype=float)
+        by_pose = {pose: word for word, pose in mapping.items()}
+        return words[:, [PROGRAM_WORDS.index(by_pose[name]) for name in self.pose_names]]
+
+    def program_hint(self, words: np.ndarray) -> np.ndarray | None:
+        """Machine axes that the program's words ask for (to pick rotary branches), or None."""
+        return None
+
+    def program_words_used(self, mapping: dict) -> tuple[str, ...]:
+        """The program words this machine takes."""
+        return tuple(w for w in PROGRAM_WORDS if w in mapping)
+
+    def check_program_mapping(self, mapping: dict) -> None:
+        """Raise KinematicsConfigError unless every pose coordinate has one program word."""
+        for word, pose in mapping.items():
+            if word not in PROGRAM_WORDS:
+                raise KinematicsConfigError(f"program.{word}", f"not a program word "
+                                                              f"({' '.join(PROGRAM_WORDS)})")
+            if pose not in self.pose_names:
+                raise KinematicsConfigError(f"program.{word}", f"{pose!r} is not a pose "
+                                            f"coordinate ({', '.join(self.pose_names)})")
+        for pose in self.pose_names:
+            words = [w for w, p in mapping.items() if p == pose]
+            if len(words) != 1:
+                raise KinematicsConfigError("program", f"pose coordinate {pose!r} needs exactly "
+                                                       f"one program word, has {len(words)}")
+
 
 def as_poses(values, width: int) -> np.ndarray:
     """``values`` as a float array of shape (n, width), or a clear error."""
@@ -85,9 +119,16 @@ def as_poses(values, width: int) -> np.ndarray:
     return arr
 
 
+PROGRAM_WORDS = "XYZABC"
+
 #: kinematics type -> "module:Class"
 REGISTRY = {
     "xyc": "kinematics.xyc:XYC",
+    "trt-ac": "kinematics.trt:TRT",
+    "trt-bc": "kinematics.trt:TRT",
+    "pmm": "kinematics.pmm:PMM",
+    "hexapod": "kinematics.hexapod:Hexapod",
+    "urdf": "kinematics.urdf:URDF",
 }
 
 

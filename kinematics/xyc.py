@@ -36,7 +36,7 @@ class XYC(Kinematics):
     axis_units = ("mm", "mm", "mm", "rad")
     pose_names = ("x", "y", "z", "c")
     pose_units = ("mm", "mm", "mm", "rad")
-    program_words = {"x": "X", "y": "Y", "z": "Z", "c": "C"}
+    program_words = {"X": "x", "Y": "y", "Z": "z", "C": "c"}
 
     def __init__(self, rotation_center=(0.0, 0.0), rotation_sign: int = 1):
         self.center = np.asarray(rotation_center, dtype=float).reshape(2)

@@ -10,15 +10,26 @@ import pytest
 
 import trajgen
 
-from conftest import GOLDEN, TOOLPATHS, compare_golden
+from conftest import GOLDEN, TOOLPATHS, compare_golden  # noqa: E402
 
-SATO = ["sato_3axis_nonuniform", "sato_xc_circle", "sato_ellipse"]
+from conftest import MACHINES
+
+#: each shipped toolpath and the machine it is made for (None: the default machine)
+TOOLPATH_MACHINES = {
+    "sato_3axis_nonuniform": None,
+    "sato_xc_circle": None,
+    "sato_ellipse": None,
+    "pmm_rtcp_sweep": "pmm.toml",
+    "pmm_rabbit": "pmm.toml",
+}
 GOLDEN_PERIOD = 0.01
 
 
-@pytest.mark.parametrize("name", SATO)
+@pytest.mark.parametrize("name", sorted(TOOLPATH_MACHINES))
 def test_feed_golden(name, tmp_path, update_golden):
-    result = trajgen.convert(TOOLPATHS / f"{name}.nc", period=GOLDEN_PERIOD)
+    machine = TOOLPATH_MACHINES[name]
+    result = trajgen.convert(TOOLPATHS / f"{name}.nc", machine and MACHINES / machine,
+                             period=GOLDEN_PERIOD)
     out = result.write(tmp_path / f"{name}.csv")
     compare_golden(GOLDEN / f"{name}.feed.csv", out.read_text(), update_golden)
 

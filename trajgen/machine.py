@@ -6,8 +6,8 @@ A machine file::
     [kinematics]                 # type and geometry, lengths mm, angles deg
     type = "xyc"
     rotation_center = [0.0, 0.0]
-    [kinematics.program]         # optional: which program word carries each pose coordinate
-    c = "C"
+    [kinematics.program]         # optional: program word -> pose coordinate
+    C = "c"
     [axes.X]                     # one table per machine axis
     units = "mm"                 # "mm" or "deg"
     v_max = 250.0                # units/s
@@ -37,7 +37,6 @@ import kinematics as kin
 
 from ._resources import data_path
 from .errors import InputFileError, MachineConfigError
-from .gcode import AXES
 
 __all__ = ["Machine", "AxisLimits", "load_machine", "default_machine", "machine_from_dict",
            "DEFAULT_MACHINE"]
@@ -153,19 +152,25 @@ class Machine:
     source: str = "<dict>"
     sha256: str = ""
     table: dict = field(default_factory=dict)
+    base_dir: object = None
 
     @property
     def axis_names(self) -> tuple[str, ...]:
         return tuple(self.kinematics.axis_names)
 
     @property
-    def program_columns(self) -> np.ndarray:
-        """For each pose coordinate, the index of its program word in X Y Z A B C."""
-        return np.array([AXES.index(self.program_map[p]) for p in self.kinematics.pose_names])
+    def program_words(self) -> tuple[str, ...]:
+        """The program words (of X Y Z A B C) this machine takes."""
+        return self.kinematics.program_words_used(self.program_map)
 
     def poses(self, q: np.ndarray) -> np.ndarray:
-        """Program coordinates (n, 6) -> poses (n, k) of the kinematics (also for derivatives)."""
-        return np.asarray(q)[:, self.program_columns]
+        """Program coordinates (n, 6: mm, rad) -> poses (n, k) of the kinematics."""
+        return self.kinematics.program_to_pose(np.asarray(q, dtype=float), self.program_map)
+
+    def axes_of(self, q: np.ndarray) -> np.ndarray:
+        """Program coordinates (n, 6) -> machine axes (n, m), on the branch the words ask for."""
+        q = np.asarray(q, dtype=float)
+        return self.kinematics.inverse(self.poses(q), guess=self.kinematics.program_hint(q))
 
     def limit_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(v_max, a_max, j_max) per axis, internal units, in axis order."""
@@ -185,7 +190,8 @@ class Machine:
                                          "only v_max, a_max, j_max, min and max can be set")
             table[axis][quantity] = value
         new = {**self.table, "axes": table}
-        return _build(new, self.source, self.sha256 + "+" + _digest_overrides(overrides))
+        return _build(new, self.source, self.sha256 + "+" + _digest_overrides(overrides),
+                      self.base_dir)
 
     def describe_limits(self) -> str:
         """One line with every axis's limits in file units, for output headers."""
@@ -224,7 +230,7 @@ def load_machine(path) -> Machine:
         raise MachineConfigError(name, "", "not UTF-8 text") from None
     except tomllib.TOMLDecodeError as exc:
         raise MachineConfigError(name, "", f"TOML syntax: {exc}") from None
-    return _build(table, name, hashlib.sha256(data).hexdigest())
+    return _build(table, name, hashlib.sha256(data).hexdigest(), path.resolve().parent)
 
 
 def default_machine() -> Machine:
@@ -238,15 +244,26 @@ def machine_from_dict(table: dict, name: str = "<dict>") -> Machine:
     return _build(table, name, hashlib.sha256(text.encode()).hexdigest())
 
 
-def _build(table: dict, name: str, sha: str) -> Machine:
+def _build(table: dict, name: str, sha: str, base_dir=None) -> Machine:
     try:
         spec = _MachineFile.model_validate(table)
     except ValidationError as exc:
         err = exc.errors()[0]
         loc = ".".join(str(x) for x in err["loc"])
         raise MachineConfigError(name, loc, _pydantic_message(err)) from None
+    kin_table = dict(spec.kinematics)
+    if kin_table.get("type") == "urdf":
+        kin_table["_base_dir"] = str(base_dir) if base_dir else "."
     try:
-        model = kin.from_config(spec.kinematics)
+        model = kin.from_config(kin_table)
+        program_map = dict(model.program_words)
+        prog = spec.kinematics.get("program", {})
+        if not isinstance(prog, dict):
+            raise kin.KinematicsConfigError("program", "must be a table")
+        if prog:
+            program_map = {**{w: p for w, p in program_map.items()
+                              if p not in set(prog.values())}, **prog}
+        model.check_program_mapping(program_map)
     except kin.KinematicsConfigError as exc:
         field_ = f"kinematics.{exc.field}" if exc.field else "kinematics"
         raise MachineConfigError(name, field_, exc.msg) from None
@@ -267,19 +284,7 @@ def _build(table: dict, name: str, sha: str) -> Machine:
     if extra:
         raise MachineConfigError(name, f"axes.{extra[0]}",
                                  f"not an axis of the {model.type} kinematics")
-    program_map = dict(model.program_words)
-    prog = spec.kinematics.get("program", {})
-    if not isinstance(prog, dict):
-        raise MachineConfigError(name, "kinematics.program", "must be a table")
-    for pose, word in prog.items():
-        if pose not in model.pose_names:
-            raise MachineConfigError(name, f"kinematics.program.{pose}",
-                                     f"not a pose coordinate ({', '.join(model.pose_names)})")
-        if word not in AXES:
-            raise MachineConfigError(name, f"kinematics.program.{pose}",
-                                     f"must be one of {', '.join(AXES)}")
-        program_map[pose] = word
     return Machine(name=spec.name, kinematics=model, axes=axes, servo=spec.servo,
                    twin=spec.twin, compensation=spec.compensation, program_map=program_map,
-                   source=name, sha256=sha, table=table)
+                   source=name, sha256=sha, table=table, base_dir=base_dir)
 

@@ -48,7 +48,7 @@ def resolve_program(program) -> Program:
 
 def check_axes(program: Program, machine: Machine) -> None:
     """Refuse a program that moves an axis the machine has no pose coordinate for."""
-    mapped = set(machine.program_map.values())
+    mapped = set(machine.program_words)
     if not len(program):
         return
     used = (program.start != 0) | (program.end != 0)

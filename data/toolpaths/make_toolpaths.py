@@ -16,6 +16,16 @@ X Y Z the tool point on the table, C the table angle; machine X, Y follow by the
   ellipse, Fig. 13 run as X, Y, C); 1000 mm/min (our choice: the paper gives no feed); chords
   within 0.5 um of the offset curve.
 
+Wen et al., on the PMM (``data/machines/pmm.toml``: X Y Z the TCP, A the azimuth phi, B the
+tilt theta of the tool axis):
+
+- ``pmm_rtcp_sweep.nc``: the tool tip fixed at home (0, 0, -1150) mm while the tool axis tilts
+  to 10 deg and sweeps one azimuth turn at 800, 1200 and 1500 deg/min, then tilts to 15 deg and
+  sweeps again at the three speeds (the RTCP tests, section 2 of METHODS.md).
+- ``pmm_rabbit.nc``: a closed planar rabbit outline at z = -1150 mm (body, head and two ears:
+  arcs of radius 60, 30, 8 and 7 mm joined by lines at sharp corners), 3000 mm/min, the tool
+  tilted 10 deg toward azimuth 45 deg.
+
 Run it again after a change and commit the programs with the regenerated golden files.
 """
 
@@ -143,10 +153,76 @@ def sato_ellipse() -> str:
     return "\n".join(lines) + "\n"
 
 
+def pmm_rtcp_sweep() -> str:
+    lines = [
+        "(Wen et al.: RTCP test on the PMM, tool tip fixed at home, tool axis sweeping)",
+        "(A = azimuth phi, B = tilt theta of the tool axis; made by make_toolpaths.py)",
+        "G21 G90 G94 G17",
+        "G0 X0 Y0 Z-1150 A0 B0",
+    ]
+    phi = 0.0
+    for tilt in (10.0, 15.0):
+        lines.append(f"G1 B{_fmt(tilt)} F600 (tilt to {_fmt(tilt)} deg)")
+        for feed in (800, 1200, 1500):
+            phi += 360.0
+            lines.append(f"G1 A{_fmt(phi)} F{feed} (one turn at {feed} deg/min)")
+    lines.append("M2")
+    return "\n".join(lines) + "\n"
+
+
+def pmm_rabbit() -> str:
+    """Rabbit outline: arcs (centre, radius, start and end angle in deg, CCW) and lines."""
+    shift = np.array([-12.0, -50.0])
+    arcs = {
+        "body": ((0.0, 0.0), 60.0, 110.0, 390.0),
+        "head": ((55.0, 75.0), 30.0, -60.0, 100.0),
+        "ear1": ((50.0, 150.0), 8.0, 0.0, 180.0),
+        "ear2": ((18.0, 145.0), 7.0, 0.0, 180.0),
+    }
+
+    def point(name, which):
+        (cx, cy), r, a0, a1 = arcs[name]
+        a = np.radians(a0 if which == 0 else a1)
+        return np.array([cx + r * np.cos(a), cy + r * np.sin(a)])
+
+    # the outline, CCW from the back of the body
+    pieces = [("arc", "body"), ("line", point("head", 0)), ("arc", "head"),
+              ("line", point("ear1", 0)), ("arc", "ear1"), ("line", np.array([38.0, 106.0])),
+              ("line", point("ear2", 0)), ("arc", "ear2"), ("line", np.array([22.0, 95.0])),
+              ("line", point("body", 0))]
+    start = point("body", 0) + shift
+    lines = [
+        "(Wen et al.: rabbit-shaped outline on the PMM, variable curvature and sharp corners)",
+        "(3000 mm/min at z -1150, tool tilted 10 deg toward azimuth 45 deg; make_toolpaths.py)",
+        "G21 G90 G94 G17 G91.1",
+        f"G0 X{_fmt(start[0])} Y{_fmt(start[1])} Z-1150 A45 B10",
+    ]
+    here = point("body", 0)
+    first = True
+    for kind, what in pieces:
+        feed = " F3000" if first else ""
+        first = False
+        if kind == "line":
+            end = what + shift
+            lines.append(f"G1 X{_fmt(end[0])} Y{_fmt(end[1])}{feed}")
+            here = what
+        else:
+            (cx, cy), r, a0, a1 = arcs[what]
+            end = point(what, 1)
+            i, j = cx - here[0], cy - here[1]
+            e = end + shift
+            lines.append(f"G3 X{_fmt(e[0])} Y{_fmt(e[1])} I{_fmt(i)} J{_fmt(j)}{feed}")
+            here = end
+    lines.append("M2")
+    return "\n".join(lines) + "\n"
+
+
 PROGRAMS = {
     "sato_3axis_nonuniform.nc": sato_3axis_nonuniform,
     "sato_xc_circle.nc": sato_xc_circle,
     "sato_ellipse.nc": sato_ellipse,
+    "pmm_rtcp_sweep.nc": pmm_rtcp_sweep,
+    "pmm_rabbit.nc": pmm_rabbit,
 }
 
 

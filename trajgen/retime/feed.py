@@ -22,8 +22,10 @@ def segment_durations(path: Path, machine) -> np.ndarray:
     dur = path.length / path.feed
     rapid = np.flatnonzero(path.kind == SEG_RAPID)
     if rapid.size:
-        a0 = machine.kinematics.inverse(machine.poses(path.q0[rapid]))
-        a1 = machine.kinematics.inverse(machine.poses(path.q1[rapid]))
+        from ..sampling import Sampler
+
+        sampler = Sampler(path, machine)
+        a0, a1 = sampler.start_axes[rapid], sampler.end_axes[rapid]
         v_max, _, _ = machine.limit_arrays()
         dur[rapid] = np.max(np.abs(a1 - a0) / v_max, axis=1)
     return dur

@@ -1,0 +1,76 @@
+"""Kinematics speed: PMM and hexapod forward kinematics, vectorised Newton against a per-pose
+loop with scipy.optimize.root, and inverse kinematics, in one run.
+
+Run: ``python bench/bench_kinematics.py [n_poses]``. The poses follow a smooth trajectory
+sampled at 1 kHz; forward kinematics starts every sample from the previous sample's solution
+(the true pose of the sample before) and stops at max |length residual| <= 1e-9 mm (also shown:
+trajgen's default, 1e-11 mm). Targets on the 2-core machine: forward >= 300,000 poses/s and
+>= 100x the loop; inverse >= 5,000,000 poses/s.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+from scipy.optimize import root
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from timing import best_of  # noqa: E402
+from trajgen.machine import load_machine  # noqa: E402
+
+
+def trajectory(kind: str, n: int) -> np.ndarray:
+    t = np.arange(n) * 1e-3
+    if kind == "hexapod":
+        return np.column_stack([60 * np.sin(t), 40 * np.cos(0.7 * t), 800 + 50 * np.sin(0.3 * t),
+                                np.radians(10) * np.sin(t), np.radians(8) * np.cos(0.4 * t),
+                                np.radians(12) * np.sin(0.2 * t)])
+    return np.column_stack([60 * np.sin(t), 40 * np.cos(0.7 * t), -1150 + 50 * np.sin(0.3 * t),
+                            0.9 * t, np.radians(10) + np.radians(5) * np.sin(t)])
+
+
+def loop_forward(k, lengths, guesses):
+    """One scipy.optimize.root per pose, from the previous sample's pose, same tolerance."""
+    out = np.empty_like(guesses)
+    for i in range(lengths.shape[0]):
+        sol = root(lambda x: k.inverse(x[None])[0] - lengths[i], guesses[i],
+                   jac=lambda x: k.jacobian(x[None])[0], method="hybr", tol=1e-14)
+        out[i] = sol.x
+    return out
+
+
+def main(n: int = 1_000_000, n_loop: int = 2000) -> None:
+    print(f"{n:,} poses on a smooth 1 kHz trajectory; the loop peer on {n_loop:,} of them")
+    for name in ("pmm", "hexapod"):
+        k = load_machine(ROOT / "data" / "machines" / f"{name}.toml").kinematics
+        P = trajectory(name, n)
+        t_inv = best_of(lambda: k.inverse(P))
+        L = k.inverse(P)
+        previous = np.vstack([P[:1], P[:-1]])   # each sample from the previous sample's pose
+        results = {}
+        for tol in (1e-9, 1e-11):
+            k.fk_tol = tol
+            t_fwd = best_of(lambda: k.forward(L, guess=previous), repeat=2)
+            err = np.abs(k.forward(L, guess=previous)[:, :3] - P[:, :3]).max()
+            results[tol] = (t_fwd, err)
+        k.fk_tol = 1e-11
+        t_loop = best_of(lambda: loop_forward(k, L[:n_loop], previous[:n_loop]), repeat=1)
+        loop_rate = n_loop / t_loop
+        fwd_rate = n / results[1e-9][0]
+        print(f"{name}:")
+        print(f"  inverse            : {n / t_inv:14,.0f} poses/s   (target >= 5,000,000)")
+        for tol, (t_fwd, err) in results.items():
+            print(f"  forward, tol {tol:.0e}: {n / t_fwd:14,.0f} poses/s   max position error "
+                  f"{err:.1e} mm")
+        print(f"  forward, loop      : {loop_rate:14,.0f} poses/s   (scipy.optimize.root per pose)")
+        print(f"  forward speed-up   : {fwd_rate / loop_rate:14.0f}x  (target >= 100x; forward "
+              f"target >= 300,000 poses/s at 1e-9 mm)")
+
+
+if __name__ == "__main__":
+    main(int(sys.argv[1]) if len(sys.argv) > 1 else 1_000_000)

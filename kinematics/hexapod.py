@@ -1,0 +1,102 @@
+"""Hexapod (Stewart platform): six ``ups`` limbs, pose ``(x, y, z, a, b, c)``.
+
+The pose is the tool centre point in the base frame (mm) and the platform orientation in
+roll-pitch-yaw angles ``R = Rz(c) Ry(b) Rx(a)`` (rad); axes ``L1 .. L6`` are the limb lengths.
+Inverse kinematics is closed form. Forward kinematics is the Newton method of
+:mod:`kinematics.limbs` on all samples at once, iterating on the position and a left rotation
+increment ``R <- exp([dw]x) R`` (no Euler-angle singularity inside the iteration), with the same
+starting points and failure reports as :class:`kinematics.pmm.PMM`; the platform belongs above
+the base by default.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .base import KinematicsConfigError, as_poses, number, vector
+from .limbs import LimbMachine
+from .orientation import rotvec_to_matrix, rpy_from_matrix, rpy_matrix
+from .pmm import limbs_from_config, side_from_config, workspace_from_config
+
+__all__ = ["Hexapod"]
+
+
+class _Multiplicative:
+    """Rotation parameters: the matrix itself, updated by a left rotation increment."""
+
+    @staticmethod
+    def matrix(R):
+        return R
+
+    @staticmethod
+    def tangent(R):
+        return np.broadcast_to(np.eye(3), (R.shape[0], 3, 3))
+
+    @staticmethod
+    def retract(R, step):
+        return rotvec_to_matrix(step) @ R
+
+
+class Hexapod(LimbMachine):
+    """Six-limb Stewart platform; parameters as :class:`kinematics.pmm.PMM` (the workspace may
+    bound ``a_max``, ``b_max``, ``c_max``), home pose ``(x, y, z, a, b, c)``."""
+
+    type = "hexapod"
+    pose_names = ("x", "y", "z", "a", "b", "c")
+    pose_units = ("mm", "mm", "mm", "rad", "rad", "rad")
+    program_words = {"X": "x", "Y": "y", "Z": "z", "A": "a", "B": "b", "C": "c"}
+    model = _Multiplicative
+    n_pose = 6
+
+    @classmethod
+    def from_config(cls, table: dict) -> "Hexapod":
+        if "base" in table or "platform" in table:  # the compact form: two lists of six points
+            base, plat = table.get("base"), table.get("platform")
+            for key, pts in (("base", base), ("platform", plat)):
+                if not isinstance(pts, list) or len(pts) != 6:
+                    raise KinematicsConfigError(key, "must be a list of six [x, y, z] points")
+            stroke = table.get("stroke", [0.0, float("inf")])
+            table = {**table, "limbs": [{"kind": "ups", "base": b, "platform": p,
+                                         "stroke": stroke} for b, p in zip(base, plat)]}
+        limbs, strokes = limbs_from_config(table, allowed=("ups",))
+        if len(limbs) != 6:
+            raise KinematicsConfigError("limbs", f"a hexapod needs 6 limbs, got {len(limbs)}")
+        home = vector(table, "home", 6)
+        home[3:] = np.radians(home[3:])
+        return cls(limbs, home, strokes, workspace_from_config(table),
+                   side_from_config(table, "above"),
+                   number(table, "cond_max", default=1e8, positive=True))
+
+    def rotation(self, poses):
+        return rpy_matrix(poses[:, 3], poses[:, 4], poses[:, 5])
+
+    def check_pose_angles(self, poses):
+        for j, key in ((3, "a_max"), (4, "b_max"), (5, "c_max")):
+            self.check_angle(poses[:, j], key, key[0])
+
+    def start_rotation(self, poses):
+        return rpy_matrix(poses[:, 3], poses[:, 4], poses[:, 5])
+
+    def angles(self, R, reference, per_sample: bool):
+        angles = np.column_stack(rpy_from_matrix(R))
+        if per_sample:
+            ref = reference[:, 3:]
+            return ref + np.angle(np.exp(1j * (angles - ref)))
+        out = np.unwrap(angles, axis=0)
+        first = reference[0, 3:]
+        return out + 2 * np.pi * np.round((first - out[0]) / (2 * np.pi))
+
+    def jacobian(self, poses, step: float = 0.0) -> np.ndarray:
+        """d lengths / d pose (n, 6, 6): columns x, y, z (mm) and a, b, c (rad)."""
+        p = as_poses(poses, 6)
+        a, b, c = p[:, 3], p[:, 4], p[:, 5]
+        z, o = np.zeros_like(a), np.ones_like(a)
+        # angular velocity of Rz(c) Ry(b) Rx(a) per angle rate, in the base frame
+        e_a = np.stack([np.cos(b) * np.cos(c), np.cos(b) * np.sin(c), -np.sin(b)], axis=-1)
+        e_b = np.stack([-np.sin(c), np.cos(c), z], axis=-1)
+        e_c = np.stack([z, z, o], axis=-1)
+        dw = np.stack([e_a, e_b, e_c], axis=-1)
+        return self.limbs.jacobian(p[:, :3], rpy_matrix(a, b, c), dw)[1]
+
+    def describe(self) -> dict:
+        return {"type": self.type, "home": self.home.tolist(), "side": self.side}

@@ -1,0 +1,416 @@
+"""Limbs of parallel machines and the vectorised Newton forward kinematics they share.
+
+Two limb types, between a base joint ``a`` (base frame) and the platform (tool frame, pose
+``p``, ``R``):
+
+- ``ups``: platform joint ``b`` (tool frame), ``l = |p + R b - a|``;
+- ``ring``: the platform joint slides on a ring of radius ``r`` at height ``h`` on the tool
+  axis, so torsion does not change the length: with ``e = R^T (a - p)``,
+  ``l = sqrt((e_z - h)^2 + (sqrt(e_x^2 + e_y^2) - r)^2)``.
+
+Derivatives are taken for a left rotation perturbation ``R -> exp([dw]x) R``:
+``dl = u . dp + w . dw`` per limb, with for ``ups``: ``u`` the unit limb vector and
+``w = (R b) x u``; for ``ring``: ``u = -R g / l`` and ``w = (R g / l) x (a - p)``, ``g`` the
+vector whose norm is the length.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .base import Kinematics, as_poses
+from .errors import KinematicsError
+
+__all__ = ["LimbSet", "LimbMachine", "newton", "BLOCK", "STRIDE"]
+
+
+@dataclass(frozen=True)
+class LimbSet:
+    """Limb geometry, (L, ...) arrays; ``ring`` marks ring limbs (their ``platform`` unused)."""
+
+    base: np.ndarray       # (L, 3) mm
+    platform: np.ndarray   # (L, 3) mm, tool frame (ups)
+    ring: np.ndarray       # (L,) bool
+    radius: np.ndarray     # (L,) mm (ring)
+    height: np.ndarray     # (L,) mm (ring)
+
+    def __len__(self) -> int:
+        return int(self.base.shape[0])
+
+    def lengths(self, p: np.ndarray, R: np.ndarray) -> np.ndarray:
+        """Limb lengths (n, L) for positions (n, 3) and rotations (n, 3, 3).
+
+        ``ups`` limbs by the expansion |p + R b - a|^2 = |p|^2 + |a|^2 + |b|^2 - 2 p.a
+        + 2 (R^T p).b - 2 R : (a b^T): three small matrix products for all samples at once.
+        """
+        if self.ring.any():
+            return self._terms(p, R, None)[0]
+        a, b = self.base, self.platform
+        n = p.shape[0]
+        const = np.einsum("li,li->l", a, a) + np.einsum("li,li->l", b, b)
+        outer = np.einsum("li,lj->ijl", a, b).reshape(9, -1)     # vec(a b^T) per limb
+        rtp = np.einsum("nji,nj->ni", R, p)                      # R^T p
+        sq = (np.einsum("ni,ni->n", p, p)[:, None] + const - 2 * (p @ a.T) + 2 * (rtp @ b.T)
+              - 2 * (R.reshape(n, 9) @ outer))
+        return np.sqrt(sq)
+
+    def jacobian(self, p: np.ndarray, R: np.ndarray, tangent: np.ndarray | None = None):
+        """(lengths (n, L), J (n, L, 3 + k)): ``dl = J [dp, dq]`` with ``dw = tangent dq``.
+
+        ``tangent`` (n, 3, k) maps rotation parameter steps to the left perturbation ``dw``
+        (identity when None: J is then ``[dl/dp, dl/dw]``).
+        """
+        if tangent is None:
+            tangent = np.broadcast_to(np.eye(3), (p.shape[0], 3, 3))
+        return self._terms(p, R, tangent)
+
+    def _terms(self, p, R, tangent):
+        """Lengths, and the Jacobian when ``tangent`` is given, component by component.
+
+        Components are separate contiguous (n, L) arrays, so the few dozen multiply-adds per
+        limb run at memory speed; the Jacobian is assembled from them in one pass.
+        """
+        n, L = p.shape[0], len(self)
+        Rc = [[R[:, i, j][:, None] for j in range(3)] for i in range(3)]
+        px, py, pz = (p[:, i][:, None] for i in range(3))
+        parts = []
+        ups = np.flatnonzero(~self.ring)
+        if ups.size:
+            b = self.platform[ups].T
+            a = self.base[ups].T
+            rb = [Rc[i][0] * b[0] + Rc[i][1] * b[1] + Rc[i][2] * b[2] for i in range(3)]
+            v = (px + rb[0] - a[0], py + rb[1] - a[1], pz + rb[2] - a[2])
+            lv = np.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+            u = w = None
+            if tangent is not None:
+                inv = 1.0 / lv
+                u = (v[0] * inv, v[1] * inv, v[2] * inv)
+                w = (rb[1] * u[2] - rb[2] * u[1], rb[2] * u[0] - rb[0] * u[2],
+                     rb[0] * u[1] - rb[1] * u[0])           # (R b) x u
+            parts.append((ups, lv, u, w))
+        rings = np.flatnonzero(self.ring)
+        if rings.size:
+            a = self.base[rings].T
+            d = (a[0] - px, a[1] - py, a[2] - pz)             # a - p
+            e = [Rc[0][i] * d[0] + Rc[1][i] * d[1] + Rc[2][i] * d[2] for i in range(3)]
+            rho = np.maximum(np.hypot(e[0], e[1]), 1e-300)
+            scale = 1.0 - self.radius[rings] / rho
+            g = (e[0] * scale, e[1] * scale, e[2] - self.height[rings])
+            lg = np.sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2])
+            u = w = None
+            if tangent is not None:
+                inv = 1.0 / lg
+                wv = [(Rc[i][0] * g[0] + Rc[i][1] * g[1] + Rc[i][2] * g[2]) * inv
+                      for i in range(3)]                      # R g / l
+                u = (-wv[0], -wv[1], -wv[2])
+                w = (wv[1] * d[2] - wv[2] * d[1], wv[2] * d[0] - wv[0] * d[2],
+                     wv[0] * d[1] - wv[1] * d[0])           # (R g / l) x (a - p)
+            parts.append((rings, lg, u, w))
+        if len(parts) == 1:
+            _, lengths, u, w = parts[0]
+        else:
+            lengths = np.empty((n, L))
+            u = tuple(np.empty((n, L)) for _ in range(3)) if tangent is not None else None
+            w = tuple(np.empty((n, L)) for _ in range(3)) if tangent is not None else None
+            for cols, lv, uu, ww in parts:
+                lengths[:, cols] = lv
+                if tangent is not None:
+                    for i in range(3):
+                        u[i][:, cols] = uu[i]
+                        w[i][:, cols] = ww[i]
+        if tangent is None:
+            return lengths, None
+        cols = list(u)
+        for k in range(tangent.shape[2]):
+            cols.append(w[0] * tangent[:, 0, k][:, None] + w[1] * tangent[:, 1, k][:, None]
+                        + w[2] * tangent[:, 2, k][:, None])
+        return lengths, np.stack(cols, axis=2)
+
+
+BLOCK = 8192  # samples solved together: temporaries stay in cache (about 2x faster than all)
+
+
+def newton(target: np.ndarray, p: np.ndarray, rot, limbs: LimbSet, model, *, tol: float = 1e-11,
+           max_iter: int = 50, max_step_mm: float = 50.0, max_step_rad: float = 0.25):
+    """Solve ``limbs.lengths(p, R(rot)) = target`` for every sample, in blocks of samples.
+
+    Parameters
+    ----------
+    target : (n, L) limb lengths, mm.
+    p, rot : starting positions (n, 3) and rotation parameters (model-specific).
+    model : object with ``matrix(rot) -> R``, ``tangent(rot) -> (n, 3, k)`` (``dw`` per
+        parameter step) and ``retract(rot, step) -> rot``.
+    tol : largest allowed |length residual|, mm (1e-11 by default, so that poses come out
+        within 1e-9 mm even where the Jacobian is poorly conditioned).
+    max_step_mm, max_step_rad : step limits (the whole step is scaled down to respect both).
+
+    Returns
+    -------
+    (p, rot, converged, cond): ``converged`` (n,) bool, ``cond`` (n,) the infinity-norm
+    condition number of each sample's Jacobian near its solution.
+    """
+    p = np.array(p, dtype=float)
+    rot = np.array(rot, dtype=float)
+    n = target.shape[0]
+    converged = np.zeros(n, dtype=bool)
+    cond = np.full(n, np.inf)
+    for start in range(0, n, BLOCK):
+        sl = slice(start, start + BLOCK)
+        p[sl], rot[sl], converged[sl], cond[sl] = _newton_block(
+            target[sl], p[sl], rot[sl], limbs, model, tol, max_iter, max_step_mm, max_step_rad)
+    return p, rot, converged, cond
+
+
+def _newton_block(target, p, rot, limbs, model, tol, max_iter, max_step_mm, max_step_rad):
+    """Newton with the Jacobian inverse kept while it works (a chord step), refreshed for a
+    sample when its residual falls by less than 20x in a step; the condition number comes
+    with each refresh."""
+    n, L = target.shape
+    k = 3 + model.tangent(rot[:1]).shape[2]
+    inv = np.empty((n, k, L))
+    cond = np.full(n, np.nan)
+    previous = np.full(n, np.inf)   # max |residual| at the last iteration
+    converged = np.ones(n, dtype=bool)
+    active = np.arange(n)
+    for iterations in range(1, max_iter + 2):  # max_iter steps, then a last residual check
+        pa, ra = p[active], rot[active]
+        R = model.matrix(ra)
+        if iterations == 1:
+            lengths, J = limbs.jacobian(pa, R, model.tangent(ra))
+        else:
+            lengths, J = limbs.lengths(pa, R), None
+        res = lengths - target[active]
+        worst = np.max(np.abs(res), axis=1)
+        todo = np.flatnonzero(~(worst <= tol))
+        if todo.size == 0 or iterations > max_iter:
+            converged[active[todo]] = False
+            break
+        refresh = todo if iterations == 1 else todo[~(worst[todo] <= 0.05 * previous[active[todo]])]
+        if refresh.size:
+            if J is None:
+                _, Jr = limbs.jacobian(pa[refresh], R[refresh], model.tangent(ra[refresh]))
+            else:
+                Jr = J[refresh]
+            inv_r, ok = _inverse(Jr)
+            inv[active[refresh]] = inv_r
+            cond[active[refresh]] = np.where(ok, _cond(Jr, inv_r), np.inf)
+        previous[active] = worst
+        active = active[todo]
+        step = -np.matmul(inv[active], res[todo][..., None])[..., 0]
+        dp, dr = step[:, :3], step[:, 3:]
+        scale = np.minimum(1.0, np.minimum(
+            max_step_mm / np.maximum(np.linalg.norm(dp, axis=1), 1e-300),
+            max_step_rad / np.maximum(np.linalg.norm(dr, axis=1), 1e-300)))
+        scale = np.nan_to_num(scale)
+        p[active] = pa[todo] + scale[:, None] * np.nan_to_num(dp)
+        rot[active] = model.retract(ra[todo], scale[:, None] * np.nan_to_num(dr))
+    missing = np.flatnonzero(np.isnan(cond) & converged)  # exact from the start: no step
+    if missing.size:
+        _, J = limbs.jacobian(p[missing], model.matrix(rot[missing]),
+                              model.tangent(rot[missing]))
+        inv_m, ok = _inverse(J)
+        cond[missing] = np.where(ok, _cond(J, inv_m), np.inf)
+    return p, rot, converged, cond
+
+
+def _inverse(J: np.ndarray):
+    """Inverses of small square Jacobians (n, k, k) and which of them exist.
+
+    Gauss-Jordan elimination with partial pivoting, vectorised over the samples (the matrices
+    are laid out as (k, 2k, n) so each row operation is one long vector operation): about 1.5x
+    faster than numpy's batched LAPACK inverse for k = 5 or 6, where the per-matrix call
+    overhead dominates. A pivot below 1e-300 marks the matrix as singular (its inverse is
+    returned as zeros).
+    """
+    n, k, _ = J.shape
+    A = np.empty((k, 2 * k, n))
+    A[:, :k, :] = J.transpose(1, 2, 0)
+    A[:, k:, :] = np.eye(k)[:, :, None]
+    ok = np.ones(n, dtype=bool)
+    for c in range(k):
+        piv = np.argmax(np.abs(A[c:, c, :]), axis=0) + c
+        swap = np.flatnonzero(piv != c)
+        if swap.size:
+            rows = piv[swap]
+            top = A[c][:, swap].copy()
+            A[c][:, swap] = A[rows, :, swap].T
+            A[rows, :, swap] = top.T
+        pivot = A[c, c].copy()
+        small = np.abs(pivot) < 1e-300
+        if small.any():
+            ok &= ~small
+            pivot[small] = 1.0
+        A[c] *= 1.0 / pivot
+        for r in range(k):
+            if r != c:
+                A[r] -= A[r, c] * A[c]
+    inv = A[:, k:, :].transpose(2, 0, 1)
+    inv[~ok] = 0.0
+    return inv, ok
+
+
+def _cond(J: np.ndarray, inv: np.ndarray) -> np.ndarray:
+    """Infinity-norm condition numbers of square Jacobians and their inverses."""
+    return np.abs(J).sum(axis=2).max(axis=1) * np.abs(inv).sum(axis=2).max(axis=1)
+
+
+class LimbMachine(Kinematics):
+    """What the PMM and the hexapod share: strokes, workspace box, assembly side, and forward
+    kinematics from guesses or along the samples.
+
+    Subclasses give ``rotation(poses) -> R``, ``angles(R_or_params, reference) -> pose angles``,
+    a Newton rotation ``model`` and ``start_rotation(poses)`` (the model's parameters).
+    """
+
+    model = None
+    n_pose = 0
+    #: forward kinematics stops when every |length residual| <= fk_tol (mm); 1e-11 keeps poses
+    #: within 1e-9 mm over the shipped workspaces (the issue's 1e-9 mm residual is looser)
+    fk_tol = 1e-11
+
+    def __init__(self, limbs: LimbSet, home, strokes=None, workspace=None, side="below",
+                 cond_max=1e8):
+        self.limbs = limbs
+        n = len(limbs)
+        self.axis_names = tuple(f"L{i + 1}" for i in range(n))
+        self.axis_units = ("mm",) * n
+        self.home = np.asarray(home, dtype=float)
+        self.strokes = (np.tile([0.0, np.inf], (n, 1)) if strokes is None
+                        else np.asarray(strokes, dtype=float))
+        self.workspace = workspace or {}
+        self.side = side
+        self.cond_max = float(cond_max)
+
+    def inverse(self, poses, guess=None) -> np.ndarray:
+        """Limb lengths (n, L) of poses (n, k); every check runs block by block with the
+        lengths, so that the data is read once from memory."""
+        p = np.asarray(poses, dtype=float)
+        if p.ndim != 2 or p.shape[1] != self.n_pose:
+            p = as_poses(p, self.n_pose)
+        out = np.empty((p.shape[0], len(self.limbs)))
+        for start in range(0, p.shape[0], BLOCK):
+            q = p[start:start + BLOCK]
+            try:
+                as_poses(q, self.n_pose)
+                self.check_workspace(q)
+                self.check_pose_angles(q)
+                lengths = self.limbs.lengths(q[:, :3], self.rotation(q))
+                self.check_strokes(lengths)
+            except KinematicsError as exc:
+                raise KinematicsError(start + exc.sample, exc.msg) from None
+            out[start:start + BLOCK] = lengths
+        return out
+
+    # ---------------------------------------------------------------- checks
+    def check_workspace(self, p: np.ndarray) -> None:
+        """Raise for the first pose outside the x, y, z box of the workspace."""
+        for j, name in enumerate("xyz"):
+            if name in self.workspace:
+                lo, hi = self.workspace[name]
+                bad = (p[:, j] < lo) | (p[:, j] > hi)
+                if bad.any():
+                    k = int(np.argmax(bad))
+                    raise KinematicsError(k, f"pose outside the workspace: {name} = "
+                                             f"{p[k, j]:.6g} mm, allowed {lo:g} .. {hi:g}")
+
+    def check_angle(self, values: np.ndarray, key: str, name: str) -> None:
+        """Raise for the first |angle| above the workspace's ``key`` (rad)."""
+        if key in self.workspace:
+            bad = np.abs(values) > self.workspace[key] + 1e-12
+            if bad.any():
+                k = int(np.argmax(bad))
+                raise KinematicsError(k, f"pose outside the workspace: {name} "
+                                         f"{np.degrees(values[k]):.6g} deg, allowed "
+                                         f"{np.degrees(self.workspace[key]):g} deg")
+
+    def check_strokes(self, lengths: np.ndarray) -> None:
+        lo, hi = self.strokes[:, 0], self.strokes[:, 1]
+        bad = (lengths < lo) | (lengths > hi)
+        if bad.any():
+            k, i = np.argwhere(bad)[0]
+            raise KinematicsError(int(k), f"limb L{i + 1} outside its stroke: "
+                                          f"{lengths[k, i]:.6f} mm, stroke {lo[i]:g} .. {hi[i]:g}")
+
+    def check_side(self, p: np.ndarray) -> None:
+        wrong = p[:, 2] >= 0 if self.side == "below" else p[:, 2] <= 0
+        if wrong.any():
+            k = int(np.argmax(wrong))
+            raise KinematicsError(k, "forward kinematics reached the mirrored assembly branch "
+                                     f"(TCP z = {p[k, 2]:.3f} mm, on the wrong side of the "
+                                     "base plane)")
+
+    # ---------------------------------------------------------------- forward
+    def forward(self, axes, guess=None) -> np.ndarray:
+        """Poses for limb lengths; see the module docstring of the model for the guesses."""
+        target = as_poses(axes, len(self.limbs))
+        self.check_strokes(target)
+        n = target.shape[0]
+        if guess is not None and np.ndim(guess) == 2:
+            start = as_poses(guess, self.n_pose)
+            if start.shape[0] != n:
+                raise KinematicsError(None, f"guess has {start.shape[0]} rows for {n} samples")
+            p, rot = self.solve(target, start[:, :3], self.start_rotation(start))
+            poses = np.column_stack([p, self.angles(rot, start, per_sample=True)])
+        else:
+            first = self.home if guess is None else as_poses(guess, self.n_pose)[0]
+            p, rot = self._chain(target, first)
+            poses = np.column_stack([p, self.angles(rot, first[None], per_sample=False)])
+        self.check_side(p)
+        return poses
+
+    #: a solution farther than this (mm) from its guess has jumped to another assembly mode
+    max_jump = 50.0
+
+    def solve(self, target, p0, rot0, check_jump: bool = True):
+        """Newton from the given starts; samples that fail are tried again from home.
+
+        With ``check_jump``, a sample whose solution lies more than ``max_jump`` from its start
+        is reported: it has left the assembly mode its guess was in."""
+        p, rot, ok, cond = newton(target, p0, rot0, self.limbs, self.model, tol=self.fk_tol)
+        if not ok.all():
+            bad = np.flatnonzero(~ok)
+            home = np.repeat(self.home[None], bad.size, axis=0)
+            p[bad], rot[bad], ok[bad], cond[bad] = newton(
+                target[bad], home[:, :3], self.start_rotation(home), self.limbs, self.model,
+                tol=self.fk_tol)
+        if not ok.all():
+            raise KinematicsError(int(np.argmax(~ok)), "forward kinematics did not converge in "
+                                  "50 iterations, from its guess nor from home (lengths no "
+                                  "pose can reach)")
+        if check_jump:
+            jump = np.linalg.norm(p - p0, axis=1)
+            far = jump > self.max_jump
+            if far.any():
+                k = int(np.argmax(far))
+                raise KinematicsError(k, f"forward kinematics left the assembly branch of its "
+                                         f"guess (solution {jump[k]:.1f} mm away)")
+        singular = ~(cond <= self.cond_max)
+        if singular.any():
+            k = int(np.argmax(singular))
+            raise KinematicsError(k, f"singular pose: Jacobian condition number {cond[k]:.3g} "
+                                     f"exceeds {self.cond_max:.3g}")
+        return p, rot
+
+    def _chain(self, target, first):
+        """Samples 0, STRIDE, 2 STRIDE... from the first guess, then every sample from the
+        solution of the nearest of those before it, moved by one linearised step."""
+        n = target.shape[0]
+        coarse = np.arange(0, n, STRIDE)
+        p0 = np.repeat(first[None, :3], coarse.size, axis=0)
+        r0 = np.repeat(self.start_rotation(first[None]), coarse.size, axis=0)
+        pc, rc = self.solve(target[coarse], p0, r0, check_jump=False)
+        if n == coarse.size:
+            return pc, rc
+        owner = np.arange(n) // STRIDE
+        p0, r0 = pc[owner], rc[owner]
+        lengths, J = self.limbs.jacobian(p0, self.model.matrix(r0), self.model.tangent(r0))
+        try:
+            step = np.linalg.solve(J, (target - lengths)[..., None])[..., 0]
+        except np.linalg.LinAlgError:
+            step = np.zeros((n, J.shape[2]))
+        return self.solve(target, p0 + step[:, :3], self.model.retract(r0, step[:, 3:]))
+
+
+STRIDE = 32

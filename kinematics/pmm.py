@@ -1,0 +1,216 @@
+"""Parallel machining module (PMM, Wen et al.): n limbs, limb lengths by closed form, forward
+kinematics by Newton on all samples at once.
+
+Pose for five limbs: ``(x, y, z, phi, theta)``, the tool centre point (TCP) in the base frame
+(mm) and the tool axis in tilt-and-torsion angles with zero torsion (rad); the tool frame's z
+axis points from the TCP toward the spindle. Limbs are ``ups`` or ``ring`` (see
+:mod:`kinematics.limbs`); axes ``L1 .. Ln`` are the limb lengths in mm.
+
+Forward kinematics iterates on the TCP and a rotation vector ``theta (-sin phi, cos phi, 0)``
+(torsion-free rotations have no z component), which stays regular at theta = 0, with the
+analytic Jacobian of :mod:`kinematics.limbs` and step limiting (50 mm, 0.25 rad), until every
+|length residual| <= 1e-10 mm (at most 50 iterations). Starting points: with ``guess`` of shape
+(n, 5) every sample starts from its own guess (the previous sample's solution, or the commanded
+pose when reading back actual positions); otherwise the first sample starts from the home pose
+(or the one guess given), every 32nd sample from the same, and every sample from the solution of
+the nearest of those before it, moved by one linearised step. The TCP must stay on its side of
+the base plane (``side``); a solution on the other side is the mirrored assembly branch and is
+reported, as are samples that do not converge and Jacobians whose condition number passes
+``cond_max`` (default 1e8).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .base import KinematicsConfigError, as_poses, number, vector
+from .limbs import LimbMachine, LimbSet
+from .orientation import left_jacobian, rotvec_from_tt, rotvec_to_matrix, tool_axis, tt_from_rotvec
+
+__all__ = ["PMM", "limbs_from_config", "tt_rotation"]
+
+
+class _TorsionFree:
+    """Rotation parameters: a rotation vector with zero z component (the x, y are iterated)."""
+
+    @staticmethod
+    def matrix(r):
+        return rotvec_to_matrix(r)
+
+    @staticmethod
+    def tangent(r):
+        return left_jacobian(r)[:, :, :2]
+
+    @staticmethod
+    def retract(r, step):
+        out = r.copy()
+        out[:, :2] += step
+        return out
+
+
+def tt_rotation(phi, theta) -> np.ndarray:
+    """``Rz(phi) Ry(theta) Rz(-phi)`` in closed form, shape (n, 3, 3)."""
+    c, s = np.cos(theta), np.sin(theta)
+    cp, sp = np.cos(phi), np.sin(phi)
+    R = np.empty(np.shape(phi) + (3, 3))
+    R[..., 0, 0] = cp * cp * c + sp * sp
+    R[..., 0, 1] = cp * sp * (c - 1)
+    R[..., 0, 2] = cp * s
+    R[..., 1, 0] = R[..., 0, 1]
+    R[..., 1, 1] = sp * sp * c + cp * cp
+    R[..., 1, 2] = sp * s
+    R[..., 2, 0] = -cp * s
+    R[..., 2, 1] = -sp * s
+    R[..., 2, 2] = c
+    return R
+
+
+def limbs_from_config(table: dict, allowed=("ups", "ring")) -> tuple[LimbSet, np.ndarray]:
+    """Limb geometry and strokes ((L, 2) mm, inf where none) from ``[[kinematics.limbs]]``."""
+    limbs = table.get("limbs")
+    if not isinstance(limbs, list) or not limbs:
+        raise KinematicsConfigError("limbs", "missing: a list of [[kinematics.limbs]] tables")
+    base, plat, ring, radius, height, stroke = [], [], [], [], [], []
+    for i, limb in enumerate(limbs):
+        where = f"limbs.{i}"
+        if not isinstance(limb, dict):
+            raise KinematicsConfigError(where, "must be a table")
+        kind = limb.get("kind", "ups")
+        if kind not in allowed:
+            raise KinematicsConfigError(f"{where}.kind", f"must be one of {', '.join(allowed)}")
+        try:
+            base.append(vector(limb, "base", 3))
+            if kind == "ups":
+                plat.append(vector(limb, "platform", 3))
+                radius.append(0.0)
+                height.append(0.0)
+            else:
+                plat.append(np.zeros(3))
+                radius.append(number(limb, "radius", positive=True))
+                height.append(number(limb, "height"))
+            st = vector(limb, "stroke", 2, default=(0.0, np.inf))
+        except KinematicsConfigError as exc:
+            raise KinematicsConfigError(f"{where}.{exc.field}", exc.msg) from None
+        if not st[0] < st[1]:
+            raise KinematicsConfigError(f"{where}.stroke", "must be [min, max] with min < max")
+        ring.append(kind == "ring")
+        stroke.append(st)
+    return (LimbSet(np.array(base), np.array(plat), np.array(ring), np.array(radius),
+                    np.array(height)), np.array(stroke))
+
+
+class PMM(LimbMachine):
+    """Parallel machining module with n limbs and a torsion-free 5-DoF pose.
+
+    Parameters
+    ----------
+    limbs : LimbSet
+    home : (5,) home pose (x, y, z mm, phi, theta rad)
+    strokes : (L, 2) limb length ranges, mm
+    workspace : dict, optional
+        ``x``, ``y``, ``z`` ranges (mm) and ``tilt_max`` (rad) that poses must stay within.
+    side : "below" or "above"
+        Side of the base plane (z = 0 of the base frame) where the TCP belongs.
+    cond_max : float
+        Largest condition number of the limb Jacobian before a pose counts as singular.
+    """
+
+    type = "pmm"
+    pose_units = ("mm", "mm", "mm", "rad", "rad")
+    pose_names = ("x", "y", "z", "phi", "theta")
+    program_words = {"X": "x", "Y": "y", "Z": "z", "A": "phi", "B": "theta"}
+    model = _TorsionFree
+    n_pose = 5
+
+    @classmethod
+    def from_config(cls, table: dict) -> "PMM":
+        limbs, strokes = limbs_from_config(table)
+        if len(limbs) != 5:
+            raise KinematicsConfigError("limbs", f"a 5-DoF PMM needs 5 limbs, got {len(limbs)}")
+        home = vector(table, "home", 5)
+        home[3:] = np.radians(home[3:])
+        return cls(limbs, home, strokes, workspace_from_config(table), side_from_config(table),
+                   number(table, "cond_max", default=1e8, positive=True))
+
+    def rotation(self, poses):
+        return tt_rotation(poses[:, 3], poses[:, 4])
+
+    def check_pose_angles(self, poses):
+        self.check_angle(poses[:, 4], "tilt_max", "tilt")
+
+    def start_rotation(self, poses):
+        return rotvec_from_tt(poses[:, 3], poses[:, 4])
+
+    def angles(self, r, reference, per_sample: bool):
+        phi, theta = tt_from_rotvec(r)
+        if per_sample:
+            phi = _nearest(phi, reference[:, 3], theta)
+        else:
+            phi = _continuous(phi, theta, float(reference[0, 3]))
+        return np.column_stack([phi, theta])
+
+    def jacobian(self, poses, step: float = 0.0) -> np.ndarray:
+        """d lengths / d pose, (n, L, 5): columns x, y, z (mm) and phi, theta (rad)."""
+        p = as_poses(poses, 5)
+        phi, theta = p[:, 3], p[:, 4]
+        dr = np.zeros((p.shape[0], 3, 2))           # d rotation vector / d (phi, theta)
+        dr[:, 0, 0] = -theta * np.cos(phi)
+        dr[:, 1, 0] = -theta * np.sin(phi)
+        dr[:, 0, 1] = -np.sin(phi)
+        dr[:, 1, 1] = np.cos(phi)
+        dw = np.einsum("nij,njk->nik", left_jacobian(rotvec_from_tt(phi, theta)), dr)
+        return self.limbs.jacobian(p[:, :3], tt_rotation(phi, theta), dw)[1]
+
+    def tool_axis(self, poses) -> np.ndarray:
+        p = as_poses(poses, 5)
+        return tool_axis(p[:, 3], p[:, 4])
+
+    def describe(self) -> dict:
+        return {"type": self.type, "limbs": len(self.limbs), "home": self.home.tolist(),
+                "side": self.side}
+
+
+def _nearest(angle, ref, theta, eps=1e-12):
+    """``angle`` shifted by turns to lie nearest ``ref``; ``ref`` where theta = 0 (undefined)."""
+    out = ref + np.angle(np.exp(1j * (angle - ref)))
+    return np.where(np.abs(theta) > eps, out, ref)
+
+
+def _continuous(angle, theta, first, eps=1e-12):
+    """``angle`` unwrapped along the samples, starting nearest ``first``; held where theta = 0."""
+    defined = np.abs(theta) > eps
+    idx = np.maximum.accumulate(np.where(defined, np.arange(angle.size), -1))
+    held = np.where(idx >= 0, angle[np.maximum(idx, 0)], first)
+    out = np.unwrap(held)
+    return out + 2 * np.pi * np.round((first - out[0]) / (2 * np.pi))
+
+
+def workspace_from_config(table: dict) -> dict:
+    """``[kinematics.workspace]``: x, y, z ranges (mm), tilt_max and a_max/b_max/c_max (deg)."""
+    ws = table.get("workspace", {})
+    if not isinstance(ws, dict):
+        raise KinematicsConfigError("workspace", "must be a table")
+    unknown = set(ws) - {"x", "y", "z", "tilt_max", "a_max", "b_max", "c_max"}
+    if unknown:
+        raise KinematicsConfigError(f"workspace.{sorted(unknown)[0]}", "unknown field")
+    out = {}
+    try:
+        for key in ("x", "y", "z"):
+            if key in ws:
+                lo, hi = vector(ws, key, 2)
+                if not lo < hi:
+                    raise KinematicsConfigError(key, "must be [min, max] with min < max")
+                out[key] = (lo, hi)
+        for key in ("tilt_max", "a_max", "b_max", "c_max"):
+            if key in ws:
+                out[key] = np.radians(number(ws, key, positive=True))
+    except KinematicsConfigError as exc:
+        raise KinematicsConfigError(f"workspace.{exc.field}", exc.msg) from None
+    return out
+
+
+def side_from_config(table: dict, default: str = "below") -> str:
+    side = table.get("side", default)
+    if side not in ("below", "above"):
+        raise KinematicsConfigError("side", 'must be "below" or "above"')
+    return side
