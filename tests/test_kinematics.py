@@ -189,10 +189,14 @@ def test_urdf_agrees_with_closed_forms():
     trt = TRT("ac", (0, 20, -50), 100.0, True)
     u = URDF(MACHINES / "trt_ac.urdf", ["X", "Y", "Z", "A", "C"], orientation=True)
     # tilts away from the vertical, where a guess off by 0.01 rad could sit on the other branch
-    axes = np.column_stack([RNG.uniform(-200, 200, (300, 3)), RNG.uniform(-1.5, -0.05, 300),
-                            RNG.uniform(-6, 6, 300)])
+    axes = np.column_stack([RNG.uniform(-200, 200, (N, 3)), RNG.uniform(-1.5, -0.05, N),
+                            RNG.uniform(-6, 6, N)])
     np.testing.assert_allclose(u.forward(axes), trt.forward(axes), atol=1e-9)
-    np.testing.assert_allclose(u.inverse(trt.forward(axes), guess=axes + 0.01), axes, atol=1e-9)
+    some = axes[:500]
+    np.testing.assert_allclose(u.inverse(trt.forward(some), guess=some + 0.01), some, atol=1e-9)
+    walk = np.cumsum(RNG.normal(0, 0.2, (N, 5)), axis=0) * [1, 1, 1, 0.002, 0.01] + \
+        [0, 0, 0, -0.6, 0]
+    np.testing.assert_allclose(u.inverse(trt.forward(walk), guess=walk[0]), walk, atol=1e-9)
 
 
 # ---------------------------------------------------------------- hand-computed cases
