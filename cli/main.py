@@ -22,7 +22,7 @@ app = typer.Typer(
     help="Retime, map and pre-warp G-code toolpaths into servo command files.",
 )
 
-RETIME_CHOICES = ["feed"]
+RETIME_CHOICES = ["feed", "sato", "toppra", "jerk-optimal"]  # = trajgen.retime.METHODS
 COMPENSATE_CHOICES = ["none"]
 FORMAT_CHOICES = ["csv", "npz", "gcode"]
 
@@ -83,6 +83,10 @@ def convert(
     compensate: str = typer.Option("none", "--compensate",
                                    help="Pre-warp: " + ", ".join(COMPENSATE_CHOICES)),
     limit: List[str] = typer.Option([], "--limit", help="Override a limit: C.j_max=3600."),
+    blend_tol: Optional[float] = typer.Option(
+        None, "--blend-tol", help="Blend corners within this many mm (default: G64 P)."),
+    blend_tol_rot: Optional[float] = typer.Option(
+        None, "--blend-tol-rot", help="Rotary blending tolerance, deg (default 0.0057)."),
     gcode_tol: float = typer.Option(0.0, "--gcode-tol",
                                     help="gcode format: merge samples within this mm/deg."),
     max_samples: int = typer.Option(100_000_000, "--max-samples",
@@ -119,7 +123,8 @@ def convert(
                 bar.update(task, description=f"converting {path.name}")
             try:
                 result = trajgen.convert(path, mach, period=period, retime=retime,
-                                         compensate=compensate, max_samples=max_samples)
+                                         compensate=compensate, max_samples=max_samples,
+                                         **_blend(blend_tol, blend_tol_rot))
                 options = {"tolerance": gcode_tol} if fmt == "gcode" else {}
                 written = result.write(outdir / (path.stem + trajgen.io.extension(fmt)), fmt,
                                        **options)
@@ -148,6 +153,11 @@ def check(
     machine: Optional[Path] = typer.Option(None, "-m", "--machine", help="Machine file."),
     retime: str = typer.Option("feed", "--retime", help="Time law for the cycle time and peaks."),
     period: float = typer.Option(1e-3, "--period", help="Servo period, s."),
+    limit: List[str] = typer.Option([], "--limit", help="Override a limit: C.j_max=3600."),
+    blend_tol: Optional[float] = typer.Option(
+        None, "--blend-tol", help="Blend corners within this many mm (default: G64 P)."),
+    blend_tol_rot: Optional[float] = typer.Option(
+        None, "--blend-tol-rot", help="Rotary blending tolerance, deg (default 0.0057)."),
     max_samples: int = typer.Option(100_000_000, "--max-samples",
                                     help="Refuse programs longer than this many samples."),
     as_json: bool = typer.Option(False, "--json", help="One JSON object per input."),
@@ -155,18 +165,21 @@ def check(
 ):
     """Parse and validate programs against a machine and print their summary."""
     _check_choice("--retime", retime, RETIME_CHOICES)
+    limits = _parse_limits(limit)
     failures = 0
     try:
         import trajgen
 
         mach = trajgen.pipeline.resolve_machine(machine)
+        if limits:
+            mach = mach.with_limits(limits)
     except _user_errors() as exc:
         _err(str(exc))
         raise typer.Exit(2)
     for path in inputs:
         try:
             result = trajgen.convert(path, mach, period=period, retime=retime,
-                                     max_samples=max_samples)
+                                     max_samples=max_samples, **_blend(blend_tol, blend_tol_rot))
         except _user_errors() as exc:
             failures += 1
             if as_json:
@@ -189,14 +202,23 @@ def check(
 def _print_summary(path: Path, result) -> None:
     s = result.summary
     typer.echo(f"{path}: ok: {s['moves']} moves, path {s['path_length_mm']:.3f} mm, "
-               f"cycle time {s['duration_s']:.3f} s ({s['retime']})")
+               f"cycle time {s['duration_s']:.3f} s ({s['retime']}, solved in "
+               f"{s['solve_time_s']:.2f} s)")
     for name, a in s["axes"].items():
         u = a["units"]
         typer.echo(f"  {name}: {a['min']:.4f} .. {a['max']:.4f} {u}; peak v {a['v_peak']:.4g} "
-                   f"(max {a['v_max']:g}) a {a['a_peak']:.4g} (max {a['a_max']:g}) "
-                   f"j {a['j_peak']:.4g} (max {a['j_max']:g}) {u}/s^k")
+                   f"at {a['v_peak_t']:.3f} s (max {a['v_max']:g}), a {a['a_peak']:.4g} at "
+                   f"{a['a_peak_t']:.3f} s (max {a['a_max']:g}), j {a['j_peak']:.4g} at "
+                   f"{a['j_peak_t']:.3f} s (max {a['j_max']:g}) {u}/s^k")
     for w in result.warnings:
         typer.echo(f"  note: {w}")
+
+
+def _blend(tol, tol_rot) -> dict:
+    import math
+
+    return {"blend_tol": tol,
+            "blend_tol_rot": None if tol_rot is None else math.radians(tol_rot)}
 
 
 def _check_choice(option: str, value: str, choices: list[str]) -> None:

@@ -1,7 +1,8 @@
-"""Golden files: every shipped toolpath converted with the default machine, compared as text.
+"""Golden files: every shipped toolpath converted by every retime method on its machine,
+compared as text.
 
-The goldens are sampled at 10 ms to keep them small; ``pytest --update-golden`` rewrites them
-(review the diff in the same commit).
+The goldens are made at a 10 ms servo period to keep them small; ``pytest --update-golden``
+rewrites them (review the diff in the same commit).
 """
 
 from __future__ import annotations
@@ -25,13 +26,14 @@ TOOLPATH_MACHINES = {
 GOLDEN_PERIOD = 0.01
 
 
+@pytest.mark.parametrize("method", ["feed", "sato", "toppra", "jerk-optimal"])
 @pytest.mark.parametrize("name", sorted(TOOLPATH_MACHINES))
-def test_feed_golden(name, tmp_path, update_golden):
+def test_golden(name, method, tmp_path, update_golden):
     machine = TOOLPATH_MACHINES[name]
     result = trajgen.convert(TOOLPATHS / f"{name}.nc", machine and MACHINES / machine,
-                             period=GOLDEN_PERIOD)
+                             period=GOLDEN_PERIOD, retime=method)
     out = result.write(tmp_path / f"{name}.csv")
-    compare_golden(GOLDEN / f"{name}.feed.csv", out.read_text(), update_golden)
+    compare_golden(GOLDEN / f"{name}.{method}.csv", out.read_text(), update_golden)
 
 
 def test_shipped_toolpaths_are_what_the_generator_makes():

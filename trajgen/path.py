@@ -6,8 +6,9 @@ rad (the norm of the A, B, C increments). ``s`` is continuous and strictly incre
 whole program; zero-length moves are dropped, and dwells are attached to the end of the move
 before them.
 
-A :class:`Path` holds the segments (analytic: lines and arcs, helical arcs included; blends are
-added by the retimers) and a sample grid over them: segment ends for lines, and arc points within
+A :class:`Path` holds the segments (analytic: lines and arcs, helical arcs included; smoothed
+spans, SEG_BLEND, are quintic splines made by :mod:`trajgen.retime.blend`) and a sample grid
+over them: segment ends for lines, and arc points within
 the chord tolerance (0.5 um by default). ``Path.evaluate(s)`` gives the pose and its first three
 derivatives by ``s`` anywhere, so a time law can be sampled at any servo period without leaving
 the programmed geometry.
@@ -46,6 +47,7 @@ class Path:
     dwell_after : dwell time at the end of the segment, s
     corner_deg : angle between this segment's end tangent and the next one's start tangent
     move, line : program row and source line of each segment
+    blend_tol : G64 P of each segment, mm (NaN where none)
 
     Sample arrays (length n)
     ------------------------
@@ -73,9 +75,12 @@ class Path:
     corner_deg: np.ndarray
     move: np.ndarray
     line: np.ndarray
+    blend_tol: np.ndarray | None = None
     dwell_before: float = 0.0
     chord_tol: float = 0.5e-3
-    blend: np.ndarray | None = None  # (m, 2, 6) incoming/outgoing tangents of blend segments
+    splines: tuple = ()             # quintic B-splines of the SEG_BLEND segments, q(s)
+    spline_index: np.ndarray | None = None  # (m,) index into splines, -1 for other kinds
+    original: "Path | None" = None  # the path before blending (same s)
     samples: dict = field(default_factory=dict)
 
     def __len__(self) -> int:
@@ -151,7 +156,8 @@ class Path:
             self._arc_terms(out, arcs, k[arcs], u[arcs], order)
         blends = np.flatnonzero(self.kind[k] == SEG_BLEND)
         if blends.size:
-            self._blend_terms(out, blends, k[blends], u[blends], order)
+            s_in = self.s0[k] + u * length
+            self._blend_terms(out, blends, k[blends], s_in[blends], order)
         return out[:order + 1]
 
     def _arc_terms(self, out, rows, k, u, order):
@@ -177,23 +183,23 @@ class Path:
             out[d][rows, iu] = terms_u[d] * scale
             out[d][rows, iv] = terms_v[d] * scale
 
-    def _blend_terms(self, out, rows, k, u, order):
-        # q(u) = q0 + L (t_in u + (t_out - t_in) * Phi(u)), Phi' = smootherstep, so the tangent
-        # turns from t_in to t_out with continuous curvature and jerk (derivatives by s)
-        t_in = self.blend[k, 0]
-        t_out = self.blend[k, 1]
-        dt = t_out - t_in
-        length = self.length[k][:, None]
-        phi = [u ** 4 * (2.5 - 3 * u + u * u),               # integral of the smootherstep
-               u ** 3 * (10 - 15 * u + 6 * u * u),             # smootherstep
-               30 * u * u * (1 - u) ** 2,
-               60 * u * (1 - u) * (1 - 2 * u)]
-        uu = u[:, None]
-        out[0][rows] = self.q0[k] + length * (t_in * uu + dt * phi[0][:, None])
-        if order >= 1:
-            out[1][rows] = t_in + dt * phi[1][:, None]
-        for d in range(2, order + 1):
-            out[d][rows] = dt * (phi[d][:, None] / length ** (d - 1))
+    def _blend_terms(self, out, rows, k, s, order):
+        for j in np.unique(self.spline_index[k]):
+            sel = rows[self.spline_index[k] == j]
+            spline = self.splines[int(j)]
+            for d in range(order + 1):
+                out[d][sel] = spline(s[sel], nu=d)
+
+    def feed_at(self, s: np.ndarray, segment: np.ndarray | None = None) -> np.ndarray:
+        """Programmed path-speed limit at ``s`` (s units/s; NaN on rapids)."""
+        seg = self.segment_of(s) if segment is None else segment
+        if self.original is None:
+            return self.feed[seg]
+        feed = self.feed[seg].copy()
+        blended = self.kind[seg] == SEG_BLEND
+        if blended.any():
+            feed[blended] = self.original.feed_at(s[blended])
+        return feed
 
 
 def _tangents(path_kind, q0, q1, length, center, r0, r1, theta0, sweep, plane):
@@ -309,7 +315,8 @@ def build_path(program: Program, chord_tol: float = 0.5e-3) -> Path:
         plane=plane[k].astype(np.int8), feed=feed, duration=duration,
         rotary_only=rotary_only[k], stop_after=stop_after, dwell_after=dwell_after,
         corner_deg=corner, move=k.astype(np.int32), line=program.line[k].astype(np.int32),
-        dwell_before=dwell_before, chord_tol=chord_tol,
+        blend_tol=program.blend_tol[k].astype(float), dwell_before=dwell_before,
+        chord_tol=chord_tol,
     )
 
 
@@ -326,7 +333,8 @@ def _sample_grid(path: Path) -> dict:
         step = np.where(rmax > tol, 2 * np.arccos(np.clip(1 - tol / rmax, -1, 1)), np.pi / 2)
     pieces = np.where(path.kind == SEG_ARC,
                       np.maximum(1, np.ceil(np.abs(path.sweep) / step)), 1).astype(np.int64)
-    pieces = np.where(path.kind == SEG_BLEND, 16, pieces)
+    pieces = np.where(path.kind == SEG_BLEND,
+                      np.maximum(1, np.ceil(path.length / 0.05)).astype(np.int64), pieces)
     seg = np.repeat(np.arange(m), pieces)
     first = np.concatenate(([0], np.cumsum(pieces)[:-1]))
     j = np.arange(seg.size) - first[seg]

@@ -140,6 +140,7 @@ def summarize(program: Program, path: Path, peaks: dict, names, units, law: Time
 
 def convert(program, machine=None, *, period: float = 1e-3, retime: str = "feed",
             compensate: str = "none", chord_tol: float = 0.5e-3, limits: dict | None = None,
+            blend_tol: float | None = None, blend_tol_rot: float | None = None,
             max_samples: int = MAX_SAMPLES, **retime_options) -> ConvertResult:
     """Convert a program into machine-axis commands at the servo period.
 
@@ -152,13 +153,19 @@ def convert(program, machine=None, *, period: float = 1e-3, retime: str = "feed"
     period : float
         Servo period, s (default 1 ms).
     retime : str
-        Time-law method: ``"feed"`` (the programmed feed, no limits).
+        Time-law method: ``"feed"`` (the programmed feed, no limits), ``"sato"`` (Sato's
+        jerk-limited acceleration process on C), ``"toppra"`` (time-optimal under every axis's
+        velocity and acceleration limits) or ``"jerk-optimal"`` (minimum time under every
+        axis's velocity, acceleration and jerk limits, CasADi + IPOPT).
     compensate : str
         Pre-warp strategy: ``"none"``.
     chord_tol : float
         Arc sampling tolerance, mm.
     limits : dict, optional
         Axis limit overrides in file units, ``{"C.j_max": 3600.0}``.
+    blend_tol, blend_tol_rot : float, optional
+        Corner blending tolerance (mm, and rad for the rotary axes) for the limited methods;
+        overrides the program's G64 P. Without one, corners are exact stops.
     max_samples : int
         Refuse programs whose command file would have more samples than this.
 
@@ -191,8 +198,11 @@ def convert(program, machine=None, *, period: float = 1e-3, retime: str = "feed"
     if len(geometry) == 0:
         raise GCodeError(1, 1, "the program has no motion", prog.source)
     t0 = time.perf_counter()
+    if retime != "feed":
+        retime_options.update(blend_tol=blend_tol, blend_tol_rot=blend_tol_rot)
     law = run_retime(geometry, mach, period, retime, **retime_options)
     solve_s = time.perf_counter() - t0
+    geometry = law.info.get("path", geometry)  # the blended path when corners were blended
     if law.n_samples > max_samples:
         raise ProgramTooLongError(prog.source or "<program>", law.n_samples, law.duration,
                                   period, max_samples)
@@ -209,6 +219,7 @@ def convert(program, machine=None, *, period: float = 1e-3, retime: str = "feed"
         "kinematics": mach.kinematics.type,
         "period_s": float(period),
         "retime": retime,
+        "blend_tol_mm": "program (G64 P)" if blend_tol is None else float(blend_tol),
         "compensate": compensate,
         "limits": mach.describe_limits(),
         "samples": law.n_samples,
@@ -220,10 +231,18 @@ def convert(program, machine=None, *, period: float = 1e-3, retime: str = "feed"
         values = prewarp(whole.t, whole.values, compensate, {"machine": mach, "period": period})
         commands = Trajectory(t=whole.t, values=values, names=whole.names, units=whole.units,
                               metadata=meta)
+    from .retime.core import check_stroke
+
     tracker = PeakTracker(commands.names, period)
+    done = 0
     for t, values in commands.chunks(1 << 20):
+        check_stroke(mach, values, offset=done)
         tracker.update(t, values)
+        done += len(t)
     summary = summarize(prog, geometry, tracker.result(), commands.names, commands.units, law,
                         mach, solve_s)
-    return ConvertResult(commands=commands, summary=summary, warnings=list(prog.notes),
+    summary["method"] = {k: v for k, v in law.info.items()
+                         if isinstance(v, (int, float, str)) and not isinstance(v, bool)}
+    warnings = list(prog.notes) + list(law.info.get("warnings", []))
+    return ConvertResult(commands=commands, summary=summary, warnings=warnings,
                          program=prog, path=geometry, time_law=law, machine=mach, metadata=meta)

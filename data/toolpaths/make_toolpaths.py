@@ -26,6 +26,10 @@ tilt theta of the tool axis):
   arcs of radius 60, 30, 8 and 7 mm joined by lines at sharp corners), 3000 mm/min, the tool
   tilted 10 deg toward azimuth 45 deg.
 
+The three Sato programs are dense point programs (the C axis is piecewise linear between
+blocks), so they set ``G64 P0.001``: the retimers blend the blocks within 1 um (and 1e-4 rad)
+instead of stopping at every block end. The PMM rabbit keeps its sharp corners as exact stops.
+
 Run it again after a change and commit the programs with the regenerated golden files.
 """
 
@@ -49,7 +53,7 @@ def sato_3axis_nonuniform() -> str:
         "(Sato & Tsutsumi 2012, sec. 4.1: non-uniform simultaneous 3-axis motion, X Y C)",
         "(table point at radius 50 mm under the tool; V_C = 1800 + 720 sin 3C deg/min)",
         "(one turn CW, then one turn CCW; made by data/toolpaths/make_toolpaths.py)",
-        "G21 G90 G94 G17",
+        "G21 G90 G94 G17 G64 P0.001 (blend within 1 um where the retimers need it)",
         "G0 X50 Y0 Z0 C0",
     ]
     for direction in (-1, 1):
@@ -78,7 +82,7 @@ def sato_xc_circle() -> str:
         "(Sato & Tsutsumi 2012, sec. 4.2: simultaneous 2-axis motion of X and C)",
         "(circle R50 centred 55 mm from the C axis, CCW, 1000 mm/min, machine Y stays 0)",
         "(made by data/toolpaths/make_toolpaths.py)",
-        "G21 G90 G94 G17 G91.1",
+        "G21 G90 G94 G17 G91.1 G64 P0.001 (blend within 1 um where the retimers need it)",
         f"G0 X{_fmt(xc + r)} Y0 Z0 C0",
     ]
     # block ends on the circle, split until linear C moves the machine Y by < 0.1 um
@@ -116,7 +120,7 @@ def sato_ellipse() -> str:
         "(Sato & Tsutsumi 2012, sec. 4.3: ellipse machining, tool normal to the ellipse)",
         "(ellipse 100 x 50 mm on the C axis, cutter centre offset 5 mm, 1000 mm/min, CW)",
         "(C turns the ellipse normal onto machine +Y; made by data/toolpaths/make_toolpaths.py)",
-        "G21 G90 G94 G17",
+        "G21 G90 G94 G17 G64 P0.001 (blend within 1 um where the retimers need it)",
     ]
 
     def point(t):

@@ -1,7 +1,7 @@
 (Sato & Tsutsumi 2012, sec. 4.1: non-uniform simultaneous 3-axis motion, X Y C)
 (table point at radius 50 mm under the tool; V_C = 1800 + 720 sin 3C deg/min)
 (one turn CW, then one turn CCW; made by data/toolpaths/make_toolpaths.py)
-G21 G90 G94 G17
+G21 G90 G94 G17 G64 P0.001 (blend within 1 um where the retimers need it)
 G0 X50 Y0 Z0 C0
 G1 C-1 F1781.0883
 C-2 F1743.4484

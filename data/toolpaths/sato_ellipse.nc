@@ -1,7 +1,7 @@
 (Sato & Tsutsumi 2012, sec. 4.3: ellipse machining, tool normal to the ellipse)
 (ellipse 100 x 50 mm on the C axis, cutter centre offset 5 mm, 1000 mm/min, CW)
 (C turns the ellipse normal onto machine +Y; made by data/toolpaths/make_toolpaths.py)
-G21 G90 G94 G17
+G21 G90 G94 G17 G64 P0.001 (blend within 1 um where the retimers need it)
 G0 X0 Y30 Z0 C0
 G1 X0.644257 Y29.998023 C0.351576 F1000
 X1.288428 Y29.992094 C0.703231

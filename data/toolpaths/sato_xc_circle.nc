@@ -1,7 +1,7 @@
 (Sato & Tsutsumi 2012, sec. 4.2: simultaneous 2-axis motion of X and C)
 (circle R50 centred 55 mm from the C axis, CCW, 1000 mm/min, machine Y stays 0)
 (made by data/toolpaths/make_toolpaths.py)
-G21 G90 G94 G17 G91.1
+G21 G90 G94 G17 G91.1 G64 P0.001 (blend within 1 um where the retimers need it)
 G0 X105 Y0 Z0 C0
 G3 X104.952411 Y2.180969 C-1.190467 I-50 J0 F1000
 X104.809735 Y4.357787 C-2.380877 I-49.952411 J-2.180969

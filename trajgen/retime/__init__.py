@@ -22,6 +22,9 @@ __all__ = ["TimeLaw", "retime", "METHODS"]
 #: method name -> "module:function"
 METHODS = {
     "feed": "trajgen.retime.feed:retime_feed",
+    "toppra": "trajgen.retime.toppra_:retime_toppra",
+    "sato": "trajgen.retime.sato:retime_sato",
+    "jerk-optimal": "trajgen.retime.jerk_opt:retime_jerk_optimal",
 }
 
 

@@ -1,0 +1,227 @@
+"""What every retimer shares: spans, rapids by Ruckig, stitching span laws into one time law,
+and the check of the sampled commands against the axis limits.
+
+A method supplies ``solve_span(grid, span, context) -> SpanLaw`` for the feed spans; this
+module blends the path when a tolerance is set, cuts it into spans, moves the rapids with
+Ruckig, adds the dwells, and joins everything into one :class:`TimeLaw`.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import LimitError
+from ..path import Path
+from . import TimeLaw
+from .blend import blend_path
+from .spans import Span, split_spans
+
+__all__ = ["SpanLaw", "Context", "run_method", "hermite_law", "check_limits", "LIMIT_MARGIN",
+           "rapid_law", "sample_law", "on_grid", "violation_error"]
+
+#: sampled commands may exceed a limit by this factor (the issue's 1 %)
+LIMIT_MARGIN = 1.01
+
+
+@dataclass
+class SpanLaw:
+    """s(t) over one span, local time from 0: ``s = c0 + c1 tau + c2 tau^2 + c3 tau^3``."""
+
+    knots: np.ndarray    # (K,) local times, knots[0] = 0
+    coeffs: np.ndarray   # (K-1, 4), s in absolute path units
+
+    @property
+    def duration(self) -> float:
+        return float(self.knots[-1])
+
+    def evaluate(self, t):
+        law = TimeLaw(self.knots, self.coeffs, 1.0, "")
+        return law.evaluate(t)
+
+
+@dataclass
+class Context:
+    """Everything a span solver may need."""
+
+    path: Path
+    machine: object
+    sampler: object
+    period: float
+    v: np.ndarray                   # axis limits, internal units
+    a: np.ndarray
+    j: np.ndarray
+    options: dict = field(default_factory=dict)
+    info: dict = field(default_factory=dict)
+
+
+def hermite_law(t: np.ndarray, s: np.ndarray, v: np.ndarray) -> SpanLaw:
+    """Piecewise cubic through ``(t, s)`` with slopes ``v`` (a C1 law)."""
+    dt = np.diff(t)
+    ds = np.diff(s)
+    c = np.zeros((dt.size, 4))
+    c[:, 0] = s[:-1]
+    c[:, 1] = v[:-1]
+    c[:, 2] = (3 * ds / dt - 2 * v[:-1] - v[1:]) / dt
+    c[:, 3] = (v[:-1] + v[1:] - 2 * ds / dt) / dt ** 2
+    return SpanLaw(np.asarray(t, float) - t[0], c)
+
+
+def rapid_law(ctx: Context, span: Span) -> SpanLaw:
+    """A rapid: Ruckig's time-optimal, jerk-limited, phase-synchronised move of all axes from
+    rest to rest (the axes go straight in joint space). One target per call, no waypoints
+    (Community Ruckig would send those to a network service); the stroke is checked here
+    because Ruckig ignores position limits."""
+    import ruckig
+
+    k = span.first
+    a0 = ctx.sampler.start_axes[k]
+    a1 = ctx.sampler.end_axes[k]
+    check_stroke(ctx.machine, np.vstack([a0, a1]), ctx.path.line[k])
+    m = a0.size
+    delta = a1 - a0
+    if not np.any(np.abs(delta) > 0):
+        return SpanLaw(np.array([0.0, 0.0]), np.array([[span.s1, 0.0, 0.0, 0.0]]))
+    inp = ruckig.InputParameter(m)
+    inp.current_position = a0.tolist()
+    inp.current_velocity = [0.0] * m
+    inp.current_acceleration = [0.0] * m
+    inp.target_position = a1.tolist()
+    inp.target_velocity = [0.0] * m
+    inp.target_acceleration = [0.0] * m
+    inp.max_velocity = ctx.v.tolist()
+    inp.max_acceleration = ctx.a.tolist()
+    inp.max_jerk = ctx.j.tolist()
+    inp.synchronization = ruckig.Synchronization.Phase
+    otg = ruckig.Ruckig(m)
+    traj = ruckig.Trajectory(m)
+    result = otg.calculate(inp, traj)
+    if result not in (ruckig.Result.Working, ruckig.Result.Finished):
+        raise RuntimeError(f"Ruckig could not plan the rapid of line {ctx.path.line[k]}: {result}")
+    duration = traj.duration
+    n = max(int(np.ceil(duration / (ctx.period / 4))), 2) + 1
+    t = np.linspace(0.0, duration, n)
+    pos = np.empty((n, m))
+    vel = np.empty((n, m))
+    for i, ti in enumerate(t):  # per sample of one short rapid: Ruckig evaluates one time
+        p, v, _ = traj.at_time(ti)
+        pos[i], vel[i] = p, v
+    j = int(np.argmax(np.abs(delta)))
+    frac = (pos[:, j] - a0[j]) / delta[j]
+    dfrac = vel[:, j] / delta[j]
+    frac[0], frac[-1], dfrac[0], dfrac[-1] = 0.0, 1.0, 0.0, 0.0
+    return hermite_law(t, span.s0 + frac * span.length, dfrac * span.length)
+
+
+def check_stroke(machine, axes: np.ndarray, line=None, offset: int = 0) -> None:
+    """LimitError for the first sample outside an axis's stroke (min/max in the file)."""
+    for i, name in enumerate(machine.axis_names):
+        lim = machine.axes[name]
+        for bound, bad in ((lim.min, axes[:, i] < (lim.min if lim.min is not None else -np.inf)),
+                           (lim.max, axes[:, i] > (lim.max if lim.max is not None else np.inf))):
+            if bound is not None and bad.any():
+                k = int(np.argmax(bad))
+                f = lim.scale
+                where = f"the rapid of line {line}" if line is not None else "the path"
+                raise LimitError(name, offset + k, "position", axes[k, i] * f, bound * f,
+                                 lim.units, f"{where} leaves the stroke")
+
+
+def sample_law(law: SpanLaw, sampler, period: float, phase: float = 0.0):
+    """Axes sampled every ``period`` from ``phase`` over the span law, with a rest sample
+    before and after so that the differences see the start and end."""
+    n = int(np.ceil((law.duration - phase) / period)) + 1
+    t = phase + np.arange(max(n, 1)) * period
+    t = np.concatenate(([phase - 2 * period, phase - period], t, t[-1] + period * np.arange(1, 3)))
+    s, _, _ = law.evaluate(np.clip(t, 0.0, law.duration))
+    return t, s, sampler.axes(s)
+
+
+def check_limits(values: np.ndarray, period: float, v, a, j, orders=(1, 2, 3), axes=None,
+                 margin: float = LIMIT_MARGIN):
+    """The worst violation ``(ratio, axis, sample, order, value, limit)`` of the limits by
+    differences at ``period``, or None when every |v|, |a|, |j| is within limit * margin."""
+    lims = {1: np.asarray(v), 2: np.asarray(a), 3: np.asarray(j)}
+    cols = np.arange(values.shape[1]) if axes is None else np.asarray(axes)
+    worst = None
+    for order in orders:
+        d = np.abs(np.diff(values[:, cols], n=order, axis=0)) / period ** order
+        if d.size == 0:
+            continue
+        ratio = d / lims[order][cols]
+        k, c = np.unravel_index(int(np.argmax(ratio)), ratio.shape)
+        if ratio[k, c] > margin and (worst is None or ratio[k, c] > worst[0]):
+            worst = (float(ratio[k, c]), int(cols[c]), int(k), order, float(d[k, c]),
+                     float(lims[order][cols[c]]))
+    return worst
+
+
+def violation_error(machine, worst, offset: int = 0, hint: str = "") -> LimitError:
+    ratio, axis, sample, order, value, limit = worst
+    name = machine.axis_names[axis]
+    f = machine.axes[name].scale
+    quantity = {1: "velocity", 2: "acceleration", 3: "jerk"}[order]
+    unit = f"{machine.axes[name].units}/s" + ("" if order == 1 else f"^{order}")
+    return LimitError(name, offset + sample, quantity, value * f, limit * f, unit, hint)
+
+
+def run_method(path: Path, machine, period: float, method: str, solve_span, *,
+               blend_tol: float | None = None, blend_tol_rot: float | None = None,
+               **options) -> TimeLaw:
+    """Blend, split, solve each span (rapids by Ruckig), add the dwells, join into a TimeLaw.
+
+    The TimeLaw's ``info`` holds the solve time, the blended path (``path``), warnings, and
+    what the method reports.
+    """
+    from ..sampling import Sampler
+
+    t0 = time.perf_counter()
+    blended, warnings = blend_path(path, blend_tol, blend_tol_rot)
+    sampler = Sampler(blended, machine)
+    v, a, j = machine.limit_arrays()
+    ctx = Context(blended, machine, sampler, period, v, a, j, options,
+                  {"warnings": warnings})
+    knots, coeffs = [np.array([0.0])], []
+    clock = 0.0
+    if blended.dwell_before > 0:
+        clock = _hold(knots, coeffs, clock,
+                      np.ceil(blended.dwell_before / period - 1e-9) * period, 0.0)
+    for span in split_spans(blended):
+        law = rapid_law(ctx, span) if span.rapid else solve_span(ctx, span)
+        law = on_grid(law, period)
+        if law.duration > 0:
+            knots.append(clock + law.knots[1:])
+            coeffs.append(law.coeffs)
+            clock += law.duration
+        dwell = blended.dwell_after[span.last]
+        if dwell > 0:
+            clock = _hold(knots, coeffs, clock, np.ceil(dwell / period - 1e-9) * period, span.s1)
+    if not coeffs:
+        coeffs.append(np.array([[blended.total_length, 0, 0, 0]]))
+        knots.append(np.array([0.0]))
+    info = {**ctx.info, "solve_time_s": time.perf_counter() - t0, "path": blended}
+    return TimeLaw(np.concatenate(knots), np.vstack(coeffs), period, method, info)
+
+
+def on_grid(law: SpanLaw, period: float) -> SpanLaw:
+    """``law`` slowed by the factor (at most one period over its duration) that makes its
+    duration a whole number of periods: every span then starts on the servo grid, so the
+    commands sampled for the output are the ones each method checked (and a slower law stays
+    within every limit it met)."""
+    d = law.duration
+    if d <= 0:
+        return law
+    n = int(np.ceil(d / period - 1e-9))
+    c = n * period / d
+    if abs(c - 1.0) < 1e-15:
+        return law
+    powers = c ** -np.arange(4)
+    return SpanLaw(law.knots * c, law.coeffs * powers[None, :])
+
+
+def _hold(knots, coeffs, clock, duration, s):
+    knots.append(np.array([clock + duration]))
+    coeffs.append(np.array([[s, 0.0, 0.0, 0.0]]))
+    return clock + duration

@@ -1,0 +1,135 @@
+"""Sato & Tsutsumi's jerk-limited acceleration process for the C axis (CIRP HPC 2012, Fig. 7).
+
+The paper's flow, done before the run on the C command at the programmed feed: differentiate
+to velocity; where the C acceleration exceeds its maximum, insert time; differentiate to
+acceleration; where the C jerk exceeds its maximum, insert time; integrate twice to the revised
+C command; take every other axis from the revised path position through the kinematics (the
+tool path is not changed, only its timing). Here:
+
+1. acceleration: the path speed is lowered wherever the C velocity (at most the programmed
+   feed) would change faster than the C acceleration limit; the least time to insert is what
+   TOPP-RA finds with the C velocity and acceleration limits and the feed as the only
+   constraints (the other axes are not limited, as in the paper);
+2. jerk: the C acceleration of that command jumps (by up to 2 a_max, from full acceleration to
+   full deceleration); time is inserted at every jump by a moving average of the path position
+   over ``tau = 2 a_max / j_max``, which turns each jump into a ramp no steeper than ``j_max``
+   (the motion lasts ``tau`` longer);
+   (the feed limit of step 1 is the lowest feed within the path travelled in ``tau``, so the
+   average never exceeds the programmed feed);
+3. the result is checked at the servo period; where C still exceeds a limit (path curvature
+   adds jerk the moving average does not see), the C limits used in 1 are lowered near there
+   and 1-2 are done again.
+
+It limits C only; the summary shows the peaks it leaves on the other axes. On a machine
+without a C axis it limits every axis the same way.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .core import Context, SpanLaw, check_limits, hermite_law, run_method
+from .geometry import axis_grid, grid_for
+from .spans import Span
+from .toppra_ import toppra_velocity, velocity_law
+
+__all__ = ["retime_sato", "moving_average_law"]
+
+_ROUNDS = 30
+
+
+def retime_sato(path, machine, period: float, **options):
+    """Time law by Sato's process; see the module docstring."""
+    return run_method(path, machine, period, "sato", _solve_span, **options)
+
+
+def _limited_axes(machine, options) -> np.ndarray:
+    names = options.get("sato_axes") or (["C"] if "C" in machine.axis_names
+                                         else list(machine.axis_names))
+    return np.array([machine.axis_names.index(n) for n in names])
+
+
+def _solve_span(ctx: Context, span: Span) -> SpanLaw:
+    T = ctx.period
+    axes = _limited_axes(ctx.machine, ctx.options)
+    s = grid_for(ctx.path, span, ctx.machine, dt=ctx.options.get("grid_dt", 0.002))
+    grid = axis_grid(ctx.path, span, ctx.sampler, s)
+    free = np.full(ctx.v.size, np.inf)
+    v_lim, a_lim = free.copy(), free.copy()
+    v_lim[axes], a_lim[axes] = ctx.v[axes], ctx.a[axes]
+    tau = float(np.max(2 * ctx.a[axes] / ctx.j[axes]))
+    grid = _feed_within_window(grid, tau)
+    slow = np.ones(s.size)                 # per grid point: factor on the C limits of step 1
+    for _ in range(_ROUNDS):
+        if not np.any(np.isfinite(grid.q1[:, axes]) & (np.abs(grid.q1[:, axes]) > 0)):
+            sd = toppra_velocity(_feed_only(grid), free, free)   # C does not move: the feed
+        else:
+            sd = toppra_velocity(grid, v_lim, a_lim, scale_points=slow)
+        law = moving_average_law(velocity_law(s, sd), T, tau)
+        t, s_k, values = _sampled(law, ctx.sampler)
+        worst = check_limits(values, T, ctx.v, ctx.a, ctx.j, axes=axes, margin=1.0)
+        if worst is None:
+            break
+        # lower the C limits of step 1 around every sample that exceeds one
+        bad = _bad_samples(values, T, ctx, axes)
+        where = s_k[np.clip(bad, 0, s_k.size - 1)]
+        idx = np.unique(np.clip(np.searchsorted(s, where), 0, s.size - 1))
+        near = np.unique(np.clip(idx[:, None] + np.arange(-6, 7)[None, :], 0, s.size - 1))
+        slow[near] *= min(worst[0], 2.0) ** (1 / 3) * 1.02
+    ctx.info["sato_tau_s"] = tau
+    return law
+
+
+def _feed_within_window(grid, tau):
+    """The feed limit lowered to its smallest value within the path travelled in ``tau``, so
+    that the moving average (which mixes the speeds of ``tau``) stays under the feed."""
+    from scipy.ndimage import minimum_filter1d
+
+    from .geometry import AxisGrid
+
+    feed = grid.sdot_max
+    if not np.any(np.isfinite(feed)):
+        return grid
+    reach = np.nanmax(np.where(np.isfinite(feed), feed, np.nan)) * tau
+    step = np.median(np.diff(grid.s))
+    size = int(min(2 * np.ceil(reach / step) + 1, 2 * grid.s.size + 1))
+    low = minimum_filter1d(np.where(np.isfinite(feed), feed, 1e300), size=size, mode="nearest")
+    return AxisGrid(grid.s, grid.q, grid.q1, grid.q2, grid.q3, np.where(np.isfinite(feed), low,
+                                                                           np.inf))
+
+
+def _feed_only(grid):
+    from .geometry import AxisGrid
+
+    zero = np.zeros_like(grid.q1)
+    return AxisGrid(grid.s, grid.q, zero, zero, zero, grid.sdot_max)
+
+
+def moving_average_law(law: SpanLaw, T: float, tau: float) -> SpanLaw:
+    """Step 2: the path position of ``law`` averaged over ``tau`` (on the servo period), which
+    turns every jump of the path acceleration into a ramp of duration ``tau``."""
+    n = int(np.ceil(law.duration / T - 1e-9))
+    s, _, _ = law.evaluate(np.arange(n + 1) * T)        # held at the end after the duration
+    w = max(int(round(tau / T)), 1)
+    padded = np.concatenate([np.full(w - 1, s[0]), s, np.full(w - 1, s[-1])])
+    cum = np.concatenate(([0.0], np.cumsum(padded)))
+    avg = (cum[w:] - cum[:-w]) / w                      # n + w values, from rest to rest
+    t_avg = np.arange(avg.size) * T
+    v = np.gradient(avg, t_avg) if avg.size > 1 else np.zeros(1)
+    v[0] = v[-1] = 0.0
+    return hermite_law(t_avg, avg, np.maximum(v, 0.0))
+
+
+def _sampled(law: SpanLaw, sampler):
+    t = law.knots
+    s, _, _ = law.evaluate(t)
+    s = np.concatenate([[s[0]] * 2, s, [s[-1]] * 2])
+    return t, s, sampler.axes(s)
+
+
+def _bad_samples(values, T, ctx, axes):
+    bad = []
+    for order, lim in ((1, ctx.v), (2, ctx.a), (3, ctx.j)):
+        d = np.abs(np.diff(values[:, axes], n=order, axis=0)) / T ** order
+        bad.append(np.flatnonzero(np.any(d > lim[axes], axis=1)) + order // 2)
+    return np.concatenate(bad)

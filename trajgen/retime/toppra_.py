@@ -1,0 +1,205 @@
+"""Time-optimal under the velocity and acceleration limits of every machine axis (TOPP-RA).
+
+TOPP-RA gets the machine-axis path of each span, q(s) with q'(s) and q''(s) at the grid points
+(:mod:`trajgen.retime.geometry`), the axis velocity limits and the programmed feed as one bound
+on s_dot^2 per grid point, and the axis acceleration limits. Its answer is a path velocity at
+each grid point with constant path acceleration between them.
+
+TOPP-RA only enforces the limits at its grid points, so a coarse grid overshoots between them:
+the grid is first chosen from the feed (a point about every 2 ms of motion), then the result
+is sampled at the servo period (two phases), and every grid interval near a sample that
+exceeds a velocity or acceleration limit by more than 1 % is split in two, until none does
+(at most 12 rounds; then the limits are tightened by the overshoot and the span solved again).
+Jerk is not limited by this method (its acceleration switches are steps).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import LimitError
+from .core import Context, SpanLaw, check_limits, on_grid, run_method, sample_law
+from .geometry import AxisGrid, axis_grid, grid_for
+from .spans import Span
+
+__all__ = ["retime_toppra", "toppra_span", "toppra_velocity"]
+
+_ROUNDS = 12
+
+
+def retime_toppra(path, machine, period: float, **options):
+    """Time law: TOPP-RA on every span, Ruckig rapids; see the module docstring."""
+    return run_method(path, machine, period, "toppra", _solve_span, **options)
+
+
+def _solve_span(ctx: Context, span: Span) -> SpanLaw:
+    s = grid_for(ctx.path, span, ctx.machine, dt=ctx.options.get("grid_dt", 0.002))
+    law, _ = toppra_span(ctx, span, s)
+    return law
+
+
+def toppra_span(ctx: Context, span: Span, s: np.ndarray, scale: float = 1.0):
+    """TOPP-RA on ``span`` from the grid ``s``, refined until the sampled command is within
+    the velocity and acceleration limits. Returns ``(SpanLaw, AxisGrid)``."""
+    tighten = np.ones(ctx.v.size)
+    for _ in range(_ROUNDS + 4):
+        grid = axis_grid(ctx.path, span, ctx.sampler, s)
+        sd = toppra_velocity(grid, ctx.v * tighten * scale, ctx.a * tighten * scale ** 2)
+        law = velocity_law(s, sd)
+        worst, where = _violations(ctx, law)
+        if worst is None:
+            ctx.info.setdefault("grid_points", 0)
+            ctx.info["grid_points"] += s.size
+            return law, grid
+        ratio, axis = worst[0], worst[1]
+        if where is not None and s.size < 400_000 and _ < _ROUNDS:
+            s = _refine(s, where)
+        else:
+            tighten[axis] /= ratio
+    raise LimitError(ctx.machine.axis_names[worst[1]], worst[2],
+                     {1: "velocity", 2: "acceleration"}[worst[3]], worst[4], worst[5], "",
+                     "TOPP-RA could not meet it on this span")
+
+
+def toppra_velocity(grid: AxisGrid, v: np.ndarray, a: np.ndarray,
+                    scale_points: np.ndarray | None = None) -> np.ndarray:
+    """Path velocity s_dot at the grid points, from rest to rest.
+
+    Axes with an infinite limit are not constrained; ``scale_points`` (N,) >= 1 tightens the
+    limits at single grid points (velocity and acceleration limits divided by its square)."""
+    import toppra.algorithm as algo
+    import toppra.constraint as constraint
+
+    import logging
+
+    logging.getLogger("toppra").setLevel(logging.ERROR)
+    # TOPP-RA's LP solver (seidel) loses its way on fine grids in long path units; it is
+    # solved in the normalised parameter sigma = (s - s0) / L, sigma in [0, 1], and s_dot is
+    # L sigma_dot
+    L = float(grid.s[-1] - grid.s[0])
+    sigma = (grid.s - grid.s[0]) / L
+    k = 1.0 if scale_points is None else np.asarray(scale_points)[:, None] ** 2
+    q1, q2 = grid.q1 * k, grid.q2 * k
+    with np.errstate(divide="ignore"):
+        xmax = np.min((v[None, :] / np.abs(q1)) ** 2, axis=1)
+    xmax = np.minimum(xmax, grid.sdot_max ** 2) / L ** 2
+    # axes that do not move on this span, or are not limited, give degenerate rows (0 <= a)
+    # that break the LP
+    moving = np.flatnonzero(((np.abs(q1) + np.abs(q2)).max(axis=0) > 0) & np.isfinite(a))
+    if moving.size == 0:
+        moving = np.array([], dtype=int)
+    path = _GridPath(sigma, grid.q[:, moving], L * q1[:, moving], L * L * q2[:, moving])
+    speed = _SpeedBound(xmax, max(path.dof, 1))
+    constraints = [speed]
+    if moving.size:
+        constraints.append(constraint.JointAccelerationConstraint(
+            np.column_stack([-a[moving], a[moving]])))
+    else:  # only the feed: one virtual axis along s, with no acceleration limit to respect
+        path = _GridPath(sigma, sigma[:, None], np.ones((sigma.size, 1)),
+                         np.zeros((sigma.size, 1)))
+        constraints.append(constraint.JointAccelerationConstraint(np.array([[-1e12, 1e12]])))
+    inst = algo.TOPPRA(constraints, path, gridpoints=sigma, solver_wrapper="seidel")
+    _, sd, _ = inst.compute_parameterization(0.0, 0.0)
+    if sd is None or np.any(~np.isfinite(sd)):
+        raise RuntimeError("TOPP-RA found no parameterization of the span")
+    sd = np.maximum(np.asarray(sd, float), 0.0) * L
+    sd[0] = sd[-1] = 0.0
+    return sd
+
+
+def velocity_law(s: np.ndarray, sd: np.ndarray) -> SpanLaw:
+    """s(t) with constant path acceleration between grid points (TOPP-RA's parametrisation)."""
+    ds = np.diff(s)
+    denom = sd[:-1] + sd[1:]
+    dt = np.where(denom > 0, 2 * ds / np.maximum(denom, 1e-300), 0.0)
+    acc = np.where(dt > 0, (sd[1:] - sd[:-1]) / np.maximum(dt, 1e-300), 0.0)
+    coeffs = np.zeros((ds.size, 4))
+    coeffs[:, 0] = s[:-1]
+    coeffs[:, 1] = sd[:-1]
+    coeffs[:, 2] = acc / 2
+    return SpanLaw(np.concatenate(([0.0], np.cumsum(dt))), coeffs)
+
+
+def _violations(ctx: Context, law: SpanLaw):
+    """Worst violation of v or a at the servo period, and the s values where limits fail.
+
+    The law is checked as it will be sampled: stretched to whole periods, from phase 0."""
+    worst_all, where = None, []
+    for phase in (0.0,):
+        t, s, axes = sample_law(on_grid(law, ctx.period), ctx.sampler, ctx.period, phase)
+        worst = check_limits(axes, ctx.period, ctx.v, ctx.a, ctx.j, orders=(1, 2))
+        if worst is None:
+            continue
+        if worst_all is None or worst[0] > worst_all[0]:
+            worst_all = worst
+        for order, lim in ((1, ctx.v), (2, ctx.a)):
+            d = np.abs(np.diff(axes, n=order, axis=0)) / ctx.period ** order
+            bad = np.flatnonzero(np.any(d > lim * 1.005, axis=1))
+            where.append(s[np.clip(bad + order // 2, 0, s.size - 1)])
+    if worst_all is None:
+        return None, None
+    return worst_all, (np.concatenate(where) if where else None)
+
+
+def _refine(s: np.ndarray, where: np.ndarray) -> np.ndarray:
+    """Split the grid intervals around ``where`` (and their two neighbours on each side)."""
+    idx = np.clip(np.searchsorted(s, where) - 1, 0, s.size - 2)
+    near = np.unique(np.clip(idx[:, None] + np.arange(-2, 3)[None, :], 0, s.size - 2))
+    mids = 0.5 * (s[near] + s[near + 1])
+    return np.unique(np.concatenate([s, mids]))
+
+
+class _SpeedBound:
+    """A bound on x = s_dot^2 at every grid point (TOPP-RA's "xbound" of a linear constraint):
+    the axis velocity limits and the programmed feed together."""
+
+    def __new__(cls, xmax, dof):
+        import toppra.constraint as constraint
+        from toppra.constraint import ConstraintType, DiscretizationType
+
+        class SpeedBound(constraint.LinearConstraint):
+            def __init__(self):
+                super().__init__()
+                self.dof = dof
+                self.constraint_type = ConstraintType.CanonicalLinear
+                self.discretization_type = DiscretizationType.Collocation
+                self.identical = False
+                self._xmax = xmax
+
+            def compute_constraint_params(self, path, gridpoints):
+                xbound = np.column_stack([np.zeros_like(self._xmax), self._xmax])
+                return None, None, None, None, None, None, xbound
+
+        return SpeedBound()
+
+
+class _GridPath:
+    """The machine-axis path at the grid points, in TOPP-RA's geometric-path interface."""
+
+    def __new__(cls, s, q, q1, q2):
+        from toppra.interpolator import AbstractGeometricPath
+
+        class GridPath(AbstractGeometricPath):
+            def __call__(self, ss, order=0):
+                data = (q, q1, q2)[order]
+                ss = np.atleast_1d(ss)
+                idx = np.clip(np.searchsorted(s, ss), 0, s.size - 1)
+                exact = np.isclose(s[idx], ss, rtol=0, atol=1e-12)
+                if np.all(exact):
+                    return data[idx]
+                return np.column_stack([np.interp(ss, s, data[:, k])
+                                        for k in range(data.shape[1])])
+
+            @property
+            def dof(self):
+                return q.shape[1]
+
+            @property
+            def path_interval(self):
+                return np.array([s[0], s[-1]])
+
+            @property
+            def waypoints(self):
+                return s, q
+
+        return GridPath()
