@@ -178,3 +178,41 @@ def test_dwell_and_exact_stop_are_kept():
     x = r.trajectory.column("X")
     held = np.abs(x - 10.0) < 1e-9
     assert held.sum() * PERIOD >= 0.25 - 1e-9
+
+
+def test_straight_line_far_from_the_origin_has_no_curvature_noise():
+    # a 0.45 mm line 3,000 mm along the path: finite differences leave rounding noise of
+    # 1e-8 in q'' that made TOPP-RA's LP fail; it must come out as exact zeros
+    from trajgen.retime.geometry import axis_grid, grid_for
+    from trajgen.retime.spans import split_spans
+    from trajgen.sampling import Sampler
+
+    text = "G21 G90 G0 X0 Y0 C0\nG1 X3000 F3000\nG1 X3000.4 Y-0.2\nM2"
+    axes = {a: {"units": "mm", "min": -5000.0, "max": 5000.0, "v_max": 250.0, "a_max": 2000.0,
+                "j_max": 2e4} for a in ("X", "Y", "Z")}
+    axes["C"] = {"units": "deg", "v_max": 180.0, "a_max": 360.0, "j_max": 3600.0}
+    m = trajgen.machine_from_dict({"name": "long", "kinematics": {"type": "xyc"}, "axes": axes})
+    path = trajgen.build_path(trajgen.parse(text))
+    span = [s for s in split_spans(path) if not s.rapid][-1]
+    grid = axis_grid(path, span, Sampler(path, m), grid_for(path, span, m, dt=0.001))
+    assert np.all(grid.q2 == 0.0) and np.all(grid.q3 == 0.0)
+    r = trajgen.convert(text, m, retime="jerk-optimal")
+    assert check_limits(r.trajectory.values, PERIOD, *m.limit_arrays()) is None
+
+
+def test_grid_resolves_a_tight_blend_the_feed_grid_would_miss():
+    from trajgen.retime.blend import blend_path
+    from trajgen.retime.geometry import grid_for, resolve_features
+    from trajgen.retime.spans import split_spans
+    from trajgen.sampling import Sampler
+
+    text = "G21 G90 G0 X0 Y0 C0\nG64 P0.05\nG1 X20 F3000\nY20\nX0\nM2"
+    m = trajgen.default_machine()
+    path, _ = blend_path(trajgen.build_path(trajgen.parse(text)), 0.05)
+    span = [s for s in split_spans(path) if not s.rapid][0]
+    coarse = grid_for(path, span, m, dt=0.02)
+    fine = resolve_features(path, span, Sampler(path, m), coarse, *m.limit_arrays())
+    assert np.all(np.isin(coarse, fine))               # only adds points
+    corner = path.original.s0[1]                       # the first corner's arc length
+    near = lambda s: np.count_nonzero(np.abs(s - corner) < 1.0)  # noqa: E731
+    assert near(fine) >= 4 * max(near(coarse), 1)      # ... and adds them at the corner

@@ -9,21 +9,21 @@ The public API::
 """
 
 from .errors import (GCodeError, InputFileError, KinematicsError, LimitError,
-                     MachineConfigError, TrajgenError, USER_ERRORS)
+                     MachineConfigError, RetimeError, TrajgenError, USER_ERRORS)
 from .gcode import Program, parse
 from .io import read, write
 from .machine import AxisLimits, Machine, default_machine, load_machine, machine_from_dict
 from .path import Path, build_path
 from .pipeline import ConvertResult, convert
-from .retime import TimeLaw, retime
+from .retime import TimeLaw
 from .trajectory import Trajectory
 
 __version__ = "0.1.0"
 
 __all__ = [
     "parse", "Program", "build_path", "Path", "load_machine", "default_machine",
-    "machine_from_dict", "Machine", "AxisLimits", "convert", "ConvertResult", "retime",
+    "machine_from_dict", "Machine", "AxisLimits", "convert", "ConvertResult",
     "TimeLaw", "Trajectory", "read", "write",
     "GCodeError", "MachineConfigError", "KinematicsError", "LimitError", "InputFileError",
-    "TrajgenError", "USER_ERRORS", "__version__",
+    "RetimeError", "TrajgenError", "USER_ERRORS", "__version__",
 ]

@@ -16,6 +16,7 @@ __all__ = [
     "KinematicsError",
     "InputFileError",
     "ProgramTooLongError",
+    "RetimeError",
     "USER_ERRORS",
 ]
 
@@ -109,6 +110,10 @@ class ProgramTooLongError(TrajgenError, ValueError):
             f"{source}: the command would have {samples:,} samples ({duration / 3600:.3g} h at "
             f"{period * 1e3:g} ms), more than max_samples {limit:,} (raise it with "
             "--max-samples, or use a longer --period)")
+
+
+class RetimeError(TrajgenError, RuntimeError):
+    """A span that a retiming solver could not time (``line N: solver: message``)."""
 
 
 USER_ERRORS = (TrajgenError, KinematicsError)

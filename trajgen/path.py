@@ -184,11 +184,12 @@ class Path:
             out[d][rows, iv] = terms_v[d] * scale
 
     def _blend_terms(self, out, rows, k, s, order):
-        for j in np.unique(self.spline_index[k]):
-            sel = rows[self.spline_index[k] == j]
+        which = self.spline_index[k]
+        for j in np.unique(which):
+            mine = which == j
             spline = self.splines[int(j)]
             for d in range(order + 1):
-                out[d][sel] = spline(s[sel], nu=d)
+                out[d][rows[mine]] = spline(s[mine], nu=d)
 
     def feed_at(self, s: np.ndarray, segment: np.ndarray | None = None) -> np.ndarray:
         """Programmed path-speed limit at ``s`` (s units/s; NaN on rapids)."""

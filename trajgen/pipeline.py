@@ -130,7 +130,7 @@ def summarize(program: Program, path: Path, peaks: dict, names, units, law: Time
         "segments": len(path),
         "path_length_mm": float(path.length[feed & lin].sum()),
         "rapid_length_mm": float(path.length[~feed & lin].sum()),
-        "duration_s": law.duration,
+        "duration_s": round(float(law.duration), 9),
         "samples": law.n_samples,
         "retime": law.method,
         "solve_time_s": solve_s,
@@ -223,7 +223,7 @@ def convert(program, machine=None, *, period: float = 1e-3, retime: str = "feed"
         "compensate": compensate,
         "limits": mach.describe_limits(),
         "samples": law.n_samples,
-        "duration_s": float(law.duration),
+        "duration_s": round(float(law.duration), 9),
     }
     commands = stream(geometry, law, mach, meta)
     if law.n_samples <= MATERIALISE_SAMPLES or compensate != "none":

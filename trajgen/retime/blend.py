@@ -6,12 +6,13 @@ segments between exact stops (a span) is replaced by a moving average of itself:
 q(s) is sampled on a fine grid and convolved with the compact kernel ``(1 - x^2)^4`` (its first
 three derivatives vanish at its edges, so the result has continuous second and third
 derivatives), separately for the linear axes (X Y Z, tolerance ``tol`` mm) and the rotary axes
-(A B C, tolerance ``tol_rot`` rad), each with the widest kernel whose result stays within its
-tolerance of the original pose at the same s everywhere. On a straight line the average is the
+(A B C, tolerance ``tol_rot`` rad), at every point with the widest kernel whose result stays
+within the tolerance of the original pose at the same s (see ``_widest``: wide kernels on
+gentle stretches, narrow ones in tight loops). On a straight line the average is the
 line itself; at a corner it cuts the corner; on an arc it is an arc within the tolerance. The
 ends of the span are kept (the path is reflected about them), so exact stops stay exact. The
-smoothed span is a quintic spline in the original s. A span that cannot be smoothed within the
-tolerance (a corner too sharp for the shortest kernel) stays as programmed, with exact stops.
+smoothed span is a quintic spline in the original s. A corner too sharp for the narrowest
+kernel becomes an exact stop, and the pieces on either side are blended on their own.
 """
 
 from __future__ import annotations
@@ -50,18 +51,48 @@ def smooth(x: np.ndarray, m: int) -> np.ndarray:
 
 
 def _widest(q: np.ndarray, h: float, tol: float, norm) -> tuple[np.ndarray, float]:
-    """The smoothed columns with the widest kernel within ``tol``, and its half-width."""
+    """The columns smoothed as widely as the tolerance allows at every point.
+
+    The moving averages for kernel half-widths w0, w0/2, ... down to 4 grid steps are
+    computed; at each point the widest one whose deviation there (and that of every narrower
+    one) is within ``tol`` is admissible. The admissible level is spread to the neighbours a
+    kernel away and smoothed, and the result is the mix of the two nearest levels at each
+    point: a convex mix, so it stays within the tolerance, and a smooth one, so curvature and
+    jerk stay continuous. Returns ``(smoothed, bad)``: ``bad`` marks the points where even the
+    narrowest kernel cuts a corner by more than ``tol``.
+    """
+    from scipy.ndimage import maximum_filter1d
+
+    none_bad = np.zeros(q.shape[0], dtype=bool)
     if np.ptp(q, axis=0).max() == 0.0:
-        return q, 0.0
+        return q, none_bad
     span = h * (q.shape[0] - 1)
-    width = min(_MAX_WIDTH, span / 4)
-    while width >= 4 * h:
-        m = int(round(width / h))
-        out = smooth(q, m)
-        if norm(out - q) <= tol:
-            return out, width
-        width /= 2
-    return q, -1.0  # no kernel fits: cannot blend
+    widths = []
+    w = min(_MAX_WIDTH, span / 4)
+    while w >= 4 * h:
+        widths.append(w)
+        w /= 2
+    if not widths:
+        return q, ~none_bad
+    levels = [smooth(q, int(round(w / h))) for w in widths]
+    dev = np.array([norm(lv - q) for lv in levels])           # (K, n)
+    ok = dev <= tol
+    # all narrower levels ok too: admissible from the first level where the rest hold
+    ok_rest = np.flip(np.logical_and.accumulate(np.flip(ok, axis=0), axis=0), axis=0)
+    if not ok_rest[-1].all():
+        return q, ~ok_rest[-1]
+    first = np.argmax(ok_rest, axis=0).astype(float)          # widest admissible level
+    reach = int(round(widths[0] / h))
+    spread = maximum_filter1d(first, size=2 * reach + 1, mode="nearest")
+    level = np.clip(smooth(spread[:, None], reach)[:, 0], spread.min(), len(widths) - 1)
+    level = np.maximum(level, first)
+    lo = np.floor(level).astype(int)
+    hi = np.minimum(lo + 1, len(widths) - 1)
+    frac = (level - lo)[:, None]
+    stack = np.stack(levels)                                  # (K, n, c)
+    rows = np.arange(q.shape[0])
+    out = (1 - frac) * stack[lo, rows] + frac * stack[hi, rows]
+    return out, none_bad
 
 
 def blend_path(path: Path, tol: float | None = None, tol_rot: float | None = None):
@@ -91,7 +122,9 @@ def blend_path(path: Path, tol: float | None = None, tol_rot: float | None = Non
     starts = np.concatenate(([0], ends[:-1] + 1))
     pieces = []   # (first, last, spline or None)
     splines = []
-    for a, b in zip(starts, ends):
+    work = list(zip(starts, ends))[::-1]
+    while work:
+        a, b = work.pop()
         if path.kind[a] == SEG_RAPID:
             pieces.append((a, b, None))
             continue
@@ -106,13 +139,23 @@ def blend_path(path: Path, tol: float | None = None, tol_rot: float | None = Non
         s = np.linspace(s0, s1, n)
         h = (s1 - s0) / (n - 1)
         (q,) = path.evaluate(s, 0)
-        q_lin, w_lin = _widest(q[:, :3], h, span_tol,
-                               lambda d: float(np.sqrt((d * d).sum(axis=1)).max()))
-        q_rot, w_rot = _widest(q[:, 3:], h, tol_rot, lambda d: float(np.abs(d).max()))
-        if w_lin < 0 or w_rot < 0:
-            warnings.append(f"line {path.line[a]}: corners too sharp to blend within "
-                            f"{span_tol:g} mm / {tol_rot:g} rad; exact stops kept")
-            pieces.append((a, b, None))
+        q_lin, bad_lin = _widest(q[:, :3], h, span_tol, lambda d: np.sqrt((d * d).sum(axis=1)))
+        q_rot, bad_rot = _widest(q[:, 3:], h, tol_rot, lambda d: np.abs(d).max(axis=1))
+        bad = bad_lin | bad_rot
+        if bad.any():
+            # corners too sharp for the narrowest kernel: exact stops there, and the pieces
+            # between them blended on their own
+            ends_s = path.s0[a:b] + path.length[a:b]
+            at = np.unique(np.clip(np.searchsorted(ends_s, s[bad]), 0, b - a - 1))
+            near = np.abs(ends_s[at] - s[bad][np.searchsorted(s[bad], ends_s[at]).clip(
+                0, bad.sum() - 1)]) < np.inf
+            cuts = np.unique(a + at[near])
+            warnings.append(f"line {path.line[a]}: {cuts.size} corner(s) too sharp to blend "
+                            f"within {span_tol:g} mm / {tol_rot:g} rad are exact stops")
+            bounds = np.concatenate(([a - 1], cuts, [b]))
+            for lo, hi in reversed(list(zip(bounds[:-1] + 1, bounds[1:]))):
+                if lo <= hi:
+                    work.append((int(lo), int(hi)))
             continue
         qs = np.column_stack([q_lin, q_rot])
         qs[0], qs[-1] = q[0], q[-1]
@@ -120,6 +163,7 @@ def blend_path(path: Path, tol: float | None = None, tol_rot: float | None = Non
         pieces.append((a, b, len(splines) - 1))
     if not splines:
         return path, warnings
+    pieces.sort(key=lambda p: p[0])
     return _rebuild(path, pieces, splines), warnings
 
 
@@ -134,7 +178,11 @@ def _rebuild(path: Path, pieces, splines) -> Path:
         if j is None:
             idx = np.arange(a, b + 1)
             for name in fields:
-                fields[name].append(getattr(path, name)[idx])
+                value = getattr(path, name)[idx]
+                if name == "stop_after":   # every piece ends at a stop (or a forced one)
+                    value = value.copy()
+                    value[-1] = True
+                fields[name].append(value)
             spline_index.append(np.full(idx.size, -1))
             continue
         one = {
@@ -144,7 +192,7 @@ def _rebuild(path: Path, pieces, splines) -> Path:
             "r0": [0.0], "r1": [0.0], "theta0": [0.0], "sweep": [0.0], "plane": [0],
             "feed": [np.nan], "duration": [np.nan],
             "rotary_only": [bool(np.all(path.rotary_only[a:b + 1]))],
-            "stop_after": [path.stop_after[b]], "dwell_after": [path.dwell_after[b]],
+            "stop_after": [True], "dwell_after": [path.dwell_after[b]],
             "corner_deg": [path.corner_deg[b]], "move": [path.move[a]], "line": [path.line[a]],
             "blend_tol": [np.nanmin(path.blend_tol[a:b + 1])
                           if np.any(np.isfinite(path.blend_tol[a:b + 1])) else np.nan],

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import LimitError
+from ..errors import LimitError, RetimeError
 from ..path import Path
 from . import TimeLaw
 from .blend import blend_path
@@ -99,7 +99,7 @@ def rapid_law(ctx: Context, span: Span) -> SpanLaw:
     traj = ruckig.Trajectory(m)
     result = otg.calculate(inp, traj)
     if result not in (ruckig.Result.Working, ruckig.Result.Finished):
-        raise RuntimeError(f"Ruckig could not plan the rapid of line {ctx.path.line[k]}: {result}")
+        raise RetimeError(f"Ruckig could not plan the rapid of line {ctx.path.line[k]}: {result}")
     duration = traj.duration
     n = max(int(np.ceil(duration / (ctx.period / 4))), 2) + 1
     t = np.linspace(0.0, duration, n)
@@ -189,7 +189,12 @@ def run_method(path: Path, machine, period: float, method: str, solve_span, *,
         clock = _hold(knots, coeffs, clock,
                       np.ceil(blended.dwell_before / period - 1e-9) * period, 0.0)
     for span in split_spans(blended):
-        law = rapid_law(ctx, span) if span.rapid else solve_span(ctx, span)
+        try:
+            law = rapid_law(ctx, span) if span.rapid else solve_span(ctx, span)
+        except RetimeError as exc:
+            if str(exc).startswith("line "):
+                raise
+            raise RetimeError(f"line {blended.line[span.first]}: {method}: {exc}") from None
         law = on_grid(law, period)
         if law.duration > 0:
             knots.append(clock + law.knots[1:])

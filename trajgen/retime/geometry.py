@@ -20,7 +20,7 @@ import numpy as np
 from ..path import Path
 from .spans import Span
 
-__all__ = ["AxisGrid", "axis_grid", "grid_for"]
+__all__ = ["AxisGrid", "axis_grid", "grid_for", "resolve_features"]
 
 
 @dataclass(frozen=True)
@@ -75,9 +75,15 @@ def axis_grid(path: Path, span: Span, sampler, s: np.ndarray) -> AxisGrid:
     q1 = (Q[-2] - 8 * Q[-1] + 8 * Q[1] - Q[2]) / (12 * hh)
     q2 = (-Q[-2] + 16 * Q[-1] - 30 * Q[0] + 16 * Q[1] - Q[2]) / (12 * hh ** 2)
     q3 = (-Q[-2] + 2 * Q[-1] - 2 * Q[1] + Q[2]) / (2 * hh ** 3)
-    for d in (q1, q2, q3):  # differencing noise on a straight stretch: exact zeros instead
+    # differencing noise on a straight stretch: exact zeros instead. The rounding of the axes
+    # (about eps |q|, and eps |s| |q'| from rounding s) divided by h^order is the noise floor;
+    # a curvature that small (radius > 10 km) is not worth a limit, and noise rows like it
+    # make TOPP-RA's LP lose its way
+    rounding = 4 * np.finfo(float).eps * (np.abs(Q[0]).max(axis=1)
+                                           + np.abs(s) * np.abs(q1).max(axis=1))[:, None]
+    for order, d in ((1, q1), (2, q2), (3, q3)):
         scale = np.abs(d).max(axis=0, keepdims=True)
-        d[np.abs(d) < 1e-7 * scale] = 0.0
+        d[(np.abs(d) < 1e-7 * scale) | (np.abs(d) < rounding / hh ** order)] = 0.0
     q = sampler.axes(s, seg)
     (_, dp) = path.evaluate(s, 1, segment=seg)
     rotary = path.rotary_only[seg]
@@ -89,3 +95,36 @@ def axis_grid(path: Path, span: Span, sampler, s: np.ndarray) -> AxisGrid:
     feed = np.fmin(path.feed_at(s, seg), path.feed_at(s_before, before))
     sdot_max = np.where(np.isfinite(feed) & (speed > 0), feed / np.maximum(speed, 1e-300), np.inf)
     return AxisGrid(s=s, q=q, q1=q1, q2=q2, q3=q3, sdot_max=sdot_max)
+
+
+def resolve_features(path: Path, span: Span, sampler, s: np.ndarray, v, a, j,
+                     share: float = 0.1, probe: int = 8) -> np.ndarray:
+    """``s`` with points added where the path's curvature changes faster than the grid shows.
+
+    A limit is enforced at grid points (and mid-interval), so a bump of ``q''`` or ``q'''``
+    narrower than an interval (a blend's tight stretch, a short arc between lines) is missed.
+    Each interval is probed at ``probe`` points; where the axis acceleration or jerk demand at
+    the fastest speed the limits allow there (``min(feed, v/|q'|, sqrt(a/|q''|),
+    cbrt(j/|q'''|))``) varies by more than ``share`` of its limit across the interval, the
+    interval is split evenly into as many pieces as it takes (at most ``probe``).
+    """
+    if s.size < 2:
+        return s
+    t = np.linspace(0.0, 1.0, probe + 1)[:-1]
+    fine = np.concatenate([(s[:-1, None] + np.diff(s)[:, None] * t[None, :]).ravel(), s[-1:]])
+    g = axis_grid(path, span, sampler, fine)
+    tiny = 1e-300
+    speed = np.minimum(g.sdot_max, np.min(v / np.maximum(np.abs(g.q1), tiny), axis=1))
+    speed = np.minimum(speed, np.min(np.sqrt(a / np.maximum(np.abs(g.q2), tiny)), axis=1))
+    speed = np.minimum(speed, np.min(np.cbrt(j / np.maximum(np.abs(g.q3), tiny)), axis=1))
+    speed = np.minimum(speed, 1e12)[:, None]
+    acc = g.q2 * speed ** 2 / a
+    jerk = g.q3 * speed ** 3 / j
+    step = np.maximum(np.abs(np.diff(acc, axis=0)), np.abs(np.diff(jerk, axis=0))).max(axis=1)
+    variation = np.add.reduceat(step, np.arange(0, step.size, probe))
+    pieces = np.clip(np.ceil(variation / share), 1, probe).astype(int)
+    split = np.flatnonzero(pieces > 1)
+    if not split.size:
+        return s
+    extra = [s[i] + (s[i + 1] - s[i]) * np.arange(1, p) / p for i, p in zip(split, pieces[split])]
+    return np.unique(np.concatenate([s, *extra]))

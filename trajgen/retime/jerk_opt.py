@@ -10,13 +10,14 @@ is not). Each interval is integrated exactly::
     sd_i+1 = sd_i + sdd_i h + u_i h^2 / 2
     sdd_i+1 = sdd_i + u_i h
 
-and every axis is kept inside its limits at the grid points, with the path derivatives of
-:mod:`trajgen.retime.geometry`::
+and every axis is kept inside its limits at the grid points and in the middle of each interval,
+with the path derivatives of :mod:`trajgen.retime.geometry`::
 
     |q' sd| <= v,   |q' sdd + q'' sd^2| <= a,   |q' u + 3 q'' sd sdd + q''' sd^3| <= j
 
-(the jerk for the interval before and after each point), ``0 <= sd <= feed`` (also at a
-quarter, half and three quarters of each interval), from rest to rest. The objective is the total time.
+(the jerk for the interval before and after each point), ``0 <= sd <= feed`` (the feed also
+at a quarter, half and three quarters of each interval; the speed never negative inside an
+interval because its Bernstein coefficients are not), from rest to rest. The objective is the total time.
 
 The start point is the TOPP-RA solution made jerk-limited by a moving average of its path
 position over ``2 a / j`` (the slowest axis's), from which each interval's state follows.
@@ -35,7 +36,7 @@ import numpy as np
 
 from ..errors import LimitError
 from .core import Context, SpanLaw, check_limits, on_grid, run_method, sample_law
-from .geometry import AxisGrid, axis_grid, grid_for
+from .geometry import AxisGrid, axis_grid, grid_for, resolve_features
 from .sato import moving_average_law
 from .spans import Span
 from .toppra_ import toppra_velocity, velocity_law
@@ -52,25 +53,99 @@ def retime_jerk_optimal(path, machine, period: float, **options):
 
 
 def _solve_span(ctx: Context, span: Span) -> SpanLaw:
-    dt = ctx.options.get("grid_dt", 0.01)
+    dt = ctx.options.get("grid_dt", 0.02)
+    window = int(ctx.options.get("window", 200))
     s = grid_for(ctx.path, span, ctx.machine, dt=dt)
+    s = resolve_features(ctx.path, span, ctx.sampler, s, ctx.v, ctx.a, ctx.j)
     scale = np.ones(ctx.v.size)
+    law, added = None, None
     for rounds in range(_ROUNDS + 3):
+        s = _padded(s, window)
         grid = axis_grid(ctx.path, span, ctx.sampler, s)
-        law = _solve_grid(ctx, grid, scale)
+        mids = axis_grid(ctx.path, span, ctx.sampler, 0.5 * (s[:-1] + s[1:]))
+        local = None
+        if law is not None and added is not None and s.size - 1 > window:
+            local = _solve_locally(ctx, grid, mids, scale, law, added, window)
+        law = local if local is not None else _solve_grid(ctx, grid, mids, scale)
         t, s_k, axes = sample_law(on_grid(law, ctx.period), ctx.sampler, ctx.period)
         worst = check_limits(axes, ctx.period, ctx.v, ctx.a, ctx.j)
         if worst is None:
             ctx.info["grid_points"] = ctx.info.get("grid_points", 0) + s.size
             return law
         if rounds < _ROUNDS and s.size < 200_000:
-            s = _refine(s, s_k, axes, ctx)
+            refined = _refine(s, s_k, axes, ctx)
+            added = np.setdiff1d(refined, s)
+            s = refined
         else:
             scale[worst[1]] /= worst[0] ** (1 / 3)
+            added = None   # tighter limits everywhere: solve the whole span again
     ratio, axis, sample, order, value, limit = worst
     raise LimitError(ctx.machine.axis_names[axis], sample, {1: "velocity", 2: "acceleration",
                                                             3: "jerk"}[order], value, limit,
                      "", "the jerk-limited solution still exceeds it on this span")
+
+
+def _solve_locally(ctx, grid, mids, scale, law, added, window):
+    """Re-solve only the windows around the points ``added`` by a refinement, each between
+    the states the previous solution ``law`` has at its ends (so the rest of the span, and
+    its cost, stay as they were). None when a window cannot be solved that way."""
+    sd, sdd, u, h = _state_on_grid(law, grid.s)
+    n = grid.s.size - 1
+    at = np.unique(np.clip(np.searchsorted(grid.s, added) - 1, 0, n - 1))
+    # clusters of refined intervals closer than a third of a window go into one window
+    gaps = np.flatnonzero(np.diff(at) > window // 3)
+    bounds = np.split(at, gaps + 1)
+    keep = max(window * 2 // 3, 1)
+    start_time = time.perf_counter()
+    try:
+        for cluster in bounds:
+            lo, hi = int(cluster[0]), int(cluster[-1]) + 1
+            if hi - lo <= window * 2 // 3:  # one window, the refined stretch in its middle
+                first = int(np.clip((lo + hi) // 2 - window // 2, 0, n - window))
+                last = first
+            else:                            # a chain of windows over a longer stretch
+                first = max(lo - window // 6, 0)
+                last = min(max(hi + window // 6, first + window), n) - window
+            a = first
+            while True:
+                a = min(a, last)
+                b = a + window
+                final = a == last
+                guess = (sd[a:b + 1], sdd[a:b + 1], u[a:b], h[a:b])
+                end = None if b == n else (sd[b], sdd[b])
+                sol = _nlp(ctx, grid, mids, scale, a, b, (sd[a], sdd[a]), end, guess,
+                           exact_end=final)
+                if sol is None:
+                    return None
+                upto = window if final else keep
+                sd[a:a + upto + 1], sdd[a:a + upto + 1] = sol[0][:upto + 1], sol[1][:upto + 1]
+                u[a:a + upto], h[a:a + upto] = sol[2][:upto], sol[3][:upto]
+                if final:
+                    break
+                a += keep
+    finally:
+        ctx.info["solver_time_s"] = ctx.info.get("solver_time_s", 0.0) + \
+            time.perf_counter() - start_time
+    return _law_from_state(grid.s, sd, sdd, u, h)
+
+
+def _state_on_grid(law: SpanLaw, s: np.ndarray):
+    """The path velocity and acceleration of ``law`` at the points ``s``, the time steps
+    between them and the constant jerk of each step (exact where ``s`` are its knots)."""
+    t = law.knots
+    s_t, _, _ = law.evaluate(t)
+    ti = np.interp(s, s_t, t)
+    _, sd, sdd = law.evaluate(ti)
+    sd, sdd = np.maximum(sd, 0.0), sdd.copy()
+    sd[0] = sd[-1] = 0.0
+    sdd[0] = sdd[-1] = 0.0
+    h = np.maximum(np.diff(ti), 1e-6)
+    return sd, sdd, np.diff(sdd) / h, h
+
+
+def _law_from_state(s, sd, sdd, u, h) -> SpanLaw:
+    coeffs = np.column_stack([s[:-1], sd[:-1], sdd[:-1] / 2, u / 6])
+    return SpanLaw(np.concatenate(([0.0], np.cumsum(h))), coeffs)
 
 
 def _refine(s, s_k, axes, ctx):
@@ -84,6 +159,24 @@ def _refine(s, s_k, axes, ctx):
     return np.unique(np.concatenate([s, 0.5 * (s[near] + s[near + 1])]))
 
 
+def _padded(s: np.ndarray, window: int) -> np.ndarray:
+    """``s`` with its longest intervals halved until the interval count is a size the solver
+    cache already holds (``window`` / 2^k, or any count above ``window``): building an IPOPT
+    solver costs about as much as solving it, and the windows of a long span all share one."""
+    n = s.size - 1
+    if n >= window:
+        return s
+    size = window
+    while size // 2 >= max(n, 16):
+        size //= 2
+    add = size - n
+    while add > 0:
+        widest = np.argsort(-np.diff(s), kind="stable")[:min(add, s.size - 1)]
+        s = np.unique(np.concatenate([s, 0.5 * (s[widest] + s[widest + 1])]))
+        add = size - (s.size - 1)
+    return s
+
+
 def _warm_start(ctx: Context, grid: AxisGrid, scale):
     """Jerk-limited start point: TOPP-RA, then a moving average over 2 a / j."""
     sd = toppra_velocity(grid, ctx.v * scale * _TIGHT, ctx.a * scale * _TIGHT)
@@ -92,34 +185,28 @@ def _warm_start(ctx: Context, grid: AxisGrid, scale):
     tau = float(np.max(2 * ctx.a[moving] / ctx.j[moving])) if moving.size else ctx.period
     smooth = moving_average_law(law, ctx.period, tau)
     # the smoothed law's time, velocity and acceleration at the grid points
-    t = smooth.knots
-    s_t, sd_t, sdd_t = smooth.evaluate(t)
-    ti = np.interp(grid.s, s_t, t)
-    _, sd_i, sdd_i = smooth.evaluate(ti)
-    sd_i[0] = sd_i[-1] = 0.0
-    sdd_i[0] = sdd_i[-1] = 0.0
-    h = np.maximum(np.diff(ti), 1e-6)
-    u = np.diff(sdd_i) / h
-    return (np.maximum(sd_i, 0.0), sdd_i, u, h), smooth
+    return _state_on_grid(smooth, grid.s), smooth
 
 
-def _solve_grid(ctx: Context, grid: AxisGrid, scale) -> SpanLaw:
+def _solve_grid(ctx: Context, grid: AxisGrid, mids: AxisGrid, scale) -> SpanLaw:
     (sd0, sdd0, u0, h0), warm = _warm_start(ctx, grid, scale)
     n = grid.s.size - 1
-    window = int(ctx.options.get("window", 600))
+    window = int(ctx.options.get("window", 200))
     keep = max(window * 2 // 3, 1)
     sd, sdd, u, h = sd0.copy(), sdd0.copy(), u0.copy(), h0.copy()
     start = 0
     solver_time = 0.0
     while start < n:
+        if n - start <= window:  # the last window: a full one (one solver for every window),
+            start = max(n - window, 0)  # from a state already solved
         stop = min(start + window, n)
         last = stop == n
         t0 = time.perf_counter()
         guess = (sd0[start:stop + 1], sdd0[start:stop + 1], u0[start:stop], h0[start:stop])
-        sol = _nlp(ctx, grid, scale, start, stop, (sd[start], sdd[start]),
+        sol = _nlp(ctx, grid, mids, scale, start, stop, (sd[start], sdd[start]),
                    None if last else (sd0[stop], sdd0[stop]), guess)
         if sol is None and not last:  # the start point's state out of reach: stop there
-            sol = _nlp(ctx, grid, scale, start, stop, (sd[start], sdd[start]), None, guess)
+            sol = _nlp(ctx, grid, mids, scale, start, stop, (sd[start], sdd[start]), None, guess)
         solver_time += time.perf_counter() - t0
         if sol is None:  # IPOPT failed on a window: the jerk-limited start point for the span
             ctx.info.setdefault("warnings", []).append(
@@ -134,12 +221,12 @@ def _solve_grid(ctx: Context, grid: AxisGrid, scale) -> SpanLaw:
         h[start:upto] = sol[3][:k]
         start = upto
     ctx.info["solver_time_s"] = ctx.info.get("solver_time_s", 0.0) + solver_time
-    coeffs = np.column_stack([grid.s[:-1], sd[:-1], sdd[:-1] / 2, u / 6])
-    return SpanLaw(np.concatenate(([0.0], np.cumsum(h))), coeffs)
+    return _law_from_state(grid.s, sd, sdd, u, h)
 
 
-def _nlp(ctx, grid, scale, a, b, start_state, end_state, guess):
-    """Minimum time over grid intervals a .. b-1 (see the module docstring)."""
+def _nlp(ctx, grid, mids, scale, a, b, start_state, end_state, guess, exact_end=False):
+    """Minimum time over grid intervals a .. b-1 (see the module docstring); ``end_state``
+    None ends at rest, else bounds the end (or fixes it, ``exact_end``)."""
     n = b - a
     pts = slice(a, b + 1)
     active = np.flatnonzero(np.abs(grid.q1[pts]).max(axis=0) + np.abs(grid.q2[pts]).max(axis=0)
@@ -149,19 +236,30 @@ def _nlp(ctx, grid, scale, a, b, start_state, end_state, guess):
     solver, n_g = _solver(n, active.size, int(ctx.options.get("max_iter", 400)))
     lims = np.concatenate([ctx.v[active], ctx.a[active], ctx.j[active]]) * \
         np.concatenate([scale[active]] * 3) * _TIGHT
+    # at the grid points the axis velocity limits are bounds on sd (not constraints)
+    with np.errstate(divide="ignore"):
+        v_axes = np.min(lims[None, :active.size] / np.abs(grid.q1[pts][:, active]), axis=1,
+                        initial=np.inf)
     sdmax = np.minimum(grid.sdot_max[pts], 1e12) / v_ref
+    sdmax_pts = np.minimum(sdmax, v_axes / v_ref)
+    ints = slice(a, b)
     params = np.concatenate([np.diff(grid.s[a:b + 1]), grid.q1[pts][:, active].T.ravel(),
                              grid.q2[pts][:, active].T.ravel(), grid.q3[pts][:, active].T.ravel(),
+                             mids.q1[ints][:, active].T.ravel(), mids.q2[ints][:, active].T.ravel(),
+                             mids.q3[ints][:, active].T.ravel(),
                              lims, np.minimum(sdmax[:-1], sdmax[1:]), [v_ref, t_ref]])
     lbx = np.concatenate([np.zeros(n + 1), np.full(n + 1, -np.inf), np.full(n, -np.inf),
                           np.full(n, 1e-6 / t_ref)])
-    ubx = np.concatenate([sdmax, np.full(n + 1, np.inf), np.full(n, np.inf),
+    ubx = np.concatenate([sdmax_pts, np.full(n + 1, np.inf), np.full(n, np.inf),
                           np.full(n, np.inf)])
     lbx[0] = ubx[0] = start_state[0] / v_ref
     lbx[n + 1] = ubx[n + 1] = start_state[1] * t_ref / v_ref
     if end_state is None:      # the end of the span (or a stop): at rest
         lbx[n] = ubx[n] = 0.0
         lbx[2 * n + 1] = ubx[2 * n + 1] = 0.0
+    elif exact_end:            # a window inside a solved span: its end state as it was
+        lbx[n] = ubx[n] = end_state[0] / v_ref
+        lbx[2 * n + 1] = ubx[2 * n + 1] = end_state[1] * t_ref / v_ref
     else:                      # a window's end: no faster than the start point, accelerating
         ubx[n] = min(ubx[n], end_state[0] / v_ref)  # toward it at most as hard as it does
         lo, hi = sorted((0.0, end_state[1] * t_ref / v_ref))
@@ -194,13 +292,23 @@ def _solver(n: int, m: int, max_iter: int):
     y = ca.SX.sym("y", n + 1)
     z = ca.SX.sym("z", n)
     w = ca.SX.sym("w", n)
-    p = ca.SX.sym("p", n + 3 * m * (n + 1) + 3 * m + n + 2)
+    p = ca.SX.sym("p", n + 3 * m * (n + 1) + 3 * m * n + 3 * m + n + 2)
     ds = p[:n]
-    q1 = ca.reshape(p[n:n + m * (n + 1)], n + 1, m)
-    q2 = ca.reshape(p[n + m * (n + 1):n + 2 * m * (n + 1)], n + 1, m)
-    q3 = ca.reshape(p[n + 2 * m * (n + 1):n + 3 * m * (n + 1)], n + 1, m)
-    lim = p[n + 3 * m * (n + 1):n + 3 * m * (n + 1) + 3 * m]
-    mid_max = p[n + 3 * m * (n + 1) + 3 * m:n + 3 * m * (n + 1) + 3 * m + n]
+    at = n
+    q1 = ca.reshape(p[at:at + m * (n + 1)], n + 1, m)
+    at += m * (n + 1)
+    q2 = ca.reshape(p[at:at + m * (n + 1)], n + 1, m)
+    at += m * (n + 1)
+    q3 = ca.reshape(p[at:at + m * (n + 1)], n + 1, m)
+    at += m * (n + 1)
+    m1 = ca.reshape(p[at:at + m * n], n, m)        # path derivatives mid-interval
+    at += m * n
+    m2 = ca.reshape(p[at:at + m * n], n, m)
+    at += m * n
+    m3 = ca.reshape(p[at:at + m * n], n, m)
+    at += m * n
+    lim = p[at:at + 3 * m]
+    mid_max = p[at + 3 * m:at + 3 * m + n]
     v_ref, t_ref = p[-2], p[-1]
     # scaled unknowns: sd = v_ref x, sdd = v_ref / t_ref y, u = v_ref / t_ref^2 z, h = t_ref w
     sd, sdd = v_ref * x, v_ref / t_ref * y
@@ -216,21 +324,33 @@ def _solver(n: int, m: int, max_iter: int):
     add((sd[i0] * h + sdd[i0] * h ** 2 / 2 + u * h ** 3 / 6 - ds) / ds, 0.0, 0.0)
     add((sd[i0] + sdd[i0] * h + u * h ** 2 / 2 - sd[i1]) / v_ref, 0.0, 0.0)
     add((sdd[i0] + u * h - sdd[i1]) * (t_ref / v_ref), 0.0, 0.0)
-    for f in (0.25, 0.5, 0.75):  # inside each interval the speed is quadratic in time:
+    # inside each interval the speed is quadratic in time; its middle Bernstein coefficient
+    # (the end speeds are bounded already) not negative keeps it from ever reversing,
+    add((sd[i0] + sdd[i0] * h / 2) / v_ref, 0.0, np.inf)
+    for f in (0.25, 0.5, 0.75):  # and at three inner points it stays under the feed
         inner = (sd[i0] + sdd[i0] * f * h + u * (f * h) ** 2 / 2) / v_ref
-        add(inner, 0.0, np.inf)                   # never reversing,
-        add(inner - mid_max, -np.inf, 0.0)        # never over the feed
+        add(inner - mid_max, -np.inf, 0.0)
+    sd_m = sd[i0] + sdd[i0] * h / 2 + u * h ** 2 / 8                 # state mid-interval
+    sdd_m = sdd[i0] + u * h / 2
     for k in range(m):
         v_lim, a_lim, j_lim = lim[k], lim[m + k], lim[2 * m + k]
-        add(q1[:, k] * sd / v_lim, -1.0, 1.0)
         add((q1[:, k] * sdd + q2[:, k] * sd ** 2) / a_lim, -1.0, 1.0)
         common = 3 * q2[:, k] * sd * sdd + q3[:, k] * sd ** 3
         add((q1[:n, k] * u + common[:n]) / j_lim, -1.0, 1.0)   # jerk after each point
         add((q1[1:, k] * u + common[1:]) / j_lim, -1.0, 1.0)   # and before it
+        # and in the middle of each interval, where the path has moved on
+        add(m1[:, k] * sd_m / v_lim, -1.0, 1.0)
+        add((m1[:, k] * sdd_m + m2[:, k] * sd_m ** 2) / a_lim, -1.0, 1.0)
+        add((m1[:, k] * u + 3 * m2[:, k] * sd_m * sdd_m + m3[:, k] * sd_m ** 3) / j_lim,
+            -1.0, 1.0)
     nlp = {"x": ca.vertcat(x, y, z, w), "p": p, "f": ca.sum1(w), "g": ca.vertcat(*g)}
     opts = {"ipopt.print_level": 0, "print_time": 0, "ipopt.sb": "yes",
-            "ipopt.max_iter": max_iter, "ipopt.tol": 1e-7, "ipopt.mu_strategy": "adaptive",
-            "ipopt.acceptable_tol": 1e-5, "ipopt.acceptable_iter": 5}
+            "ipopt.max_iter": max_iter, "ipopt.tol": 1e-7,
+            "ipopt.acceptable_tol": 1e-5, "ipopt.acceptable_iter": 5,
+            # the start point is feasible and close: begin with a small barrier there (measured
+            # on CAM polylines: about 30 % fewer iterations than adaptive mu from scratch)
+            "ipopt.mu_strategy": "monotone", "ipopt.mu_init": 1e-3,
+            "ipopt.warm_start_init_point": "yes"}
     solver = ca.nlpsol("jerk_optimal", "ipopt", nlp, opts)
     if len(_SOLVERS) > 16:
         _SOLVERS.clear()

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import LimitError
+from ..errors import LimitError, RetimeError
 from .core import Context, SpanLaw, check_limits, on_grid, run_method, sample_law
 from .geometry import AxisGrid, axis_grid, grid_for
 from .spans import Span
@@ -101,7 +101,7 @@ def toppra_velocity(grid: AxisGrid, v: np.ndarray, a: np.ndarray,
     inst = algo.TOPPRA(constraints, path, gridpoints=sigma, solver_wrapper="seidel")
     _, sd, _ = inst.compute_parameterization(0.0, 0.0)
     if sd is None or np.any(~np.isfinite(sd)):
-        raise RuntimeError("TOPP-RA found no parameterization of the span")
+        raise RetimeError("TOPP-RA found no parameterization of the span")
     sd = np.maximum(np.asarray(sd, float), 0.0) * L
     sd[0] = sd[-1] = 0.0
     return sd
