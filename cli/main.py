@@ -91,6 +91,9 @@ def convert(
                                     help="gcode format: merge samples within this mm/deg."),
     max_samples: int = typer.Option(100_000_000, "--max-samples",
                                     help="Refuse command files longer than this."),
+    simulate_: bool = typer.Option(False, "--simulate",
+                                   help="Also run each command file through the machine's "
+                                        "digital twin: report in OUTDIR/<name>_report/."),
     quiet: bool = typer.Option(False, "-q", "--quiet", help="No progress, no summary lines."),
 ):
     """Convert programs into command files (one per input, written atomically)."""
@@ -132,6 +135,12 @@ def convert(
                     s = result.summary
                     typer.echo(f"{written}: {s['samples']} samples, {s['duration_s']:.3f} s, "
                                f"{s['moves']} moves ({retime}, {compensate})")
+                if simulate_:
+                    report = outdir / f"{path.stem}_report"
+                    sim = trajgen.simulate(result, mach, path, out_dir=report,
+                                           **_blend(blend_tol, blend_tol_rot))
+                    if not quiet:
+                        _print_metrics(report, sim.metrics)
             except _user_errors() as exc:
                 failures += 1
                 _err(str(exc))
@@ -197,6 +206,84 @@ def check(
             _print_summary(path, result)
     if failures:
         raise typer.Exit(2)
+
+
+@app.command()
+def simulate(
+    commands: Path = typer.Argument(..., help="Command file (CSV or NPZ written by trajgen)."),
+    machine: Optional[Path] = typer.Option(None, "-m", "--machine", help="Machine file."),
+    reference: Path = typer.Option(..., "--reference",
+                                   help="The program the command file was made from."),
+    outdir: Optional[Path] = typer.Option(None, "-o", "--outdir",
+                                          help="Report folder: metrics.json, plots, index.html "
+                                               "(default: <commands>_report)."),
+    log: Optional[Path] = typer.Option(None, "--log", help="Write the controller's log CSV."),
+    no_plots: bool = typer.Option(False, "--no-plots", help="metrics.json only."),
+    quiet: bool = typer.Option(False, "-q", "--quiet", help="Only errors."),
+):
+    """Run a command file through the machine's digital twin; report contour and tracking
+    errors against the reference program."""
+    report = outdir if outdir is not None else commands.with_name(commands.stem + "_report")
+    try:
+        import trajgen
+
+        sim = trajgen.simulate(commands, machine, reference, out_dir=report, log=log,
+                               plots=not no_plots)
+    except _user_errors() as exc:
+        _err(str(exc))
+        raise typer.Exit(2)
+    except Exception as exc:  # noqa: BLE001
+        _fail_internal(exc)
+        raise typer.Exit(1)
+    if not quiet:
+        _print_metrics(report, sim.metrics)
+        if log is not None:
+            typer.echo(f"  log: {log}")
+
+
+@app.command()
+def tune(
+    machine: Path = typer.Argument(..., help="Machine file."),
+    wn: float = typer.Option(..., "--wn", help="Common velocity-loop response, rad/s."),
+    axis: List[str] = typer.Option([], "--axis", help="Only these axes (repeatable)."),
+    write: bool = typer.Option(False, "--write", help="Write the gains into the machine file."),
+):
+    """Sato's matched gains: one velocity-loop response for every axis, Kpp for critical
+    damping; prints the gains and each axis's closed-loop poles."""
+    try:
+        import trajgen
+
+        mach = trajgen.load_machine(machine)
+        gains = trajgen.tune(mach, wn, axis or None)
+        for name, g in gains.items():
+            extra = "".join(f", {k} {g[k]:.6g}" for k in ("J", "Kvp", "Kvi") if k in g)
+            poles = ", ".join(f"{p.real:.4g}{p.imag:+.4g}j" if abs(p.imag) > 1e-9 else
+                              f"{p.real:.4g}" for p in g["poles"])
+            typer.echo(f"{name}: Kpp {g['Kpp']:.6g} (R {g['R']:.6g}, Kpp R "
+                       f"{g['Kpp'] * g['R']:.6g} 1/s), wn {g['wn']:.6g} rad/s{extra}; "
+                       f"poles {poles} rad/s")
+        if write:
+            trajgen.tuning.write_gains(machine, {k: {x: y for x, y in g.items() if x != "poles"}
+                                                 for k, g in gains.items()})
+            trajgen.load_machine(machine)   # what was written must load
+            typer.echo(f"wrote {machine}")
+    except ValueError as exc:
+        if not isinstance(exc, _user_errors()):
+            raise typer.BadParameter(str(exc)) from None
+        _err(str(exc))
+        raise typer.Exit(2)
+    except _user_errors() as exc:
+        _err(str(exc))
+        raise typer.Exit(2)
+
+
+def _print_metrics(report, m: dict) -> None:
+    typer.echo(f"{report}: contour error max {m['contour_error_max_um']:.4g} um, rms "
+               f"{m['contour_error_rms_um']:.4g} um (Wen's estimate max "
+               f"{m['contour_error_wen_max_um']:.4g} um); tool tracking error max "
+               f"{m['tcp_tracking_error_max_um']:.4g} um")
+    for name, a in m["axes"].items():
+        typer.echo(f"  {name}: tracking error max {a['tracking_error_max']:.4g} {a['unit']}")
 
 
 def _print_summary(path: Path, result) -> None:

@@ -16,6 +16,8 @@ from .machine import AxisLimits, Machine, default_machine, load_machine, machine
 from .path import Path, build_path
 from .pipeline import ConvertResult, convert
 from .retime import TimeLaw
+from .simulate import SimulationResult, simulate
+from .tuning import tune
 from .trajectory import Trajectory
 
 __version__ = "0.1.0"
@@ -23,7 +25,7 @@ __version__ = "0.1.0"
 __all__ = [
     "parse", "Program", "build_path", "Path", "load_machine", "default_machine",
     "machine_from_dict", "Machine", "AxisLimits", "convert", "ConvertResult",
-    "TimeLaw", "Trajectory", "read", "write",
+    "TimeLaw", "Trajectory", "read", "write", "simulate", "SimulationResult", "tune",
     "GCodeError", "MachineConfigError", "KinematicsError", "LimitError", "InputFileError",
     "RetimeError", "TrajgenError", "USER_ERRORS", "__version__",
 ]

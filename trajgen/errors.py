@@ -17,6 +17,7 @@ __all__ = [
     "InputFileError",
     "ProgramTooLongError",
     "RetimeError",
+    "SimulationError",
     "USER_ERRORS",
 ]
 
@@ -114,6 +115,10 @@ class ProgramTooLongError(TrajgenError, ValueError):
 
 class RetimeError(TrajgenError, RuntimeError):
     """A span that a retiming solver could not time (``line N: solver: message``)."""
+
+
+class SimulationError(TrajgenError, ValueError):
+    """A command file and a reference program (or machine) that do not belong together."""
 
 
 USER_ERRORS = (TrajgenError, KinematicsError)

@@ -244,6 +244,32 @@ def machine_from_dict(table: dict, name: str = "<dict>") -> Machine:
     return _build(table, name, hashlib.sha256(text.encode()).hexdigest())
 
 
+def _check_servo(name: str, spec: _MachineFile, model) -> None:
+    """Every ``[servo.<axis>]`` builds its model and every ``[twin.<axis>]`` is valid."""
+    from compensation.servo import ServoConfigError
+    from compensation.twin import axis_twin
+
+    for section, tables in (("servo", spec.servo), ("twin", spec.twin)):
+        for axis, table in tables.items():
+            if axis not in model.axis_names:
+                raise MachineConfigError(name, f"{section}.{axis}",
+                                         f"not an axis of the {model.type} kinematics")
+            if not isinstance(table, dict):
+                raise MachineConfigError(name, f"{section}.{axis}", "must be a table")
+    for axis, table in spec.twin.items():
+        if axis not in spec.servo:
+            raise MachineConfigError(name, f"twin.{axis}", f"needs a [servo.{axis}] model")
+    units = dict(zip(model.axis_names, model.axis_units))
+    for axis, table in spec.servo.items():
+        try:
+            axis_twin(axis, table, spec.twin.get(axis), rotary=units[axis] == "rad")
+        except ServoConfigError as exc:
+            where = exc.field if exc.field.startswith("twin.") else f"servo.{axis}.{exc.field}"
+            if where.startswith("twin."):
+                where = f"twin.{axis}.{exc.field[5:]}"
+            raise MachineConfigError(name, where, exc.msg) from None
+
+
 def _build(table: dict, name: str, sha: str, base_dir=None) -> Machine:
     try:
         spec = _MachineFile.model_validate(table)
@@ -284,6 +310,7 @@ def _build(table: dict, name: str, sha: str, base_dir=None) -> Machine:
     if extra:
         raise MachineConfigError(name, f"axes.{extra[0]}",
                                  f"not an axis of the {model.type} kinematics")
+    _check_servo(name, spec, model)
     return Machine(name=spec.name, kinematics=model, axes=axes, servo=spec.servo,
                    twin=spec.twin, compensation=spec.compensation, program_map=program_map,
                    source=name, sha256=sha, table=table, base_dir=base_dir)
