@@ -114,14 +114,15 @@ def main() -> None:
     # growth of the jerk-optimal solve time with the program length
     print("jerk-optimal growth:")
     rates = []
-    for moves in (1_000, 10_000):
+    for moves in (1_000, 5_000, 10_000):
         _, _, solve, samples = run(cam_polyline(moves), None, "jerk-optimal")
         rates.append((samples, solve))
         print(f"  {moves:6d} moves, {samples:7d} samples: {solve:7.2f} s "
               f"({samples / solve:,.0f} samples/s)")
-    (n1, t1), (n2, t2) = rates
-    print(f"  {n2 / n1:.1f}x the samples took {t2 / t1:.1f}x the time (target: at most "
-          f"{n2 / n1:.1f}x; 100,000 samples under 60 s)")
+    for (n1, t1), (n2, t2) in zip(rates[:-1], rates[1:]):
+        print(f"  {n2 / n1:.1f}x the samples took {t2 / t1:.1f}x the time (target: at most "
+              f"{n2 / n1:.1f}x)")
+    print(f"  {rates[-1][0]:,} samples in {rates[-1][1]:.1f} s (target: 100,000 under 60 s)")
     print("all limits met" if ok else "LIMIT VIOLATIONS (see above)")
 
 

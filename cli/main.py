@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import os
 import sys
+from contextlib import contextmanager
 from pathlib import Path
 from typing import List, Optional
 
@@ -44,6 +45,21 @@ def _fail_internal(exc: BaseException) -> None:
         traceback.print_exception(exc)
     _err(f"trajgen: internal error: {type(exc).__name__}: {exc} "
          "(set TRAJGEN_DEBUG=1 for the traceback)")
+
+
+@contextmanager
+def _guarded():
+    """User errors: their one line on stderr, exit 2; anything else: internal error, exit 1."""
+    try:
+        yield
+    except (typer.Exit, typer.BadParameter):
+        raise
+    except _user_errors() as exc:
+        _err(str(exc))
+        raise typer.Exit(2)
+    except Exception as exc:  # noqa: BLE001
+        _fail_internal(exc)
+        raise typer.Exit(1)
 
 
 def _parse_limits(items: list[str]) -> dict:
@@ -104,18 +120,12 @@ def convert(
         raise typer.BadParameter("--period must be > 0")
     limits = _parse_limits(limit)
     failures = 0
-    try:
+    with _guarded():
         import trajgen
 
         mach = trajgen.pipeline.resolve_machine(machine)
         if limits:
             mach = mach.with_limits(limits)
-    except _user_errors() as exc:
-        _err(str(exc))
-        raise typer.Exit(2)
-    except Exception as exc:  # noqa: BLE001
-        _fail_internal(exc)
-        raise typer.Exit(1)
     bar = _progress(quiet, len(inputs))
     task = bar.add_task("converting", total=len(inputs)) if bar else None
     if bar:
@@ -176,15 +186,12 @@ def check(
     _check_choice("--retime", retime, RETIME_CHOICES)
     limits = _parse_limits(limit)
     failures = 0
-    try:
+    with _guarded():
         import trajgen
 
         mach = trajgen.pipeline.resolve_machine(machine)
         if limits:
             mach = mach.with_limits(limits)
-    except _user_errors() as exc:
-        _err(str(exc))
-        raise typer.Exit(2)
     for path in inputs:
         try:
             result = trajgen.convert(path, mach, period=period, retime=retime,
@@ -224,17 +231,11 @@ def simulate(
     """Run a command file through the machine's digital twin; report contour and tracking
     errors against the reference program."""
     report = outdir if outdir is not None else commands.with_name(commands.stem + "_report")
-    try:
+    with _guarded():
         import trajgen
 
         sim = trajgen.simulate(commands, machine, reference, out_dir=report, log=log,
                                plots=not no_plots)
-    except _user_errors() as exc:
-        _err(str(exc))
-        raise typer.Exit(2)
-    except Exception as exc:  # noqa: BLE001
-        _fail_internal(exc)
-        raise typer.Exit(1)
     if not quiet:
         _print_metrics(report, sim.metrics)
         if log is not None:
@@ -250,7 +251,9 @@ def tune(
 ):
     """Sato's matched gains: one velocity-loop response for every axis, Kpp for critical
     damping; prints the gains and each axis's closed-loop poles."""
-    try:
+    if not wn > 0:
+        raise typer.BadParameter("--wn must be > 0 (rad/s)")
+    with _guarded():
         import trajgen
 
         mach = trajgen.load_machine(machine)
@@ -267,14 +270,6 @@ def tune(
                                                  for k, g in gains.items()})
             trajgen.load_machine(machine)   # what was written must load
             typer.echo(f"wrote {machine}")
-    except ValueError as exc:
-        if not isinstance(exc, _user_errors()):
-            raise typer.BadParameter(str(exc)) from None
-        _err(str(exc))
-        raise typer.Exit(2)
-    except _user_errors() as exc:
-        _err(str(exc))
-        raise typer.Exit(2)
 
 
 def _print_metrics(report, m: dict) -> None:

@@ -156,3 +156,23 @@ def test_a_bad_servo_table_in_a_machine_file_is_a_machine_error():
 def test_models_are_the_named_classes():
     assert isinstance(sato(), Cascade)
     assert isinstance(from_config(TABLE4), ThreeLoop)
+
+
+def test_tune_cli(tmp_path):
+    from typer.testing import CliRunner
+
+    from cli.main import app
+
+    machine_file = tmp_path / "m.toml"
+    machine_file.write_text((MACHINES / "sato_xyc.toml").read_text())
+    runner = CliRunner()
+    res = runner.invoke(app, ["tune", str(machine_file), "--wn", "300"])
+    assert res.exit_code == 0, res.output
+    assert "C: Kpp 44.4444" in res.output and "poles -400, -100, -100 rad/s" in res.output
+    assert trajgen.load_machine(machine_file).servo["X"]["wn"] == 250.0   # not written
+    res = runner.invoke(app, ["tune", str(machine_file), "--wn", "300", "--write"])
+    assert res.exit_code == 0 and trajgen.load_machine(machine_file).servo["Y"]["wn"] == 300.0
+    res = runner.invoke(app, ["tune", str(MACHINES / "pmm.toml"), "--wn", "300"])
+    assert res.exit_code == 2 and "three-loop" in res.output
+    res = runner.invoke(app, ["tune", str(machine_file), "--wn", "-3"])
+    assert res.exit_code == 2
