@@ -57,7 +57,7 @@ def _solve_span(ctx: Context, span: Span) -> SpanLaw:
     window = int(ctx.options.get("window", 200))
     s = grid_for(ctx.path, span, ctx.machine, dt=dt)
     s = resolve_features(ctx.path, span, ctx.sampler, s, ctx.v, ctx.a, ctx.j)
-    scale = np.ones(ctx.v.size)
+    scale = np.ones((3, ctx.v.size))   # per quantity (v, a, j) and axis: limits tightened
     law, added = None, None
     for rounds in range(_ROUNDS + 3):
         s = _padded(s, window)
@@ -77,8 +77,10 @@ def _solve_span(ctx: Context, span: Span) -> SpanLaw:
             added = np.setdiff1d(refined, s)
             s = refined
         else:
-            scale[worst[1]] /= worst[0] ** (1 / 3)
-            added = None   # tighter limits everywhere: solve the whole span again
+            # refinement has not found it: tighten that axis's limit on that quantity by what
+            # it exceeds, and solve the whole span again
+            scale[worst[3] - 1, worst[1]] /= worst[0] * 1.005
+            added = None
     ratio, axis, sample, order, value, limit = worst
     raise LimitError(ctx.machine.axis_names[axis], sample, {1: "velocity", 2: "acceleration",
                                                             3: "jerk"}[order], value, limit,
@@ -179,7 +181,7 @@ def _padded(s: np.ndarray, window: int) -> np.ndarray:
 
 def _warm_start(ctx: Context, grid: AxisGrid, scale):
     """Jerk-limited start point: TOPP-RA, then a moving average over 2 a / j."""
-    sd = toppra_velocity(grid, ctx.v * scale * _TIGHT, ctx.a * scale * _TIGHT)
+    sd = toppra_velocity(grid, ctx.v * scale[0] * _TIGHT, ctx.a * scale[1] * _TIGHT)
     law = velocity_law(grid.s, sd)
     moving = np.flatnonzero(np.abs(grid.q1).max(axis=0) > 0)
     tau = float(np.max(2 * ctx.a[moving] / ctx.j[moving])) if moving.size else ctx.period
@@ -235,7 +237,7 @@ def _nlp(ctx, grid, mids, scale, a, b, start_state, end_state, guess, exact_end=
     t_ref = max(float(np.mean(guess[3])), 1e-4)
     solver, n_g = _solver(n, active.size, int(ctx.options.get("max_iter", 400)))
     lims = np.concatenate([ctx.v[active], ctx.a[active], ctx.j[active]]) * \
-        np.concatenate([scale[active]] * 3) * _TIGHT
+        scale[:, active].ravel() * _TIGHT
     # at the grid points the axis velocity limits are bounds on sd (not constraints)
     with np.errstate(divide="ignore"):
         v_axes = np.min(lims[None, :active.size] / np.abs(grid.q1[pts][:, active]), axis=1,
