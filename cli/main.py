@@ -24,7 +24,7 @@ app = typer.Typer(
 )
 
 RETIME_CHOICES = ["feed", "sato", "toppra", "jerk-optimal"]  # = trajgen.retime.METHODS
-COMPENSATE_CHOICES = ["none"]
+COMPENSATE_CHOICES = ["none", "static", "corrected", "inverse", "optimal"]  # = prewarp
 FORMAT_CHOICES = ["csv", "npz", "gcode"]
 
 
@@ -33,9 +33,10 @@ def _err(line: str) -> None:
 
 
 def _user_errors():
+    from compensation.identify import LogError
     from trajgen.errors import USER_ERRORS
 
-    return USER_ERRORS
+    return USER_ERRORS + (LogError,)
 
 
 def _fail_internal(exc: BaseException) -> None:
@@ -107,6 +108,14 @@ def convert(
                                     help="gcode format: merge samples within this mm/deg."),
     max_samples: int = typer.Option(100_000_000, "--max-samples",
                                     help="Refuse command files longer than this."),
+    allow_limit_scale: bool = typer.Option(
+        False, "--allow-limit-scale",
+        help="When a compensated command exceeds a limit, retime slower and try again."),
+    run_log: Optional[Path] = typer.Option(
+        None, "--run-log", help="A measured run's log (corrected: its actual tracking error)."),
+    learn_from: Optional[Path] = typer.Option(
+        None, "--learn-from", help="A run log of these commands: write the next iteration "
+                                   "of learning control instead."),
     simulate_: bool = typer.Option(False, "--simulate",
                                    help="Also run each command file through the machine's "
                                         "digital twin: report in OUTDIR/<name>_report/."),
@@ -137,6 +146,8 @@ def convert(
             try:
                 result = trajgen.convert(path, mach, period=period, retime=retime,
                                          compensate=compensate, max_samples=max_samples,
+                                         allow_limit_scale=allow_limit_scale,
+                                         run_log=run_log, learn_from=learn_from,
                                          **_blend(blend_tol, blend_tol_rot))
                 options = {"tolerance": gcode_tol} if fmt == "gcode" else {}
                 written = result.write(outdir / (path.stem + trajgen.io.extension(fmt)), fmt,
@@ -270,6 +281,98 @@ def tune(
                                                  for k, g in gains.items()})
             trajgen.load_machine(machine)   # what was written must load
             typer.echo(f"wrote {machine}")
+
+
+IDENTIFY_TESTS = ["ramp", "accel", "delay", "fit"]
+
+
+@app.command()
+def identify(
+    log: Path = typer.Argument(..., help="Run log CSV (t, <axis>_command, <axis>_feedback, "
+                                         "optionally _fe_controller, _fe_drive)."),
+    axis: str = typer.Option(..., "--axis", help="The axis to identify."),
+    test: str = typer.Option(..., "--test", help="ramp, accel, delay or fit."),
+    machine: Optional[Path] = typer.Option(
+        None, "-m", "--machine", help="Machine file: the start values (fit) and Kpp (accel); "
+                                      "--write updates its [servo.<axis>]."),
+    kpp: Optional[float] = typer.Option(None, "--kpp", help="accel: the loop's Kpp, 1/s."),
+    set_value: Optional[float] = typer.Option(
+        None, "--set", help="The set value of the parameter: prints actual/set."),
+    counts: List[str] = typer.Option([], "--counts", help="AXIS=COUNTS_PER_UNIT for axes "
+                                                         "logged in encoder counts."),
+    write: bool = typer.Option(False, "--write", help="Write the estimates into --machine."),
+):
+    """Servo parameters from a run log (Wen's ramp, acceleration and delay tests, or a fit
+    of the whole model)."""
+    _check_choice("--test", test, IDENTIFY_TESTS)
+    if write and machine is None:
+        raise typer.BadParameter("--write needs --machine")
+    per_unit = {k: v for k, v in _parse_pairs(counts, "--counts").items()}
+    with _guarded():
+        import trajgen
+
+        estimates = trajgen.identify(log, axis, test, machine=machine, kpp=kpp,
+                                     set_value=set_value, counts_per_unit=per_unit)
+        for name, est in estimates.items():
+            if name == "rms":
+                typer.echo(f"{axis}: fit residual rms {est:.4g} (log units)")
+                continue
+            coef = "" if est.coefficient is None else f", actual/set {est.coefficient:.4g}"
+            typer.echo(f"{axis}: {name} {est.value:.6g} (std. error {est.stderr:.2g}, "
+                       f"{est.samples} samples{coef})")
+        if write:
+            trajgen.tuning.write_gains(machine, {axis: {k: e.value for k, e in estimates.items()
+                                                        if k != "rms"}})
+            trajgen.load_machine(machine)
+            typer.echo(f"wrote {machine}")
+
+
+@app.command()
+def learn(
+    program: Path = typer.Argument(..., help="G-code program."),
+    machine: Optional[Path] = typer.Option(None, "-m", "--machine",
+                                           help="The compensator's machine file."),
+    twin: Optional[Path] = typer.Option(
+        None, "--twin", help="The machine the twin runs (default: --machine): a file with "
+                             "other servo parameters or friction stands in for the real one."),
+    iterations: int = typer.Option(5, "--iterations", help="Twin runs."),
+    retime: str = typer.Option("jerk-optimal", "--retime",
+                               help="Time law: " + ", ".join(RETIME_CHOICES)),
+    start: str = typer.Option("inverse", "--start", help="First command: "
+                                                         + ", ".join(COMPENSATE_CHOICES)),
+    outdir: Path = typer.Option(Path("out"), "-o", "--outdir",
+                                help="Where the last command file and the logs go."),
+):
+    """Learning control against the twin: run, measure, ``u + Q[G^-1 e]``, again; prints the
+    contour error of each run."""
+    _check_choice("--retime", retime, RETIME_CHOICES)
+    _check_choice("--start", start, COMPENSATE_CHOICES)
+    if iterations < 1:
+        raise typer.BadParameter("--iterations must be >= 1")
+    with _guarded():
+        import trajgen
+
+        def report(k, metrics):
+            typer.echo(f"run {k}: contour error max {metrics['contour_error_max_um']:.4g} um, "
+                       f"rms {metrics['contour_error_rms_um']:.4g} um")
+
+        result = trajgen.learn(program, machine, twin=twin, iterations=iterations,
+                               retime=retime, start=start, log_dir=outdir, callback=report)
+        written = result.write(outdir / (program.stem + ".csv"))
+        typer.echo(f"{written}: the commands after {iterations} runs")
+
+
+def _parse_pairs(items: list[str], option: str) -> dict:
+    out = {}
+    for item in items or []:
+        key, sep, value = item.partition("=")
+        try:
+            if not sep:
+                raise ValueError
+            out[key.strip()] = float(value)
+        except ValueError:
+            raise typer.BadParameter(f"{option} {item!r}: expected NAME=NUMBER") from None
+    return out
 
 
 def _print_metrics(report, m: dict) -> None:

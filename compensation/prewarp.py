@@ -4,26 +4,221 @@ Each strategy has a name in ``STRATEGIES`` and the same signature::
 
     new_values = strategy(t, values, context)
 
-with ``t`` (n,) in s, ``values`` (n, m) axis commands in mm/rad, and ``context`` the machine
-data a strategy needs. ``none`` returns the commands unchanged.
+with ``t`` (n,) in s, ``values`` (n, m) the axis commands in mm/rad, and ``context`` a
+:class:`Context` (the machine, whose ``[servo.<axis>]`` tables are the compensator's model and
+whose ``[twin.<axis>]`` friction it also knows; the period; the reference poses; a run log).
+Axes without a servo model keep their commands.
+
+- ``none``: the commands unchanged.
+- ``static`` (Wen's precompensation): ``r + e_est(r)``, the steady-state error terms of the
+  model (:mod:`compensation.tracking`).
+- ``corrected`` (Wen's correction factor): ``r + k e_est(r)``, ``k = TE_act / TE_est`` per axis
+  from the run log when there is one, else from a twin run of ``r`` on the model; constant, or
+  time-varying with ``k_window`` (samples).
+- ``inverse``: exact stable inversion of the model over the whole command
+  (:mod:`compensation.inversion`: the delay undone by a shift, zero-phase ZPETC where the
+  discrete model has zeros outside the unit circle), aimed at ``r`` minus the friction
+  response the model predicts; with ``inverse_method = "feedforward"`` instead Sato's
+  feed-forward of eq. 4 times the Butterworth, as a prefilter (cascade axes).
+- ``optimal``: :mod:`compensation.optimal`, warm-started from ``inverse``.
+
+Sato's S1 and S2 (:mod:`compensation.sato`) are added to the reference of any strategy but
+``none`` on the axes whose ``[compensation.<axis>]`` table gives their parameters (the
+strategy then shapes ``r + S``, the motor target that puts the table on ``r``). The correction
+a strategy adds is band-limited (``correction_cutoff_hz``, zero-phase).
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+
 import numpy as np
 
-__all__ = ["STRATEGIES", "prewarp"]
+__all__ = ["STRATEGIES", "prewarp", "Context", "axis_models", "predict"]
 
 
-def _none(t: np.ndarray, values: np.ndarray, context: dict) -> np.ndarray:
+@dataclass
+class Context:
+    """What a strategy may use."""
+
+    machine: object
+    period: float
+    poses: np.ndarray | None = None       # reference poses (n, k) at every sample
+    run_log: dict | None = None           # {axis: {"command", "feedback", "fe_drive", ...}}
+    options: dict = field(default_factory=dict)
+    info: dict = field(default_factory=dict)
+
+
+def axis_models(machine) -> dict:
+    """``{axis: AxisTwin}`` of the compensator: the servo models and known friction."""
+    from .twin import twin_from_machine
+
+    return twin_from_machine(machine).axes
+
+
+def _friction(axis, r: np.ndarray, period: float) -> np.ndarray:
+    """The displacement the model's friction causes along the command ``r`` (0 without it)."""
+    if not (axis.coulomb or axis.viscous):
+        return np.zeros_like(r)
+    v = np.gradient(r, period) / getattr(axis.model, "R", 1.0)
+    torque = axis.coulomb * np.sign(v) + axis.viscous * v
+    return axis.model.disturbance_response(torque, period)
+
+
+def predict(models: dict, names, values: np.ndarray, period: float,
+            friction_of: np.ndarray | None = None) -> np.ndarray:
+    """The model's actual axes (n, m) for the commands ``values``: each servo model's
+    response plus the friction response along ``friction_of`` (default: the commands)."""
+    out = np.array(values, float)
+    ref = values if friction_of is None else friction_of
+    for i, name in enumerate(names):
+        axis = models.get(name)
+        if axis is None:
+            continue
+        out[:, i] = axis.model.simulate(values[:, i], period) + _friction(axis, ref[:, i],
+                                                                           period)
+    return out
+
+
+def _each_axis(values, context, fn):
+    names = context.machine.axis_names
+    models = axis_models(context.machine)
+    out = np.array(values, float)
+    for i, name in enumerate(names):
+        if name in models:
+            out[:, i] = fn(models[name], values[:, i], i)
+    return out
+
+
+def _none(t, values, context):
     return values
 
 
-STRATEGIES = {"none": _none}
+def _static(t, values, context):
+    from .tracking import estimate
+
+    return _each_axis(values, context, lambda axis, r, i: r + estimate(r, axis.model,
+                                                                      context.period))
 
 
-def prewarp(t: np.ndarray, values: np.ndarray, method: str = "none", context: dict | None = None):
-    """Apply the named strategy; see the module docstring."""
+def _corrected(t, values, context):
+    from .tracking import correction_factor, estimate
+
+    period = context.period
+    names = context.machine.axis_names
+    models = axis_models(context.machine)
+    if context.run_log is None:
+        actual = predict(models, names, values, period)
+    window = context.options.get("k_window")
+    factors = {}
+
+    def one(axis, r, i):
+        est = estimate(r, axis.model, period)
+        if context.run_log is not None and names[i] in context.run_log:
+            log = context.run_log[names[i]]
+            te_act = log["fe_drive"] if "fe_drive" in log else r - log["feedback"]
+        else:
+            te_act = r - actual[:, i]
+        k = correction_factor(te_act, est, window)
+        factors[names[i]] = float(np.mean(k))
+        return r + k * est
+
+    out = _each_axis(values, context, one)
+    context.info["correction_factor"] = factors
+    return out
+
+
+def _inverse(t, values, context):
+    from .inversion import feedforward_prefilter, stable_inverse
+
+    period = context.period
+    method = context.options.get("inverse_method", "zpetc")
+
+    def one(axis, r, i):
+        target = r - _friction(axis, r, period)
+        if method == "feedforward":
+            if axis.model.model != "cascade":
+                raise ValueError(f"inverse_method 'feedforward' needs a cascade model; "
+                                 f"{context.machine.axis_names[i]} is {axis.model.model}")
+            return feedforward_prefilter(target, axis.model, period)
+        return stable_inverse(target, *axis.model.discrete(period))
+
+    return _each_axis(values, context, one)
+
+
+def _optimal(t, values, context):
+    from .optimal import contour_jacobians, optimise
+
+    if context.poses is None:
+        raise ValueError("the optimal strategy needs the reference poses")
+    period = context.period
+    machine = context.machine
+    names = machine.axis_names
+    models = axis_models(machine)
+    u0 = values + _band_limited(_inverse(t, values, context) - values, context)
+    pj, tj = contour_jacobians(machine.kinematics, context.poses, period)
+    discrete = [models[n].model.discrete(period) if n in models else None for n in names]
+    v, a, j = machine.limit_arrays()
+    opts = context.options
+    return optimise(u0, lambda u: predict(models, names, u, period, friction_of=values),
+                    discrete, values, pj, tj, (v, a, j), period,
+                    window=int(opts.get("optimal_window", 150)),
+                    tolerance=float(opts.get("optimal_tolerance", 1e-5)), info=context.info)
+
+
+STRATEGIES = {"none": _none, "static": _static, "corrected": _corrected, "inverse": _inverse,
+              "optimal": _optimal}
+
+
+def _sato(out, values, context):
+    """``out`` plus S1 + S2 of the reference ``values`` on the configured axes."""
+    from .sato import sato_compensation
+
+    tables = getattr(context.machine, "compensation", {}) or {}
+    names = context.machine.axis_names
+    units = context.machine.kinematics.axis_units
+    out = np.array(out, float)
+    for axis, table in tables.items():
+        if axis in names and isinstance(table, dict):
+            i = names.index(axis)
+            _, _, j = context.machine.limit_arrays()
+            out[:, i] += sato_compensation(values[:, i], context.period, table,
+                                           rotary=units[i] == "rad", j_max=float(j[i]))
+    return out
+
+
+def _band_limited(correction: np.ndarray, context: Context) -> np.ndarray:
+    """The correction through a zero-phase 2nd-order Butterworth at ``correction_cutoff_hz``
+    (default 10 Hz; None or 0: unfiltered). An exact inverse answers every kink of the command
+    with an impulse in its derivatives; above the loop's bandwidth it buys little accuracy
+    and would break the jerk limit."""
+    from scipy.signal import butter, sosfiltfilt
+
+    cutoff = context.options.get("correction_cutoff_hz", 10.0)
+    nyquist = 0.5 / context.period
+    if not cutoff or cutoff >= nyquist or correction.shape[0] < 16:
+        return correction
+    sos = butter(2, cutoff / nyquist, output="sos")
+    return sosfiltfilt(sos, correction, axis=0, padtype="constant")
+
+
+def prewarp(t: np.ndarray, values: np.ndarray, method: str = "none",
+            context: Context | dict | None = None) -> np.ndarray:
+    """Apply the named strategy (then Sato's S1/S2 where configured); see the module
+    docstring."""
     if method not in STRATEGIES:
         raise ValueError(f"unknown compensation {method!r} (known: {', '.join(STRATEGIES)})")
-    return STRATEGIES[method](t, values, context or {})
+    if isinstance(context, dict) or context is None:
+        context = Context(**(context or {}))
+    values = np.asarray(values, float)
+    if method == "none":
+        return values
+    # Sato's S1/S2 first: the loop must bring the motor to ``r + S`` for the table to be at
+    # ``r``, so the strategies shape that target
+    target = _sato(values, values, context)
+    out = STRATEGIES[method](t, target, context)
+    if method != "optimal":        # optimal keeps the limits itself, from a band-limited start
+        out = target + _band_limited(out - target, context)
+    if not np.all(np.isfinite(out)):
+        raise ValueError(f"the {method} compensation produced non-finite commands")
+    return out

@@ -39,8 +39,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["ServoModel", "Cascade", "ThreeLoop", "from_config", "MODELS", "tune_cascade",
-           "ServoConfigError"]
+__all__ = ["ServoModel", "Cascade", "ThreeLoop", "from_config", "MODELS", "ServoConfigError"]
 
 
 class ServoConfigError(ValueError):
@@ -82,16 +81,24 @@ class ServoModel:
         without the delay, or with its first-order Pade term where it acts (``pade``)."""
         raise NotImplementedError
 
+    def actual_tf(self) -> tuple[np.ndarray, np.ndarray]:
+        """Closed loop from command to the axis's actual position, with the delay where it
+        acts on it (inside the loop: its Pade term; on the feedback only: not at all)."""
+        return self.tf(pade=self.delay_in_loop)
+
+    delay_in_loop = False
+
     def poles(self, pade: bool = False) -> np.ndarray:
         """Closed-loop poles, rad/s, sorted by real part then imaginary part."""
         p = np.roots(self.tf(pade)[1])
         return p[np.lexsort((p.imag, p.real))]
 
-    def error_coefficients(self, terms: int = 3) -> np.ndarray:
+    def error_coefficients(self, terms: int = 3, actual: bool = False) -> np.ndarray:
         """``c`` with the steady tracking error ``e = c0 r + c1 r' + c2 r'' + ...``: the Taylor
         coefficients of ``1 - G(s)`` at s = 0 (type I: ``c1 = 1/(Kpp R)``; type II: ``c1 = 0``,
-        ``c2 = (1 - Kvff) / (Kpp Kpi)``)."""
-        num, den = self.tf()
+        ``c2 = (1 - Kvff) / (Kpp Kpi)``); of :meth:`actual_tf` with ``actual`` (an in-loop
+        delay ``L`` then takes ``L`` off ``c1``)."""
+        num, den = self.actual_tf() if actual else self.tf()
         den = np.asarray(den, float)
         num = np.concatenate([np.zeros(den.size - len(num)), num])
         return _series(den - num, den, terms)
@@ -168,6 +175,8 @@ class Cascade(ServoModel):
     Kvp: float | None = None
     Kvi: float | None = None
     J: float | None = None
+
+    delay_in_loop = True
 
     def __post_init__(self):
         self.model = "cascade"
@@ -353,19 +362,3 @@ def from_config(table: dict) -> ServoModel:
         raise ServoConfigError("model", f"the closed loop is unstable (poles "
                                f"{np.array2string(model.poles(), precision=3)})")
     return model
-
-
-def tune_cascade(wn: float, R: float, J: float | None = None) -> dict:
-    """Sato's gains for one common velocity-loop response ``wn`` (rad/s).
-
-    ``Kpp = (1/R)(4/27) wn`` (eq. 2: critical damping, a double pole at ``-wn/3``),
-    ``Kvp = wn J`` (eq. 1) and ``Kvi = wn / 4``, which makes the PI velocity loop on ``1/(J s)``
-    critically damped (the paper does not print its rule for ``Kvi``; this is ours).
-    """
-    gains = {"model": "cascade", "wn": float(wn), "R": float(R),
-             "Kpp": float(4.0 * wn / (27.0 * R))}
-    if J is not None:
-        gains["J"] = float(J)
-        gains["Kvp"] = float(wn * J)
-        gains["Kvi"] = float(wn / 4.0)
-    return gains

@@ -92,3 +92,26 @@ def test_limit_override_parsing(tmp_path):
     assert "C v=180 a=360 j=100 deg/s^k" in (tmp_path / "sato_ellipse.csv").read_text()
     r = run("convert", TOOLPATHS / "sato_ellipse.nc", "--limit", "C.j_max")
     assert r.returncode == 2
+
+
+def test_identify_prints_kpp_and_writes_it(tmp_path):
+    import numpy as np
+
+    from compensation.servo import from_config
+
+    model = from_config(dict(model="three-loop", Kpp=95.1, Kpi=0.0, Kvp=1000.0, Kvi=10.0,
+                             Kt=100.0, J=5.4663e-2, b=0.1))
+    t = np.arange(3000) * 1e-3
+    r = np.where(t < 0.5, 0.0, 20.0 * (t - 0.5))
+    y = model.simulate(r, 1e-3)
+    log = tmp_path / "ramp.csv"
+    with open(log, "w") as fh:
+        fh.write("# units: t=s X=mm\nt,X_command,X_feedback\n")
+        np.savetxt(fh, np.column_stack([t, r, y]), delimiter=",", fmt="%.9f")
+    proc = run("identify", str(log), "--axis", "X", "--test", "ramp", "--set", "95.1")
+    assert proc.returncode == 0, proc.stderr
+    value = float(proc.stdout.split("Kpp ")[1].split()[0])
+    assert abs(value - 95.1) < 0.01 * 95.1 and "actual/set 1" in proc.stdout
+    bad = run("identify", str(log), "--axis", "Q", "--test", "ramp")
+    assert bad.returncode == 2 and "ramp.csv: no columns for axis Q" in bad.stderr
+    assert "Traceback" not in bad.stderr

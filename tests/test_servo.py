@@ -7,7 +7,8 @@ import pytest
 
 import trajgen
 from conftest import MACHINES
-from compensation.servo import Cascade, ServoConfigError, ThreeLoop, from_config, tune_cascade
+from compensation.sato import tune_cascade
+from compensation.servo import Cascade, ServoConfigError, ThreeLoop, from_config
 
 PERIOD = 1e-3
 TABLE4 = dict(model="three-loop", Kpp=95.1, Kpi=50.0, Kvp=1000.0, Kvi=10.0, Kt=100.0,

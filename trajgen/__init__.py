@@ -6,6 +6,10 @@ The public API::
     machine = trajgen.load_machine("machine.toml")   # kinematics + limits + servo models
     result = trajgen.convert(program, machine, period=1e-3, retime="feed")
     result.write("out/")                             # CSV with a metadata header
+
+Compensation: ``convert(..., retime="jerk-optimal", compensate="inverse")`` (or ``static``,
+``corrected``, ``optimal``); ``simulate`` runs commands through the machine's twin;
+``identify`` gets servo parameters from a run log; ``learn`` runs learning control.
 """
 
 from .errors import (GCodeError, InputFileError, KinematicsError, LimitError,
@@ -17,7 +21,8 @@ from .path import Path, build_path
 from .pipeline import ConvertResult, convert
 from .retime import TimeLaw
 from .simulate import SimulationResult, simulate
-from .tuning import tune
+from .tuning import identify, tune
+from .learning import learn
 from .trajectory import Trajectory
 
 __version__ = "0.1.0"
@@ -26,6 +31,7 @@ __all__ = [
     "parse", "Program", "build_path", "Path", "load_machine", "default_machine",
     "machine_from_dict", "Machine", "AxisLimits", "convert", "ConvertResult",
     "TimeLaw", "Trajectory", "read", "write", "simulate", "SimulationResult", "tune",
+    "identify", "learn",
     "GCodeError", "MachineConfigError", "KinematicsError", "LimitError", "InputFileError",
     "RetimeError", "TrajgenError", "USER_ERRORS", "__version__",
 ]

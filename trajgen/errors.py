@@ -18,6 +18,7 @@ __all__ = [
     "ProgramTooLongError",
     "RetimeError",
     "SimulationError",
+    "CompensationError",
     "USER_ERRORS",
 ]
 
@@ -119,6 +120,10 @@ class RetimeError(TrajgenError, RuntimeError):
 
 class SimulationError(TrajgenError, ValueError):
     """A command file and a reference program (or machine) that do not belong together."""
+
+
+class CompensationError(TrajgenError, ValueError):
+    """A pre-warp strategy that cannot run with these options or this machine."""
 
 
 USER_ERRORS = (TrajgenError, KinematicsError)

@@ -193,6 +193,17 @@ class Machine:
         return _build(new, self.source, self.sha256 + "+" + _digest_overrides(overrides),
                       self.base_dir)
 
+    def with_time_scale(self, factor: float) -> "Machine":
+        """A copy whose limits are those of a time law ``1/factor`` times slower:
+        v x factor, a x factor^2, j x factor^3 (strokes unchanged)."""
+        overrides = {}
+        for name in self.axis_names:
+            lim = self.axes[name].in_file_units()
+            overrides[f"{name}.v_max"] = lim["v_max"] * factor
+            overrides[f"{name}.a_max"] = lim["a_max"] * factor ** 2
+            overrides[f"{name}.j_max"] = lim["j_max"] * factor ** 3
+        return self.with_limits(overrides)
+
     def describe_limits(self) -> str:
         """One line with every axis's limits in file units, for output headers."""
         parts = []

@@ -17,7 +17,7 @@ from pathlib import Path as FsPath
 import numpy as np
 
 from . import io as tio
-from .errors import GCodeError
+from .errors import CompensationError, GCodeError, TrajgenError
 from .gcode import AXES, Program, parse
 from .machine import Machine, default_machine, load_machine
 from .path import Path, build_path
@@ -27,7 +27,8 @@ from .errors import ProgramTooLongError
 from .sampling import stream
 from .trajectory import PeakTracker, Trajectory
 
-__all__ = ["convert", "ConvertResult", "resolve_machine", "resolve_program", "check_axes"]
+__all__ = ["convert", "ConvertResult", "resolve_machine", "resolve_program", "check_axes",
+           "promised_limits"]
 
 FORMAT_VERSION = "1"
 
@@ -138,10 +139,135 @@ def summarize(program: Program, path: Path, peaks: dict, names, units, law: Time
     }
 
 
+def promised_limits(retime: str, machine: Machine):
+    """``(axes, orders)`` of the limits a time law keeps: None when it keeps none."""
+    if retime == "feed":
+        return None
+    if retime == "sato":
+        return ([machine.axis_names.index("C")] if "C" in machine.axis_names else []), (1, 2, 3)
+    return None, ((1, 2) if retime == "toppra" else (1, 2, 3))
+
+
+def _compensated(whole: Trajectory, path: Path, law: TimeLaw, mach: Machine, period: float,
+                 compensate: str, options: dict, run_log, learn_from, retime: str):
+    """The compensated (or learned) commands, checked against the limits the time law keeps."""
+    from compensation.prewarp import Context, prewarp
+
+    from .retime.core import check_limits
+
+    poses = None
+    if compensate == "optimal":
+        s, _, _ = law.evaluate(whole.t)
+        (q,) = path.evaluate(s, 0)
+        poses = mach.poses(q)
+    if learn_from is not None:
+        values = _learned(whole, mach, period, learn_from)
+    else:
+        log = _log_columns(run_log, whole) if run_log is not None else None
+        context = Context(machine=mach, period=period, poses=poses, run_log=log,
+                          options=dict(options))
+        try:
+            values = prewarp(whole.t, whole.values, compensate, context)
+        except ValueError as exc:
+            if isinstance(exc, TrajgenError):
+                raise
+            raise CompensationError(f"compensate={compensate}: {exc}") from None
+    spec = promised_limits(retime, mach)
+    worst = None
+    if spec is not None:
+        axes, orders = spec
+        if axes is None or len(axes):
+            v, a, j = mach.limit_arrays()
+            worst = check_limits(values, period, v, a, j, orders=orders, axes=axes)
+    return values, worst
+
+
+LIMIT_SCALE_TRIES = 8
+LEAD_S = 0.25          # s at rest before the motion of a smoothed law (room for pre-action)
+
+
+def _smoothed_law(law: TimeLaw, mach: Machine, period: float, smooth) -> TimeLaw:
+    """The law averaged for compensation: over the widths ``smooth`` (s), or for ``True``
+    widths from the machine's servo models."""
+    from compensation.prewarp import axis_models
+
+    from .retime.smoothing import smoothed, widths_for
+
+    if smooth is not True:
+        return smoothed(law, tuple(float(w) for w in smooth), lead=LEAD_S)
+    models = axis_models(mach)
+    if not models:
+        return smoothed(law, (), lead=LEAD_S)
+    coef = np.max([np.abs(m.model.error_coefficients(4, actual=True)[1:])
+                   for m in models.values()], axis=0)
+    return smoothed(law, widths_for(coef, period), lead=LEAD_S)
+
+
+def _tightened(timing: Machine, worst, current: dict | None) -> dict:
+    """``current`` timing limits with the violated quantity (v, a or j) of every axis cut by
+    the excess, 5 % more: one axis alone cut leaves the retimer a harder problem than all
+    (the axes' shares of a path's motion are coupled)."""
+    ratio, _, _, order, _, _ = worst
+    quantity = ("v_max", "a_max", "j_max")[order - 1]
+    out = dict(current or {})
+    for name in timing.axis_names:
+        value = timing.axes[name].in_file_units()[quantity]
+        if np.isfinite(value):
+            out[f"{name}.{quantity}"] = value / (ratio * 1.05)
+    return out
+
+
+def format_limits(limits: dict | None) -> str:
+    """``"C.j_max=1200;X.a_max=1800"`` (sorted, 6 significant digits), "" for none."""
+    return ";".join(f"{k}={v:.6g}" for k, v in sorted((limits or {}).items()))
+
+
+def parse_limits(text: str) -> dict:
+    """The inverse of :func:`format_limits`."""
+    out = {}
+    for item in filter(None, str(text or "").split(";")):
+        key, _, value = item.partition("=")
+        out[key.strip()] = float(value)
+    return out
+
+
+def _log_columns(run_log, whole: Trajectory) -> dict:
+    """A run log's columns by axis, checked against the commands (same samples and axes)."""
+    from compensation.identify import Log, read_log
+
+    from .errors import SimulationError
+
+    log = run_log if isinstance(run_log, Log) else read_log(run_log)
+    if log.t.size != whole.t.size:
+        raise SimulationError(f"{log.source}: {log.t.size} samples, the commands have "
+                              f"{whole.t.size}: not a run of this program with these options")
+    return {name: cols for name, cols in log.columns.items() if name in whole.names}
+
+
+def _learned(whole: Trajectory, mach: Machine, period: float, learn_from) -> np.ndarray:
+    from compensation.learning import aligned_error, learn_step
+    from compensation.prewarp import axis_models
+
+    log = _log_columns(learn_from, whole)
+    models = axis_models(mach)
+    out = np.array(whole.values, float)
+    for i, name in enumerate(whole.names):
+        if name not in models or name not in log or "feedback" not in log[name]:
+            continue
+        model = models[name].model
+        u = log[name]["command"] if "command" in log[name] else whole.values[:, i]
+        e = aligned_error(whole.values[:, i], log[name]["feedback"], model.delay_cycles(period))
+        out[:, i] = learn_step(u, e, model.discrete(period), period)
+    return out
+
+
 def convert(program, machine=None, *, period: float = 1e-3, retime: str = "feed",
             compensate: str = "none", chord_tol: float = 0.5e-3, limits: dict | None = None,
             blend_tol: float | None = None, blend_tol_rot: float | None = None,
-            max_samples: int = MAX_SAMPLES, **retime_options) -> ConvertResult:
+            max_samples: int = MAX_SAMPLES, compensate_options: dict | None = None,
+            run_log=None, learn_from=None, allow_limit_scale: bool = False,
+            smooth: bool | None = None, timing_limits: dict | None = None,
+            **retime_options) -> ConvertResult:
     """Convert a program into machine-axis commands at the servo period.
 
     Parameters
@@ -158,7 +284,30 @@ def convert(program, machine=None, *, period: float = 1e-3, retime: str = "feed"
         velocity and acceleration limits) or ``"jerk-optimal"`` (minimum time under every
         axis's velocity, acceleration and jerk limits, CasADi + IPOPT).
     compensate : str
-        Pre-warp strategy: ``"none"``.
+        Pre-warp strategy (:mod:`compensation.prewarp`): ``"none"``, ``"static"``,
+        ``"corrected"``, ``"inverse"`` or ``"optimal"``; the machine's servo models are the
+        compensator's. The compensated commands must keep the limits the time law keeps
+        (every axis's v, a, j for ``jerk-optimal``; v, a for ``toppra``; C for ``sato``; none
+        for ``feed``): a ``LimitError`` otherwise.
+    compensate_options : dict, optional
+        Strategy options (``inverse_method``, ``k_window``, ``optimal_window``,
+        ``optimal_tolerance``).
+    run_log : path or Log, optional
+        A measured run's log for ``corrected`` (its actual tracking error).
+    learn_from : path or Log, optional
+        A run log of these commands: the output is the next iteration of learning control,
+        ``u + Q[G^-1 e]`` (:mod:`compensation.learning`), instead of a strategy's command.
+    allow_limit_scale : bool
+        When the compensated commands exceed a limit, retime on a tighter limit of that axis
+        and quantity (by the ratio of the excess, 5 % more; up to 8 tries) instead of raising;
+        the tightened limits are recorded in the metadata (``timing_limits``).
+    smooth : bool or sequence of float, optional
+        Average the time law for compensation (:mod:`trajgen.retime.smoothing`; ``True``:
+        widths from the servo models, or the widths in s), after 0.25 s at rest: on by default
+        when compensating, so that the pre-warped command can keep the jerk limit.
+    timing_limits : dict, optional
+        Limits for the retimer only (``{"C.j_max": 1200.0}``, file units); the commands are
+        still checked against the machine's.
     chord_tol : float
         Arc sampling tolerance, mm.
     limits : dict, optional
@@ -192,6 +341,13 @@ def convert(program, machine=None, *, period: float = 1e-3, retime: str = "feed"
     mach = resolve_machine(machine)
     if limits:
         mach = mach.with_limits(limits)
+    compensating = compensate != "none" or learn_from is not None
+    tries = int(retime_options.pop("_tries", 0))      # slowed laws so far (allow_limit_scale)
+    if smooth is None:
+        smooth = compensating
+    # the retimer may run on tighter limits (``timing_limits``, or found by
+    # ``allow_limit_scale``) than the machine's, against which the commands are checked
+    timing = mach.with_limits(timing_limits) if timing_limits else mach
     prog = resolve_program(program)
     check_axes(prog, mach)
     geometry = build_path(prog, chord_tol=chord_tol)
@@ -200,9 +356,11 @@ def convert(program, machine=None, *, period: float = 1e-3, retime: str = "feed"
     t0 = time.perf_counter()
     if retime != "feed":
         retime_options.update(blend_tol=blend_tol, blend_tol_rot=blend_tol_rot)
-    law = run_retime(geometry, mach, period, retime, **retime_options)
+    law = run_retime(geometry, timing, period, retime, **retime_options)
     solve_s = time.perf_counter() - t0
     geometry = law.info.get("path", geometry)  # the blended path when corners were blended
+    if smooth is not False:
+        law = _smoothed_law(law, mach, period, smooth)
     if law.n_samples > max_samples:
         raise ProgramTooLongError(prog.source or "<program>", law.n_samples, law.duration,
                                   period, max_samples)
@@ -225,10 +383,39 @@ def convert(program, machine=None, *, period: float = 1e-3, retime: str = "feed"
         "samples": law.n_samples,
         "duration_s": round(float(law.duration), 9),
     }
+    if smooth is not False:      # recorded only when used: plain outputs keep their header
+        meta["smooth"] = ",".join(f"{w:g}" for w in law.info.get("smoothing_widths_s", [])) \
+            or "0"
+    if timing_limits:
+        meta["timing_limits"] = format_limits(timing_limits)
     commands = stream(geometry, law, mach, meta)
-    if law.n_samples <= MATERIALISE_SAMPLES or compensate != "none":
+    if law.n_samples <= MATERIALISE_SAMPLES or compensate != "none" or learn_from is not None:
         whole = commands.materialise()
-        values = prewarp(whole.t, whole.values, compensate, {"machine": mach, "period": period})
+        values = whole.values
+        if compensating:
+            from .retime.core import violation_error
+
+            values, worst = _compensated(whole, geometry, law, mach, period, compensate,
+                                         compensate_options or {}, run_log, learn_from, retime)
+            if worst is not None:
+                what = "learned commands" if learn_from is not None else \
+                    f"{compensate} compensation"
+                if not allow_limit_scale or tries >= LIMIT_SCALE_TRIES:
+                    hint = (f"the {what} exceeds it even on a time law slowed {tries} times"
+                            if allow_limit_scale else
+                            f"the {what} exceeds it; --allow-limit-scale slows the time law")
+                    raise violation_error(mach, worst, hint=hint)
+                retime_options.pop("blend_tol", None)
+                retime_options.pop("blend_tol_rot", None)
+                return convert(prog, mach, period=period, retime=retime,
+                               compensate=compensate, chord_tol=chord_tol,
+                               blend_tol=blend_tol, blend_tol_rot=blend_tol_rot,
+                               max_samples=max_samples, compensate_options=compensate_options,
+                               run_log=run_log, learn_from=learn_from, smooth=smooth,
+                               allow_limit_scale=True,
+                               timing_limits=_tightened(timing, worst, timing_limits),
+                               _tries=tries + 1, **retime_options)
+            meta["compensate"] = compensate if learn_from is None else "learned"
         commands = Trajectory(t=whole.t, values=values, names=whole.names, units=whole.units,
                               metadata=meta)
     from .retime.core import check_stroke

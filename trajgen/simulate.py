@@ -141,7 +141,7 @@ def simulate(commands, machine, reference, *, out_dir=None, log=None, plots: boo
     from compensation.contour import exact_contour_error, tracking_error, wen_contour_error
     from compensation.twin import twin_from_machine
 
-    from .pipeline import convert, resolve_machine
+    from .pipeline import convert, parse_limits, resolve_machine
 
     if hasattr(commands, "trajectory") and hasattr(commands, "time_law"):
         commands = commands.trajectory
@@ -160,6 +160,11 @@ def simulate(commands, machine, reference, *, out_dir=None, log=None, plots: boo
     blend = meta.get("blend_tol_mm")
     if blend not in (None, "", "program (G64 P)"):
         options["blend_tol"] = float(blend)
+    smooth = str(meta.get("smooth", "") or "")
+    if smooth and smooth.lower() != "false":
+        options["smooth"] = [float(w) for w in smooth.split(",")]
+    if meta.get("timing_limits"):
+        options["timing_limits"] = parse_limits(meta["timing_limits"])
     options.update(convert_options)
     ref = convert(reference, mach, **options)
     if ref.time_law.n_samples != traj.t.size:

@@ -2,7 +2,7 @@
 
 Every axis gets the same velocity-loop response ``wn`` (partial model matching: the axes then
 answer a command alike, so their errors do not distort the path) and the position gain of
-critical damping, ``Kpp = (1/R)(4/27) wn`` (:func:`compensation.servo.tune_cascade`). ``R``
+critical damping, ``Kpp = (1/R)(4/27) wn`` (:func:`compensation.sato.tune_cascade`). ``R``
 and ``J`` come from the axis's ``[servo.<axis>]`` table (``R`` defaults to 1 for a rotary
 axis, whose loop runs in table angle).
 """
@@ -17,7 +17,9 @@ from .errors import InputFileError, MachineConfigError
 from .io import atomic_write
 from .machine import Machine
 
-__all__ = ["tune", "write_gains"]
+__all__ = ["tune", "write_gains", "identify", "IDENTIFY_TESTS"]
+
+IDENTIFY_TESTS = ("ramp", "accel", "delay", "fit")
 
 
 def tune(machine: Machine, wn: float, axes=None) -> dict:
@@ -32,7 +34,8 @@ def tune(machine: Machine, wn: float, axes=None) -> dict:
         The axes to tune (default: every axis with a servo table, or every axis when the
         machine has none).
     """
-    from compensation.servo import from_config, tune_cascade
+    from compensation.sato import tune_cascade
+    from compensation.servo import from_config
 
     if not (np.isfinite(wn) and wn > 0):
         raise ValueError(f"wn must be a positive number of rad/s, got {wn!r}")
@@ -60,9 +63,10 @@ def tune(machine: Machine, wn: float, axes=None) -> dict:
     return out
 
 
-def write_gains(path, gains: dict) -> FsPath:
-    """Write tuned gains into the ``[servo.<axis>]`` tables of the machine file at ``path``,
-    keeping its comments and every other key (tomlkit), atomically."""
+def write_gains(path, gains: dict, note: str | None = None) -> FsPath:
+    """Write gains into the ``[servo.<axis>]`` tables of the machine file at ``path``,
+    keeping its comments and every other key (tomlkit), atomically; ``note`` is the comment
+    on each value written (default: the tune that made them)."""
     import tomlkit
 
     path = FsPath(path)
@@ -73,13 +77,69 @@ def write_gains(path, gains: dict) -> FsPath:
     servo = doc.setdefault("servo", tomlkit.table(is_super_table=True))
     for axis, g in gains.items():
         table = servo.setdefault(axis, tomlkit.table())
-        for key in ("model", "wn", "R", "Kpp", "J", "Kvp", "Kvi"):
+        for key in ("model", "wn", "R", "Kpp", "J", "Kvp", "Kvi", "Kpi", "Kvff", "delay"):
             if key in g:
                 value = g[key]
                 item = tomlkit.item(float(f"{value:.9g}") if isinstance(value, float) else value)
-                if key in ("Kpp", "Kvp", "Kvi"):   # the old value's comment would be stale
-                    item.comment(f"trajgen tune, wn = {g['wn']:g} rad/s")
+                if key not in ("model", "R", "J"):   # the old value's comment would be stale
+                    item.comment(note or f"trajgen tune, wn = {g['wn']:g} rad/s")
                 table[key] = item
     with atomic_write(path) as fh:
         fh.write(tomlkit.dumps(doc))
     return path
+
+
+def identify(log, axis: str, test: str, machine=None, *, kpp: float | None = None,
+             set_value: float | None = None, counts_per_unit: dict | None = None) -> dict:
+    """Identify servo parameters of one axis from a run log (:mod:`compensation.identify`).
+
+    Parameters
+    ----------
+    log : path or compensation.identify.Log
+    axis : str
+    test : "ramp" (Kpp, 1/s), "accel" (Kpi, 1/s; needs ``kpp`` or the machine's), "delay"
+        (s) or "fit" (the machine's model for the axis, fitted to the whole run).
+    machine : Machine or path, optional
+        The axis's ``[servo.<axis>]`` gives the model and start values (fit), Kpp and Kvff
+        (accel) and the lag to subtract from a cross-correlation delay.
+    set_value : float, optional
+        The set value of the tested parameter (prints Wen's actual/set coefficient).
+
+    Returns
+    -------
+    dict of name -> Estimate in machine-file terms (``Kpp`` of a cascade axis in
+    rad/(mm s), divided by its ``R``), and ``"rms"`` for a fit.
+    """
+    from compensation import identify as ident
+    from compensation.servo import from_config
+
+    from .pipeline import resolve_machine
+
+    if test not in IDENTIFY_TESTS:
+        raise ValueError(f"unknown test {test!r} (known: {', '.join(IDENTIFY_TESTS)})")
+    data = log if isinstance(log, ident.Log) else ident.read_log(log, counts_per_unit)
+    mach = resolve_machine(machine) if machine is not None else None
+    table = dict(mach.servo.get(axis, {})) if mach is not None else {}
+    if test == "ramp":
+        est = ident.ramp(data, axis, set_value)
+        R = float(table.get("R", 1.0)) if table.get("model") == "cascade" else 1.0
+        if R != 1.0:
+            est = ident.Estimate("Kpp", est.value / R, est.stderr / R,
+                                 None if set_value is None else set_value / R, est.samples)
+        return {"Kpp": est}
+    if test == "accel":
+        if kpp is None:
+            if "Kpp" not in table:
+                raise MachineConfigError(getattr(mach, "source", "<machine>"),
+                                         f"servo.{axis}.Kpp", "accel needs Kpp (--kpp or "
+                                         "the machine file)")
+            kpp = float(table["Kpp"]) * float(table.get("R", 1.0) if table.get("model") ==
+                                              "cascade" else 1.0)
+        return {"Kpi": ident.accel(data, axis, kpp, float(table.get("Kvff", 0.0)), set_value)}
+    model = from_config(table) if table else None
+    if test == "delay":
+        return {"delay": ident.delay(data, axis, model)}
+    if not table:
+        raise MachineConfigError(getattr(mach, "source", "<machine>"), f"servo.{axis}",
+                                 "fit needs the axis's model and start values")
+    return ident.fit(data, axis, table.get("model", "cascade"), table)

@@ -1,0 +1,123 @@
+"""Pre-warp strategies: on one Table-4 axis against closed forms, and through the pipeline."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import trajgen
+from conftest import MACHINES, TOOLPATHS
+from compensation.inversion import stable_inverse
+from compensation.learning import aligned_error, learn_step
+from compensation.sato import s1_delay_backlash, s2_fluctuation, smooth_direction
+from compensation.servo import from_config
+from compensation.tracking import correction_factor, estimate
+
+PERIOD = 1e-3
+TABLE4 = dict(model="three-loop", Kpp=95.1, Kpi=50.0, Kvp=1000.0, Kvi=10.0, Kt=100.0,
+              J=5.4663e-2, b=0.1)
+
+
+def _cosine(seconds=4.0, amplitude=10.0, hz=1.0):
+    t = np.arange(int(seconds / PERIOD)) * PERIOD
+    return amplitude * (1 - np.cos(2 * np.pi * hz * t))
+
+
+def test_single_axis_order_none_static_corrected_inverse():
+    model = from_config(TABLE4)
+    r = _cosine()
+    err = {}
+    err["none"] = r - model.simulate(r, PERIOD)
+    est = estimate(r, model, PERIOD)
+    err["static"] = r - model.simulate(r + est, PERIOD)
+    k = correction_factor(err["none"], est)        # Wen's k from a run of r
+    err["corrected"] = r - model.simulate(r + k * est, PERIOD)
+    u = stable_inverse(r, *model.discrete(PERIOD))
+    err["inverse"] = r - model.simulate(u, PERIOD)
+    peak = {k: float(np.max(np.abs(v))) for k, v in err.items()}
+    assert peak["none"] > peak["static"] > peak["corrected"] > peak["inverse"]
+    assert peak["inverse"] < 1e-3 * peak["none"]
+
+
+def test_stable_inverse_tracks_to_ten_ppm_with_an_in_loop_delay():
+    model = from_config(dict(model="cascade", wn=250.0, R=1.5915494, Kpp=23.270623,
+                             delay=0.002))
+    r = np.concatenate([np.zeros(300), _cosine(amplitude=5.0), np.zeros(300)])  # rest: room
+    u = stable_inverse(r, *model.discrete(PERIOD))
+    assert np.max(np.abs(r - model.simulate(u, PERIOD))) < 1e-5 * np.max(np.abs(r))
+
+
+def test_learning_converges_with_a_model_20_percent_off():
+    plant = from_config(TABLE4)
+    model = from_config({**TABLE4, "Kpp": 95.1 * 1.2, "Kvp": 800.0})
+    r = _cosine()
+    u = r.copy()
+    peaks = []
+    for _ in range(5):
+        e = aligned_error(r, plant.simulate(u, PERIOD), 0)
+        peaks.append(float(np.max(np.abs(e))))
+        u = learn_step(u, e, model.discrete(PERIOD), PERIOD)
+    assert peaks[-1] < 0.1 * peaks[0]
+    assert all(b < a for a, b in zip(peaks, peaks[1:]))
+
+
+def test_sato_compensators_switch_with_the_direction():
+    t = np.arange(4000) * PERIOD
+    c = np.radians(20.0) * np.sin(2 * np.pi * 0.25 * t)     # CCW, then CW from t = 1 s
+    d = smooth_direction(np.gradient(c, PERIOD), PERIOD, 0.1)
+    assert d[500] == 1.0 and d[2000] == -1.0
+    assert np.max(np.abs(np.diff(d))) < 0.05                 # no jump: spread over 0.1 s
+    b = np.radians(0.004)
+    s1 = s1_delay_backlash(c, PERIOD, b, 0.0, 0.1)
+    assert s1[500] == pytest.approx(0.0) and s1[2000] == pytest.approx(-b)
+    s2 = s2_fluctuation(c, PERIOD, 72, 0.8, 1.2, 0.1)
+    assert s2[500] == pytest.approx(-0.8 * np.sin(72 * c[500]))
+    assert s2[2000] == pytest.approx(-1.2 * np.sin(72 * c[2000]))
+
+
+@pytest.fixture(scope="module")
+def xc():
+    machine = trajgen.load_machine(MACHINES / "sato_xyc.toml")
+    headroom = {f"{n}.j_max": machine.axes[n].in_file_units()["j_max"] * 0.5
+                for n in machine.axis_names}
+    return machine, TOOLPATHS / "sato_xc_circle.nc", headroom
+
+
+def _check_within_limits(result):
+    from trajgen.retime.core import check_limits
+
+    v, a, j = result.machine.limit_arrays()
+    values = result.trajectory.values
+    assert check_limits(values, 1e-3, v, a, j) is None
+
+
+def test_inverse_cuts_the_contour_error_within_the_limits(xc):
+    machine, program, headroom = xc
+    none = trajgen.convert(program, machine, retime="jerk-optimal", smooth=True,
+                           timing_limits=headroom)
+    inv = trajgen.convert(program, machine, retime="jerk-optimal", compensate="inverse",
+                          timing_limits=headroom)
+    assert inv.time_law.n_samples == none.time_law.n_samples
+    assert inv.metadata["smooth"] and inv.metadata["timing_limits"]
+    _check_within_limits(inv)
+    before = trajgen.simulate(none, machine, program, plots=False).metrics
+    after = trajgen.simulate(inv, machine, program, plots=False).metrics
+    assert after["contour_error_rms_um"] < 0.2 * before["contour_error_rms_um"]
+    assert after["contour_error_max_um"] < 0.5 * before["contour_error_max_um"]
+    # the tool point now keeps to the reference instant too (X lagged 450 um behind it)
+    assert after["tcp_tracking_error_max_um"] < 0.05 * before["tcp_tracking_error_max_um"]
+
+
+def test_a_compensation_over_a_limit_is_refused_or_slowed(xc):
+    machine, program, _ = xc
+    with pytest.raises(trajgen.LimitError, match="axis C: .*jerk.*--allow-limit-scale"):
+        trajgen.convert(program, machine, retime="jerk-optimal", compensate="static")
+    slowed = trajgen.convert(program, machine, retime="jerk-optimal", compensate="static",
+                             allow_limit_scale=True)
+    assert "j_max" in slowed.metadata["timing_limits"]
+    _check_within_limits(slowed)
+
+
+def test_unknown_strategy_names_the_known_ones():
+    with pytest.raises(ValueError, match="static, corrected, inverse, optimal"):
+        trajgen.convert(TOOLPATHS / "sato_xc_circle.nc", compensate="magic")
