@@ -158,9 +158,15 @@ def optimise(u0: np.ndarray, predict, models, q_ref: np.ndarray, pj: np.ndarray,
             du = _window(u, y, q_ref, pj, tj, models, free, fixed_lim, start, w, ext - stop,
                          mu, lam)
             if du is not None:
-                u[start:stop, free] += du
-                y = predict(u)
-                solved += 1
+                # keep the step only if the full (nonlinear: friction) prediction agrees
+                trial = u.copy()
+                trial[start:stop, free] += du
+                y_trial = predict(trial)
+                new = np.einsum("nim,nm->ni", pj[start:ext], y_trial[start:ext]
+                                - q_ref[start:ext])
+                if np.sum(new ** 2) < np.sum(err ** 2) or over:
+                    u, y = trial, y_trial
+                    solved += 1
         if stop >= n:
             break
         start += keep

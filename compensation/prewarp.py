@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["STRATEGIES", "prewarp", "Context", "axis_models", "predict"]
+__all__ = ["STRATEGIES", "prewarp", "Context", "axis_models", "predict", "loop_target"]
 
 
 @dataclass
@@ -56,12 +56,18 @@ def axis_models(machine) -> dict:
     return twin_from_machine(machine).axes
 
 
-def _friction(axis, r: np.ndarray, period: float) -> np.ndarray:
-    """The displacement the model's friction causes along the command ``r`` (0 without it)."""
-    if not (axis.coulomb or axis.viscous):
+def _friction(axis, r: np.ndarray, period: float, coulomb: bool = True) -> np.ndarray:
+    """The displacement the model's friction causes along the command ``r`` (0 without it;
+    the viscous part only without ``coulomb``)."""
+    c = axis.coulomb if coulomb else 0.0
+    if not (c or axis.viscous):
         return np.zeros_like(r)
+    from dataclasses import replace
+
+    from .twin import friction_torque
+
     v = np.gradient(r, period) / getattr(axis.model, "R", 1.0)
-    torque = axis.coulomb * np.sign(v) + axis.viscous * v
+    torque = friction_torque(replace(axis, coulomb=c), v)
     return axis.model.disturbance_response(torque, period)
 
 
@@ -133,15 +139,23 @@ def _inverse(t, values, context):
 
     period = context.period
     method = context.options.get("inverse_method", "zpetc")
+    coulomb = bool(context.options.get("coulomb_friction", True))
 
     def one(axis, r, i):
-        target = r - _friction(axis, r, period)
         if method == "feedforward":
             if axis.model.model != "cascade":
                 raise ValueError(f"inverse_method 'feedforward' needs a cascade model; "
                                  f"{context.machine.axis_names[i]} is {axis.model.model}")
-            return feedforward_prefilter(target, axis.model, period)
-        return stable_inverse(target, *axis.model.discrete(period))
+            invert = lambda target: feedforward_prefilter(target, axis.model, period)  # noqa
+        else:
+            model_dt = axis.model.discrete(period)
+            invert = lambda target: stable_inverse(target, *model_dt)  # noqa: E731
+        # the friction response along the reference is aimed off (the drive meets it along
+        # the command, a little earlier); its Coulomb step at a reversal would need an
+        # impulse in the command, which the band limit spreads (``coulomb_friction = False``:
+        # the viscous part only)
+        target = r - _friction(axis, r, period, coulomb=coulomb)
+        return r + _band_limited((invert(target) - r)[:, None], context)[:, 0]
 
     return _each_axis(values, context, one)
 
@@ -155,12 +169,12 @@ def _optimal(t, values, context):
     machine = context.machine
     names = machine.axis_names
     models = axis_models(machine)
-    u0 = values + _band_limited(_inverse(t, values, context) - values, context)
+    u0 = _inverse(t, values, context)
     pj, tj = contour_jacobians(machine.kinematics, context.poses, period)
     discrete = [models[n].model.discrete(period) if n in models else None for n in names]
     v, a, j = machine.limit_arrays()
     opts = context.options
-    return optimise(u0, lambda u: predict(models, names, u, period, friction_of=values),
+    return optimise(u0, lambda u: predict(models, names, u, period),
                     discrete, values, pj, tj, (v, a, j), period,
                     window=int(opts.get("optimal_window", 150)),
                     tolerance=float(opts.get("optimal_tolerance", 1e-5)), info=context.info)
@@ -185,6 +199,13 @@ def _sato(out, values, context):
             out[:, i] += sato_compensation(values[:, i], context.period, table,
                                            rotary=units[i] == "rad", j_max=float(j[i]))
     return out
+
+
+def loop_target(values: np.ndarray, machine, period: float) -> np.ndarray:
+    """What each axis's loop must follow for the axis to be at ``values``: the values plus
+    Sato's S1/S2 where the machine configures them (a semi-closed loop sees the motor, on the
+    other side of the backlash and the worm)."""
+    return _sato(values, values, Context(machine=machine, period=period))
 
 
 def _band_limited(correction: np.ndarray, context: Context) -> np.ndarray:
@@ -217,7 +238,8 @@ def prewarp(t: np.ndarray, values: np.ndarray, method: str = "none",
     # ``r``, so the strategies shape that target
     target = _sato(values, values, context)
     out = STRATEGIES[method](t, target, context)
-    if method != "optimal":        # optimal keeps the limits itself, from a band-limited start
+    # optimal keeps the limits itself (from a band-limited start); inverse band-limits itself
+    if method not in ("optimal", "inverse"):
         out = target + _band_limited(out - target, context)
     if not np.all(np.isfinite(out)):
         raise ValueError(f"the {method} compensation produced non-finite commands")

@@ -7,8 +7,10 @@ For every axis with a ``[servo.<axis>]`` table the twin runs, on the whole comma
    feedback delay inside the loop where the controller closes it (``cascade``);
 2. friction, Coulomb ``coulomb`` (N m) and viscous ``viscous`` (N m s/rad) at the motor, as a
    torque through the loop's disturbance response. The torque follows the commanded velocity
-   (known before the run, so the whole response is one linear filter); the quadrant glitch at
-   a reversal is the loop's response to the torque's jump;
+   (known before the run, so the whole response is one linear filter), the Coulomb part as
+   ``tanh(v / coulomb_velocity)`` (rad/s at the motor, default 0.05: a step at a reversal, and
+   no full torque flipping with the noise of a command at rest); the quadrant glitch at a
+   reversal is the loop's response to the torque's jump;
 3. for a semi-closed axis (one with a ``backlash`` or a worm), the drive train between motor and
    table: backlash ``backlash`` as a play of that total width (the table in contact on the side
    of the first motion, where the axis was referenced: it follows the motor exactly until the
@@ -36,7 +38,10 @@ from .servo import ServoConfigError, ServoModel, from_config
 __all__ = ["AxisTwin", "Twin", "TwinResult", "axis_twin", "twin_from_machine", "play",
            "TWIN_KEYS"]
 
-TWIN_KEYS = {"backlash", "worm_cw", "worm_ccw", "worm_teeth", "coulomb", "viscous", "quantum"}
+TWIN_KEYS = {"backlash", "worm_cw", "worm_ccw", "worm_teeth", "coulomb", "viscous", "quantum",
+             "coulomb_velocity"}
+COULOMB_VELOCITY = 0.05    # rad/s at the motor: the default width of the Coulomb friction's
+                           # tanh (0.08 mm/s on a 10 mm lead)
 _ANGLES = {"backlash", "worm_cw", "worm_ccw", "quantum"}   # deg in the file for a rotary axis
 
 
@@ -53,6 +58,7 @@ class AxisTwin:
     coulomb: float = 0.0
     viscous: float = 0.0
     quantum: float = 0.0
+    coulomb_velocity: float = COULOMB_VELOCITY
 
     @property
     def semi_closed(self) -> bool:
@@ -82,7 +88,7 @@ class TwinResult:
 def play(x: np.ndarray, width: float) -> np.ndarray:
     """The table behind a backlash of total ``width`` driven by the motor position ``x`` (n,):
     ``y_k = clip(y_k-1, x_k - width/2, x_k + width/2)``, in contact on the side of the first
-    motion and offset so that ``y_0 = x_0``.
+    motion that exceeds half the play and offset so that ``y_0 = x_0``.
 
     Within a run of one direction the recursion is a running maximum (or minimum), so the
     loop is over the reversals of ``x``, not its samples.
@@ -101,8 +107,12 @@ def play(x: np.ndarray, width: float) -> np.ndarray:
     filled = direction[moving][np.maximum(np.searchsorted(moving, np.arange(dx.size),
                                                           side="right") - 1, 0)]
     filled[:moving[0]] = direction[moving[0]]
+    # contact on the side of the first motion that takes the play up (a motion smaller than
+    # the play, noise of a pre-warp at rest, does not decide the side)
+    far = np.flatnonzero(np.abs(x - x[0]) > half)
+    first = np.sign(x[far[0]] - x[0]) if far.size else filled[0]
     y = np.empty_like(x)
-    y[0] = x[0] - half * filled[0]     # contact on the side of the first motion
+    y[0] = x[0] - half * first
     starts = np.concatenate(([0], np.flatnonzero(np.diff(filled)) + 1))
     stops = np.concatenate((starts[1:], [dx.size]))
     for a, b in zip(starts, stops):     # one numpy call per run of one direction
@@ -111,7 +121,7 @@ def play(x: np.ndarray, width: float) -> np.ndarray:
             y[a + 1:b + 1] = np.maximum.accumulate(np.maximum(seg - half, y[a]))
         else:
             y[a + 1:b + 1] = np.minimum.accumulate(np.minimum(seg + half, y[a]))
-    return y + half * filled[0]        # measured from that contact: the table starts at x[0]
+    return y + half * first            # measured from that contact: the table starts at x[0]
 
 
 def _delayed(x: np.ndarray, cycles: int) -> np.ndarray:
@@ -160,7 +170,7 @@ class Twin:
         loop = model.simulate(r, period)
         if axis.coulomb or axis.viscous:
             v_ref = np.gradient(r, period) / getattr(model, "R", 1.0)   # motor rad/s
-            torque = axis.coulomb * np.sign(v_ref) + axis.viscous * v_ref
+            torque = friction_torque(axis, v_ref)
             loop = loop + model.disturbance_response(torque, period)
         actual = loop
         if axis.semi_closed:
@@ -174,6 +184,14 @@ class Twin:
         feedback = _delayed(seen, model.delay_cycles(period))
         return dict(actual=actual, loop=loop, feedback=feedback, fe_controller=r - feedback,
                     fe_drive=r - seen, velocity=np.gradient(loop, period))
+
+
+def friction_torque(axis: AxisTwin, velocity: np.ndarray) -> np.ndarray:
+    """Friction torque (N m) at motor velocity ``velocity`` (rad/s): Coulomb, regularised as
+    ``coulomb tanh(v / coulomb_velocity)`` (a command at rest whose last digits wiggle meets
+    no full Coulomb torque flipping with them), plus viscous."""
+    width = max(axis.coulomb_velocity, 1e-12)
+    return axis.coulomb * np.tanh(velocity / width) + axis.viscous * velocity
 
 
 def _carry(direction: np.ndarray) -> np.ndarray:

@@ -121,3 +121,27 @@ def test_a_compensation_over_a_limit_is_refused_or_slowed(xc):
 def test_unknown_strategy_names_the_known_ones():
     with pytest.raises(ValueError, match="static, corrected, inverse, optimal"):
         trajgen.convert(TOOLPATHS / "sato_xc_circle.nc", compensate="magic")
+
+
+def test_learning_from_twin_runs_with_a_model_off_cuts_the_error(xc, tmp_path):
+    import tomlkit
+
+    machine, program, headroom = xc
+    doc = tomlkit.parse((MACHINES / "sato_xyc.toml").read_text())
+    for table in doc["servo"].values():          # the compensator 15-20 % off, no friction
+        for key, factor in (("Kpp", 1.2), ("wn", 0.8), ("Kvp", 0.85), ("delay", 0.8)):
+            if key in table:
+                table[key] = float(table[key]) * factor
+    for table in doc["twin"].values():
+        table.pop("coulomb", None)
+        table.pop("viscous", None)
+    off = tmp_path / "off.toml"
+    off.write_text(tomlkit.dumps(doc))
+    runs = []
+    result = trajgen.learn(program, off, twin=machine, iterations=3, timing_limits=headroom,
+                           log_dir=tmp_path, callback=lambda k, m: runs.append(m))
+    peaks = [m["contour_error_max_um"] for m in runs]
+    assert peaks[2] < 0.6 * peaks[0], peaks
+    assert [h["contour_error_max_um"] for h in result.summary["learning"]] == peaks
+    assert (tmp_path / "run3.csv").exists()
+    _check_within_limits(result)

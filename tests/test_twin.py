@@ -131,3 +131,22 @@ def test_twin_errors_name_the_key():
         trajgen.machine_from_dict({**m, "twin": {"C": {"backlash": -1.0}}})
     with pytest.raises(trajgen.MachineConfigError, match=r"twin\.C\.spring"):
         trajgen.machine_from_dict({**m, "twin": {"C": {"spring": 1.0}}})
+
+
+def test_play_side_is_set_by_the_first_motion_beyond_the_play():
+    from compensation.twin import play
+
+    x = np.concatenate([[0.0, -1e-9, 0.0], np.linspace(0.0, 1.0, 50)])  # noise, then +
+    y = play(x, 0.1)
+    assert y[0] == 0.0 and y[-1] == pytest.approx(1.0)    # in contact on the + side
+
+
+def test_coulomb_friction_is_a_tanh_of_the_velocity():
+    from compensation.twin import AxisTwin, friction_torque
+
+    axis = AxisTwin(name="X", model=None, coulomb=0.08, viscous=5e-4)
+    v = np.array([-10.0, -1e-6, 0.0, 1e-6, 10.0])
+    torque = friction_torque(axis, v)
+    assert torque[2] == 0.0 and abs(torque[1]) < 1e-4 * 0.08       # no flip at rest
+    assert torque[4] == pytest.approx(0.08 + 5e-3, rel=1e-9)
+    assert torque[0] == pytest.approx(-torque[4])

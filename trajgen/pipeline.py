@@ -246,17 +246,18 @@ def _log_columns(run_log, whole: Trajectory) -> dict:
 
 def _learned(whole: Trajectory, mach: Machine, period: float, learn_from) -> np.ndarray:
     from compensation.learning import aligned_error, learn_step
-    from compensation.prewarp import axis_models
+    from compensation.prewarp import axis_models, loop_target
 
     log = _log_columns(learn_from, whole)
     models = axis_models(mach)
+    target = loop_target(whole.values, mach, period)    # the feedback sees the loop's side
     out = np.array(whole.values, float)
     for i, name in enumerate(whole.names):
         if name not in models or name not in log or "feedback" not in log[name]:
             continue
         model = models[name].model
-        u = log[name]["command"] if "command" in log[name] else whole.values[:, i]
-        e = aligned_error(whole.values[:, i], log[name]["feedback"], model.delay_cycles(period))
+        u = log[name]["command"] if "command" in log[name] else target[:, i]
+        e = aligned_error(target[:, i], log[name]["feedback"], model.delay_cycles(period))
         out[:, i] = learn_step(u, e, model.discrete(period), period)
     return out
 
