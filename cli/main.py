@@ -283,6 +283,89 @@ def tune(
             typer.echo(f"wrote {machine}")
 
 
+@app.command()
+def batch(
+    inputs: List[Path] = typer.Argument(..., help="Programs, folders (recursive) or text "
+                                                  "files listing programs."),
+    machine: Optional[Path] = typer.Option(None, "-m", "--machine", help="Machine file."),
+    outdir: Path = typer.Option(Path("out"), "-o", "--outdir", help="Output folder."),
+    period: float = typer.Option(1e-3, "--period", help="Servo period, s."),
+    fmt: str = typer.Option("csv", "--format", help="csv, npz or gcode."),
+    retime: str = typer.Option("feed", "--retime", help="Time law: " + ", ".join(RETIME_CHOICES)),
+    compensate: str = typer.Option("none", "--compensate",
+                                   help="Pre-warp: " + ", ".join(COMPENSATE_CHOICES)),
+    workers: Optional[int] = typer.Option(None, "--workers",
+                                          help="Processes (default: the number of cores)."),
+    executor: str = typer.Option("process", "--executor", help="process or dask."),
+    scheduler: Optional[str] = typer.Option(None, "--scheduler",
+                                            help="dask scheduler address (default: a "
+                                                 "LocalCluster here)."),
+    resume: bool = typer.Option(False, "--resume", help="Skip inputs the manifest has done."),
+    fail_fast: bool = typer.Option(False, "--fail-fast", help="Stop at the first failure."),
+    json_lines: bool = typer.Option(False, "--json", help="One JSON line per input on stdout."),
+    quiet: bool = typer.Option(False, "-q", "--quiet", help="Only the summary and errors."),
+):
+    """Convert a library of programs: one output per input under OUTDIR (the input tree
+    mirrored), OUTDIR/manifest.jsonl, a summary; exit 2 if any input failed."""
+    _check_choice("--format", fmt, FORMAT_CHOICES)
+    _check_choice("--retime", retime, RETIME_CHOICES)
+    _check_choice("--compensate", compensate, COMPENSATE_CHOICES)
+    _check_choice("--executor", executor, ["process", "dask"])
+    if workers is not None and workers < 1:
+        raise typer.BadParameter("--workers must be >= 1")
+    if not period > 0:
+        raise typer.BadParameter("--period must be > 0")
+    bar = None if json_lines else _progress(quiet, 0)
+    task = bar.add_task("converting", total=None) if bar else None
+    started = [0.0]
+
+    def on_record(rec, done, total):
+        import time
+
+        if json_lines:
+            typer.echo(json.dumps({"event": "file", "done": done, "total": total, **rec},
+                                  sort_keys=True))
+        elif bar:
+            rate = done / max(time.perf_counter() - started[0], 1e-9)
+            bar.update(task, completed=done, total=total,
+                       description=f"{Path(rec['input']).name} ({rate:.2g} files/s)")
+        if rec["status"] != "ok" and not json_lines:
+            _err(f"{rec['error']}")
+
+    with _guarded():
+        import time
+
+        import trajgen
+
+        started[0] = time.perf_counter()
+        if bar:
+            bar.start()
+        try:
+            summary = trajgen.batch(inputs, machine, outdir, workers=workers, executor=executor,
+                                    scheduler=scheduler, resume=resume, fail_fast=fail_fast,
+                                    on_record=on_record, retime=retime, compensate=compensate,
+                                    period=period, format=fmt)
+        finally:
+            if bar:
+                bar.stop()
+    failed = summary.failed
+    line = (f"{len(summary.records)} inputs: {summary.ok} ok ({summary.skipped} skipped as "
+            f"done), {len(failed)} failed, {summary.seconds:.1f} s"
+            + ("; stopped at the first failure" if summary.stopped else "")
+            + f"; manifest {outdir / 'manifest.jsonl'}")
+    if json_lines:
+        typer.echo(json.dumps({"event": "summary", "inputs": len(summary.records),
+                               "ok": summary.ok, "skipped": summary.skipped,
+                               "failed": [r["input"] for r in failed],
+                               "stopped": summary.stopped, "seconds": summary.seconds}))
+    else:
+        typer.echo(line)
+        for rec in failed:
+            typer.echo(f"  failed: {rec['input']}: {rec['error']}")
+    if failed:
+        raise typer.Exit(2)
+
+
 IDENTIFY_TESTS = ["ramp", "accel", "delay", "fit"]
 
 

@@ -23,6 +23,7 @@ from .retime import TimeLaw
 from .simulate import SimulationResult, simulate
 from .tuning import identify, tune
 from .learning import learn
+from .batch import batch, BatchSummary
 from .trajectory import Trajectory
 
 __version__ = "0.1.0"
@@ -31,7 +32,7 @@ __all__ = [
     "parse", "Program", "build_path", "Path", "load_machine", "default_machine",
     "machine_from_dict", "Machine", "AxisLimits", "convert", "ConvertResult",
     "TimeLaw", "Trajectory", "read", "write", "simulate", "SimulationResult", "tune",
-    "identify", "learn",
+    "identify", "learn", "batch", "BatchSummary",
     "GCodeError", "MachineConfigError", "KinematicsError", "LimitError", "InputFileError",
     "RetimeError", "TrajgenError", "USER_ERRORS", "__version__",
 ]

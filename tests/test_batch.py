@@ -1,0 +1,137 @@
+"""trajgen batch: mirrored outputs, manifest, failure isolation, determinism, resume, dask."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+import trajgen
+from conftest import TOOLPATHS
+
+EXE = shutil.which("trajgen") or str(Path(sys.executable).parent / "trajgen")
+BAD = "G21 G90\nG1 X10 Y10 F100\nG1 X20 Q\n"
+
+
+def library(root: Path, copies: int = 2) -> Path:
+    lib = root / "lib"
+    (lib / "sub").mkdir(parents=True)
+    shutil.copy(TOOLPATHS / "sato_ellipse.nc", lib / "ellipse.nc")
+    for k in range(copies):
+        shutil.copy(TOOLPATHS / "sato_xc_circle.nc", lib / "sub" / f"circle{k}.ngc")
+    (lib / "sub" / "bad.nc").write_text(BAD)
+    (lib / "notes.md").write_text("not a program")
+    return lib
+
+
+def manifest(out: Path) -> list[dict]:
+    return [json.loads(line) for line in (out / "manifest.jsonl").read_text().splitlines()]
+
+
+def test_mirrors_the_tree_records_every_input_and_isolates_the_failure(tmp_path):
+    lib = library(tmp_path)
+    out = tmp_path / "out"
+    summary = trajgen.batch([lib], None, out, workers=1, period=0.01)
+    assert summary.ok == 3 and [r["input"] for r in summary.failed] == [str(lib / "sub/bad.nc")]
+    assert (out / "ellipse.csv").exists() and (out / "sub" / "circle1.csv").exists()
+    assert not (out / "sub" / "bad.csv").exists() and not list(out.rglob("*.part"))
+    lines = manifest(out)
+    assert [Path(r["input"]).name for r in lines] == ["ellipse.nc", "bad.nc", "circle0.ngc",
+                                                      "circle1.ngc"]
+    bad = lines[1]
+    assert bad["status"] == "error" and bad["error"].startswith(f"{lib / 'sub/bad.nc'}:3:")
+    ok = lines[0]
+    assert ok["status"] == "ok" and ok["duration_s"] > 0 and ok["peaks"]["X"]["v_peak"] > 0
+    assert ok["machine_sha256"] == trajgen.default_machine().sha256
+    assert ok["options"] == {"period": 0.01, "retime": "feed", "compensate": "none",
+                             "format": "csv"} and len(ok["output_sha256"]) == 64
+
+
+def test_same_bytes_whatever_the_number_of_workers_and_the_executor(tmp_path):
+    lib = library(tmp_path, copies=3)
+    digests = []
+    for workers, executor, scheduler in ((1, "process", None), (2, "process", None),
+                                         (2, "dask", "inprocess")):
+        out = tmp_path / f"out{workers}{executor}"
+        s = trajgen.batch([lib], None, out, workers=workers, executor=executor,
+                          scheduler=scheduler, period=0.01)
+        assert s.ok == 4
+        digests.append({Path(r["output"]).relative_to(out).as_posix(): r["output_sha256"]
+                        for r in s.records if r["status"] == "ok"})
+    assert digests[0] == digests[1] == digests[2]
+
+
+def test_resume_skips_what_is_done_and_redoes_what_changed(tmp_path):
+    lib = library(tmp_path)
+    out = tmp_path / "out"
+    trajgen.batch([lib], None, out, workers=1, period=0.01)
+    again = trajgen.batch([lib], None, out, workers=1, period=0.01, resume=True)
+    assert again.skipped == 3 and again.ok == 3          # the failure is tried again
+    (out / "ellipse.csv").write_text("edited")            # a damaged output is redone
+    shutil.copy(TOOLPATHS / "sato_ellipse.nc", lib / "sub" / "circle0.ngc")  # a new input
+    third = trajgen.batch([lib], None, out, workers=1, period=0.01, resume=True)
+    assert third.skipped == 1
+    assert (out / "ellipse.csv").read_text().startswith("#")
+    other = trajgen.batch([lib], None, out, workers=1, period=0.02, resume=True)
+    assert other.skipped == 0                             # other options: all redone
+    assert len(manifest(out)) == 4
+
+
+def test_fail_fast_stops_at_the_first_failure(tmp_path):
+    lib = library(tmp_path)
+    s = trajgen.batch([lib], None, tmp_path / "out", workers=1, fail_fast=True, period=0.01)
+    assert s.stopped and len(s.records) == 2 and s.records[-1]["status"] == "error"
+
+
+def test_list_file_inputs_and_cli_exit_codes(tmp_path):
+    lib = library(tmp_path)
+    listing = tmp_path / "programs.txt"
+    listing.write_text("# two programs\nlib/ellipse.nc\nlib/sub/circle0.ngc\n")
+    r = subprocess.run([EXE, "batch", str(listing), "-o", str(tmp_path / "out"), "--period",
+                        "0.01", "--json"], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    events = [json.loads(line) for line in r.stdout.splitlines()]
+    assert events[-1]["event"] == "summary" and events[-1]["ok"] == 2
+    assert (tmp_path / "out" / "lib" / "sub" / "circle0.csv").exists()
+    r = subprocess.run([EXE, "batch", str(lib), "-o", str(tmp_path / "out2"), "--period",
+                        "0.01", "--workers", "2"], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 2 and "3 ok" in r.stdout and "failed: " in r.stdout
+    assert "Traceback" not in r.stderr and "bad.nc:3:" in r.stderr
+    r = subprocess.run([EXE, "batch", str(tmp_path / "missing"), "-o", str(tmp_path / "o3")],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "missing: no such file or folder" in r.stderr
+
+
+def test_an_interrupted_batch_resumes_without_redoing_or_half_files(tmp_path):
+    lib = tmp_path / "lib"
+    lib.mkdir()
+    for k in range(8):
+        shutil.copy(TOOLPATHS / "sato_ellipse.nc", lib / f"p{k}.nc")
+    out = tmp_path / "out"
+    cmd = [EXE, "batch", str(lib), "-o", str(out), "--workers", "1", "--retime", "toppra",
+           "-q"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while time.time() < deadline:
+        text = (out / "manifest.jsonl").read_text() if (out / "manifest.jsonl").exists() else ""
+        if text.count("\n") >= 2:
+            break
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    proc.communicate(timeout=120)
+    assert proc.returncode in (130, 2, 1) or proc.returncode < 0
+    assert not list(out.rglob("*.part"))
+    done = [json.loads(line) for line in (out / "manifest.jsonl").read_text().splitlines()
+            if line.strip()]
+    assert 2 <= len(done) < 8
+    before = {r["output"]: os.stat(r["output"]).st_mtime_ns for r in done}
+    s = trajgen.batch([lib], None, out, workers=1, retime="toppra", resume=True)
+    assert s.ok == 8 and s.skipped == len(done)
+    assert all(os.stat(p).st_mtime_ns == m for p, m in before.items())
