@@ -1,6 +1,8 @@
 """Compensation on the twin: every strategy's contour error as a reduction against ``none``.
 
-Run: ``python bench/bench_compensation.py [toolpath ...]`` (default: the five shipped ones).
+Run: ``python bench/bench_compensation.py [toolpath ...] [--pmm-optimal]`` (default: the five
+shipped ones; ``optimal`` on the PMM only with ``--pmm-optimal``: it takes about 15 minutes
+for the rabbit).
 
 For each toolpath the time law is found once: jerk-optimal on half the machine's jerk limits,
 averaged for compensation (:mod:`trajgen.retime.smoothing`), slowed further where the
@@ -34,6 +36,7 @@ import trajgen  # noqa: E402
 TOOLPATHS = {"sato_xc_circle": "sato_xyc", "sato_ellipse": "sato_xyc",
              "sato_3axis_nonuniform": "sato_xyc", "pmm_rabbit": "pmm",
              "pmm_rtcp_sweep": "pmm"}
+PMM_OPTIMAL = "--pmm-optimal" in sys.argv
 OFF = {"Kpp": 1.2, "wn": 0.8, "J": 1.2, "Kvp": 0.85, "Kvi": 1.15, "Kpi": 0.8, "delay": 0.8}
 
 
@@ -80,7 +83,12 @@ def toolpath(name: str, machine_name: str) -> None:
           flush=True)
     common = dict(retime="jerk-optimal", smooth=True, timing_limits=timing)
     base = None
-    for strategy in ("none", "static", "corrected", "inverse", "optimal"):
+    # optimal on the PMM: 932 s for the 15,536-sample rabbit on this machine (5 axes, a QP per
+    # window): left out by default, ``--pmm-optimal`` runs it
+    slow = machine_name == "pmm" and not PMM_OPTIMAL
+    strategies = [s for s in ("none", "static", "corrected", "inverse", "optimal")
+                  if not (slow and s == "optimal")]
+    for strategy in strategies:
         t0 = time.perf_counter()
         try:
             result = trajgen.convert(program, machine, compensate=strategy, **common)
@@ -92,7 +100,7 @@ def toolpath(name: str, machine_name: str) -> None:
         if base is None:
             base = (m["contour_error_max_um"], m["contour_error_rms_um"])
     off = off_machine(machine_name)
-    for strategy in ("inverse", "optimal"):
+    for strategy in [s for s in ("inverse", "optimal") if not (slow and s == "optimal")]:
         t0 = time.perf_counter()
         try:
             result = trajgen.convert(program, off, compensate=strategy, **common)
@@ -157,7 +165,7 @@ def optimal_speed(samples: int = 100_000) -> None:
 
 
 if __name__ == "__main__":
-    names = sys.argv[1:] or list(TOOLPATHS)
+    names = [a for a in sys.argv[1:] if not a.startswith("--")] or list(TOOLPATHS)
     single_axis()
     for name in names:
         toolpath(name, TOOLPATHS[name])

@@ -143,7 +143,7 @@ def from_config(table: dict) -> Kinematics:
     if not isinstance(table, dict):
         raise KinematicsConfigError("", "must be a table")
     kind = table.get("type")
-    if kind not in REGISTRY:
+    if not isinstance(kind, str) or kind not in REGISTRY:
         known = ", ".join(f'"{k}"' for k in REGISTRY)
         raise KinematicsConfigError("type", f"unknown kinematics {kind!r} (known: {known})")
     module, cls = REGISTRY[kind].split(":")

@@ -115,3 +115,13 @@ def test_identify_prints_kpp_and_writes_it(tmp_path):
     bad = run("identify", str(log), "--axis", "Q", "--test", "ramp")
     assert bad.returncode == 2 and "ramp.csv: no columns for axis Q" in bad.stderr
     assert "Traceback" not in bad.stderr
+
+
+def test_convert_with_a_compensation_records_it(tmp_path):
+    r = run("convert", TOOLPATHS / "sato_ellipse.nc", "-o", tmp_path, "--period", "0.01",
+            "--compensate", "static")
+    assert r.returncode == 0, r.stderr
+    header = (tmp_path / "sato_ellipse.csv").read_text().split("\n", 40)
+    assert "# compensate: static" in header and any(h.startswith("# smooth: ") for h in header)
+    bad = run("convert", TOOLPATHS / "sato_ellipse.nc", "-o", tmp_path, "--compensate", "magic")
+    assert bad.returncode == 2 and "static, corrected, inverse, optimal" in bad.stderr

@@ -216,3 +216,16 @@ def test_grid_resolves_a_tight_blend_the_feed_grid_would_miss():
     corner = path.original.s0[1]                       # the first corner's arc length
     near = lambda s: np.count_nonzero(np.abs(s - corner) < 1.0)  # noqa: E731
     assert near(fine) >= 4 * max(near(coarse), 1)      # ... and adds them at the corner
+
+
+def test_toppra_on_a_span_whose_grid_points_collapse_in_sigma():
+    # found by bench/bench_batch.py: one of its generated programs gave TOPP-RA grid points
+    # that are equal once normalised to [0, 1] ("Bad input gridpoints")
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "bench"))
+    from bench_batch import small_program
+
+    result = trajgen.convert(small_program(183), retime="toppra")
+    assert result.summary["duration_s"] > 0

@@ -74,6 +74,7 @@ def collect_inputs(inputs, extensions=EXTENSIONS) -> list[tuple[FsPath, FsPath]]
             out += [(p, p.relative_to(path)) for p in found]
         elif path.is_file() and path.suffix.lower() in LIST_SUFFIXES:
             base = path.parent
+            listed = []
             for k, line in enumerate(path.read_text(encoding="utf-8").splitlines(), start=1):
                 line = line.split("#", 1)[0].strip()
                 if not line:
@@ -81,11 +82,14 @@ def collect_inputs(inputs, extensions=EXTENSIONS) -> list[tuple[FsPath, FsPath]]
                 p = FsPath(line) if FsPath(line).is_absolute() else base / line
                 if not p.is_file():
                     raise InputFileError(f"{path}:{k}", f"no such file: {line}")
-                try:
-                    rel = p.resolve().relative_to(base.resolve())
-                except ValueError:
-                    rel = FsPath(p.name)
-                out.append((p, rel))
+                listed.append(p)
+            # mirrored below the list's folder, or below the listed files' common folder
+            # when they are elsewhere
+            resolved = [p.resolve() for p in listed]
+            root = base.resolve()
+            if not all(r.is_relative_to(root) for r in resolved) and resolved:
+                root = FsPath(os.path.commonpath([r.parent for r in resolved]))
+            out += [(p, r.relative_to(root)) for p, r in zip(listed, resolved)]
         elif path.is_file():
             out.append((path, FsPath(path.name)))
         else:
@@ -199,6 +203,12 @@ def batch(inputs, machine=None, outdir="out", *, workers: int | None = None,
     Returns
     -------
     BatchSummary
+
+    Notes
+    -----
+    Worker processes are started with ``spawn`` (no fork of a process that may hold solver
+    threads), which imports the calling script again: call ``batch`` from under
+    ``if __name__ == "__main__":`` in a script.
     """
     from .pipeline import resolve_machine
 

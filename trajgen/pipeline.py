@@ -186,6 +186,17 @@ LIMIT_SCALE_TRIES = 8
 LEAD_S = 0.25          # s at rest before the motion of a smoothed law (room for pre-action)
 
 
+def _check_length(geometry: Path, prog: Program, period: float, max_samples: int) -> None:
+    """Refuse before retiming a program whose feed moves alone, at their programmed feed (no
+    time law goes faster), need more than ``max_samples``: a retimer would build its grid
+    first (a 1e9 mm arc is one line of G-code)."""
+    moving = np.isfinite(geometry.feed) & (geometry.feed > 0)
+    least = float(np.sum(geometry.length[moving] / geometry.feed[moving]))
+    if least / period > max_samples:
+        raise ProgramTooLongError(prog.source or "<program>", int(least / period), least,
+                                  period, max_samples)
+
+
 def _smoothed_law(law: TimeLaw, mach: Machine, period: float, smooth) -> TimeLaw:
     """The law averaged for compensation: over the widths ``smooth`` (s), or for ``True``
     widths from the machine's servo models."""
@@ -354,6 +365,7 @@ def convert(program, machine=None, *, period: float = 1e-3, retime: str = "feed"
     geometry = build_path(prog, chord_tol=chord_tol)
     if len(geometry) == 0:
         raise GCodeError(1, 1, "the program has no motion", prog.source)
+    _check_length(geometry, prog, period, max_samples)
     t0 = time.perf_counter()
     if retime != "feed":
         retime_options.update(blend_tol=blend_tol, blend_tol_rot=blend_tol_rot)

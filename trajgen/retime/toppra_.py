@@ -88,7 +88,15 @@ def toppra_velocity(grid: AxisGrid, v: np.ndarray, a: np.ndarray,
     moving = np.flatnonzero(((np.abs(q1) + np.abs(q2)).max(axis=0) > 0) & np.isfinite(a))
     if moving.size == 0:
         moving = np.array([], dtype=int)
-    path = _GridPath(sigma, grid.q[:, moving], L * q1[:, moving], L * L * q2[:, moving])
+    # grid points closer than sigma's rounding collapse to one: TOPP-RA needs them strictly
+    # increasing; the velocity of a dropped point is its neighbour's
+    keep = np.concatenate(([True], np.diff(sigma) > 0))
+    if not keep[-1]:                 # the end repeats an earlier point: keep the end instead
+        keep[np.flatnonzero(keep)[-1]] = False
+        keep[-1] = True
+    sigma, xmax = sigma[keep], xmax[keep]
+    path = _GridPath(sigma, grid.q[keep][:, moving], L * q1[keep][:, moving],
+                     L * L * q2[keep][:, moving])
     speed = _SpeedBound(xmax, max(path.dof, 1))
     constraints = [speed]
     if moving.size:
@@ -103,6 +111,7 @@ def toppra_velocity(grid: AxisGrid, v: np.ndarray, a: np.ndarray,
     if sd is None or np.any(~np.isfinite(sd)):
         raise RetimeError("TOPP-RA found no parameterization of the span")
     sd = np.maximum(np.asarray(sd, float), 0.0) * L
+    sd = sd[np.cumsum(keep) - 1]               # back on every grid point
     sd[0] = sd[-1] = 0.0
     return sd
 
