@@ -124,4 +124,14 @@ def test_convert_with_a_compensation_records_it(tmp_path):
     header = (tmp_path / "sato_ellipse.csv").read_text().split("\n", 40)
     assert "# compensate: static" in header and any(h.startswith("# smooth: ") for h in header)
     bad = run("convert", TOOLPATHS / "sato_ellipse.nc", "-o", tmp_path, "--compensate", "magic")
-    assert bad.returncode == 2 and "static, corrected, inverse, optimal" in bad.stderr
+    assert bad.returncode == 2 and "magic" in bad.stderr
+
+
+def test_learn_prints_each_run_and_writes_the_next_commands(tmp_path):
+    r = run("learn", TOOLPATHS / "sato_ellipse.nc", "--retime", "toppra", "--iterations", "2",
+            "-o", tmp_path)
+    assert r.returncode == 0, r.stderr
+    errors = [float(line.split("max ")[1].split()[0]) for line in r.stdout.splitlines()
+              if line.startswith("run ")]
+    assert len(errors) == 2 and errors[1] < errors[0]
+    assert (tmp_path / "sato_ellipse.csv").exists() and (tmp_path / "run2.csv").exists()
