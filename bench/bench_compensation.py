@@ -69,6 +69,19 @@ def line(label, m, base, seconds):
               f"({seconds:5.1f} s)", flush=True)
 
 
+def measure(program, compensator, twin, strategy, common, label, base):
+    """Convert with the compensator's models, run on the twin's machine, print one line."""
+    t0 = time.perf_counter()
+    try:
+        result = trajgen.convert(program, compensator, compensate=strategy, **common)
+    except trajgen.LimitError as exc:
+        print(f"  {label:22s} LimitError: {exc}", flush=True)
+        return None
+    m = trajgen.simulate(result, twin, program, plots=False).metrics
+    line(label, m, base, time.perf_counter() - t0)
+    return m
+
+
 def toolpath(name: str, machine_name: str) -> None:
     machine = trajgen.load_machine(ROOT / "data" / "machines" / f"{machine_name}.toml")
     program = ROOT / "data" / "toolpaths" / f"{name}.nc"
@@ -89,26 +102,12 @@ def toolpath(name: str, machine_name: str) -> None:
     strategies = [s for s in ("none", "static", "corrected", "inverse", "optimal")
                   if not (slow and s == "optimal")]
     for strategy in strategies:
-        t0 = time.perf_counter()
-        try:
-            result = trajgen.convert(program, machine, compensate=strategy, **common)
-        except trajgen.LimitError as exc:
-            print(f"  {strategy:22s} LimitError: {exc}", flush=True)
-            continue
-        m = trajgen.simulate(result, machine, program, plots=False).metrics
-        line(strategy, m, base, time.perf_counter() - t0)
-        if base is None:
+        m = measure(program, machine, machine, strategy, common, strategy, base)
+        if base is None and m is not None:
             base = (m["contour_error_max_um"], m["contour_error_rms_um"])
     off = off_machine(machine_name)
     for strategy in [s for s in ("inverse", "optimal") if not (slow and s == "optimal")]:
-        t0 = time.perf_counter()
-        try:
-            result = trajgen.convert(program, off, compensate=strategy, **common)
-        except trajgen.LimitError as exc:
-            print(f"  off: {strategy:17s} LimitError: {exc}", flush=True)
-            continue
-        m = trajgen.simulate(result, machine, program, plots=False).metrics
-        line(f"off: {strategy}", m, base, time.perf_counter() - t0)
+        measure(program, off, machine, strategy, common, f"off: {strategy}", base)
     t0 = time.perf_counter()
     runs = []
     try:

@@ -27,6 +27,14 @@ RETIME_CHOICES = ["feed", "sato", "toppra", "jerk-optimal"]  # = trajgen.retime.
 COMPENSATE_CHOICES = ["none", "static", "corrected", "inverse", "optimal"]  # = prewarp
 FORMAT_CHOICES = ["csv", "npz", "gcode"]
 
+# options that convert and batch share
+OUTDIR_OPTION = typer.Option(Path("out"), "-o", "--outdir", help="Output folder.")
+PERIOD_OPTION = typer.Option(1e-3, "--period", help="Servo period, s.")
+FORMAT_OPTION = typer.Option("csv", "--format", help="csv, npz or gcode.")
+RETIME_OPTION = typer.Option("feed", "--retime", help="Time law: " + ", ".join(RETIME_CHOICES))
+COMPENSATE_OPTION = typer.Option("none", "--compensate",
+                                 help="Pre-warp: " + ", ".join(COMPENSATE_CHOICES))
+
 
 def _err(line: str) -> None:
     typer.echo(line, err=True)
@@ -64,17 +72,7 @@ def _guarded():
 
 
 def _parse_limits(items: list[str]) -> dict:
-    out = {}
-    for item in items or []:
-        key, sep, value = item.partition("=")
-        try:
-            if not sep:
-                raise ValueError
-            out[key.strip()] = float(value)
-        except ValueError:
-            raise typer.BadParameter(f"--limit {item!r}: expected AXIS.QUANTITY=NUMBER "
-                                     "(e.g. C.j_max=3600)") from None
-    return out
+    return _parse_pairs(items, "--limit", "AXIS.QUANTITY=NUMBER (e.g. C.j_max=3600)")
 
 
 def _progress(quiet: bool, total: int):
@@ -93,12 +91,11 @@ def convert(
     inputs: List[Path] = typer.Argument(..., help="G-code programs to convert."),
     machine: Optional[Path] = typer.Option(None, "-m", "--machine",
                                            help="Machine file (default: the Sato XYC apparatus)."),
-    outdir: Path = typer.Option(Path("out"), "-o", "--outdir", help="Output folder."),
-    period: float = typer.Option(1e-3, "--period", help="Servo period, s."),
-    fmt: str = typer.Option("csv", "--format", help="csv, npz or gcode."),
-    retime: str = typer.Option("feed", "--retime", help="Time law: " + ", ".join(RETIME_CHOICES)),
-    compensate: str = typer.Option("none", "--compensate",
-                                   help="Pre-warp: " + ", ".join(COMPENSATE_CHOICES)),
+    outdir: Path = OUTDIR_OPTION,
+    period: float = PERIOD_OPTION,
+    fmt: str = FORMAT_OPTION,
+    retime: str = RETIME_OPTION,
+    compensate: str = COMPENSATE_OPTION,
     limit: List[str] = typer.Option([], "--limit", help="Override a limit: C.j_max=3600."),
     blend_tol: Optional[float] = typer.Option(
         None, "--blend-tol", help="Blend corners within this many mm (default: G64 P)."),
@@ -288,12 +285,11 @@ def batch(
     inputs: List[Path] = typer.Argument(..., help="Programs, folders (recursive) or text "
                                                   "files listing programs."),
     machine: Optional[Path] = typer.Option(None, "-m", "--machine", help="Machine file."),
-    outdir: Path = typer.Option(Path("out"), "-o", "--outdir", help="Output folder."),
-    period: float = typer.Option(1e-3, "--period", help="Servo period, s."),
-    fmt: str = typer.Option("csv", "--format", help="csv, npz or gcode."),
-    retime: str = typer.Option("feed", "--retime", help="Time law: " + ", ".join(RETIME_CHOICES)),
-    compensate: str = typer.Option("none", "--compensate",
-                                   help="Pre-warp: " + ", ".join(COMPENSATE_CHOICES)),
+    outdir: Path = OUTDIR_OPTION,
+    period: float = PERIOD_OPTION,
+    fmt: str = FORMAT_OPTION,
+    retime: str = RETIME_OPTION,
+    compensate: str = COMPENSATE_OPTION,
     workers: Optional[int] = typer.Option(None, "--workers",
                                           help="Processes (default: the number of cores)."),
     executor: str = typer.Option("process", "--executor", help="process or dask."),
@@ -390,7 +386,7 @@ def identify(
     _check_choice("--test", test, IDENTIFY_TESTS)
     if write and machine is None:
         raise typer.BadParameter("--write needs --machine")
-    per_unit = {k: v for k, v in _parse_pairs(counts, "--counts").items()}
+    per_unit = _parse_pairs(counts, "--counts")
     with _guarded():
         import trajgen
 
@@ -445,7 +441,8 @@ def learn(
         typer.echo(f"{written}: the commands after {iterations} runs")
 
 
-def _parse_pairs(items: list[str], option: str) -> dict:
+def _parse_pairs(items: list[str], option: str, form: str = "NAME=NUMBER") -> dict:
+    """``["A=1", ...]`` -> ``{"A": 1.0}``, or a usage error naming the option."""
     out = {}
     for item in items or []:
         key, sep, value = item.partition("=")
@@ -454,7 +451,7 @@ def _parse_pairs(items: list[str], option: str) -> dict:
                 raise ValueError
             out[key.strip()] = float(value)
         except ValueError:
-            raise typer.BadParameter(f"{option} {item!r}: expected NAME=NUMBER") from None
+            raise typer.BadParameter(f"{option} {item!r}: expected {form}") from None
     return out
 
 
