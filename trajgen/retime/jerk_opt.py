@@ -34,8 +34,8 @@ import time
 
 import numpy as np
 
-from ..errors import LimitError
-from .core import Context, SpanLaw, check_limits, on_grid, run_method, sample_law
+from .core import (Context, SpanLaw, check_limits, on_grid, run_method, sample_law,
+                   violation_error)
 from .geometry import AxisGrid, axis_grid, grid_for, resolve_features
 from .sato import moving_average_law
 from .spans import Span
@@ -81,10 +81,8 @@ def _solve_span(ctx: Context, span: Span) -> SpanLaw:
             # it exceeds, and solve the whole span again
             scale[worst[3] - 1, worst[1]] /= worst[0] * 1.005
             added = None
-    ratio, axis, sample, order, value, limit = worst
-    raise LimitError(ctx.machine.axis_names[axis], sample, {1: "velocity", 2: "acceleration",
-                                                            3: "jerk"}[order], value, limit,
-                     "", "the jerk-limited solution still exceeds it on this span")
+    raise violation_error(ctx.machine, worst,
+                          hint="the jerk-limited solution still exceeds it on this span")
 
 
 def _solve_locally(ctx, grid, mids, scale, law, added, window):

@@ -17,8 +17,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import LimitError, RetimeError
-from .core import Context, SpanLaw, check_limits, on_grid, run_method, sample_law
+from ..errors import RetimeError
+from .core import (Context, SpanLaw, check_limits, on_grid, run_method, sample_law,
+                   violation_error)
 from .geometry import AxisGrid, axis_grid, grid_for
 from .spans import Span
 
@@ -56,9 +57,7 @@ def toppra_span(ctx: Context, span: Span, s: np.ndarray, scale: float = 1.0):
             s = _refine(s, where)
         else:
             tighten[axis] /= ratio
-    raise LimitError(ctx.machine.axis_names[worst[1]], worst[2],
-                     {1: "velocity", 2: "acceleration"}[worst[3]], worst[4], worst[5], "",
-                     "TOPP-RA could not meet it on this span")
+    raise violation_error(ctx.machine, worst, hint="TOPP-RA could not meet it on this span")
 
 
 def toppra_velocity(grid: AxisGrid, v: np.ndarray, a: np.ndarray,
