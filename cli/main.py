@@ -311,29 +311,26 @@ def batch(
         raise typer.BadParameter("--workers must be >= 1")
     if not period > 0:
         raise typer.BadParameter("--period must be > 0")
+    import time
+
     bar = None if json_lines else _progress(quiet, 0)
     task = bar.add_task("converting", total=None) if bar else None
-    started = [0.0]
+    started = time.perf_counter()
 
     def on_record(rec, done, total):
-        import time
-
         if json_lines:
             typer.echo(json.dumps({"event": "file", "done": done, "total": total, **rec},
                                   sort_keys=True))
         elif bar:
-            rate = done / max(time.perf_counter() - started[0], 1e-9)
+            rate = done / max(time.perf_counter() - started, 1e-9)
             bar.update(task, completed=done, total=total,
                        description=f"{Path(rec['input']).name} ({rate:.2g} files/s)")
         if rec["status"] != "ok" and not json_lines:
             _err(f"{rec['error']}")
 
     with _guarded():
-        import time
-
         import trajgen
 
-        started[0] = time.perf_counter()
         if bar:
             bar.start()
         try:

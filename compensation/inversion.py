@@ -21,7 +21,13 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["zpetc_parts", "stable_inverse", "feedforward_prefilter"]
+__all__ = ["zpetc_parts", "stable_inverse", "feedforward_prefilter", "zero_phase_lowpass",
+           "CUTOFF_HZ"]
+
+#: default band of a pre-warp correction and of the learning filter, Hz: an exact inverse
+#: answers every kink of a command with an impulse in its derivatives; above the loops'
+#: bandwidth it buys little accuracy and would break the jerk limit
+CUTOFF_HZ = 10.0
 
 _OUTSIDE = 1.0 - 1e-9     # zeros with |z| at or above this go into B-
 
@@ -88,3 +94,17 @@ def feedforward_prefilter(r: np.ndarray, model, period: float) -> np.ndarray:
     r = np.asarray(r, float)
     zi = lfilter_zi(b, a).reshape((-1,) + (1,) * (r.ndim - 1)) * r[0]
     return lfilter(b, a, r, axis=0, zi=zi)[0]
+
+
+def zero_phase_lowpass(x: np.ndarray, period: float, cutoff_hz: float | None = CUTOFF_HZ
+                       ) -> np.ndarray:
+    """``x`` (n,) or (n, m) through a 2nd-order Butterworth at ``cutoff_hz`` run forward and
+    backward (no phase); unchanged for a cutoff of None or 0, at or above Nyquist, or fewer
+    than 16 samples."""
+    from scipy.signal import butter, sosfiltfilt
+
+    nyquist = 0.5 / period
+    if not cutoff_hz or cutoff_hz >= nyquist or np.shape(x)[0] < 16:
+        return np.asarray(x, float)
+    sos = butter(2, cutoff_hz / nyquist, output="sos")
+    return sosfiltfilt(sos, x, axis=0, padtype="constant")

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .inversion import stable_inverse
+from .inversion import CUTOFF_HZ, stable_inverse, zero_phase_lowpass
 
 __all__ = ["learn_step", "aligned_error"]
 
@@ -30,7 +30,7 @@ def aligned_error(reference: np.ndarray, feedback: np.ndarray, delay_cycles: int
 
 
 def learn_step(u: np.ndarray, error: np.ndarray, model_dt: tuple, period: float,
-               gain: float = 1.0, cutoff_hz: float | None = 10.0) -> np.ndarray:
+               gain: float = 1.0, cutoff_hz: float | None = CUTOFF_HZ) -> np.ndarray:
     """One learning update for one axis: ``u + gain Q[G^-1 e]`` (see the module docstring).
 
     Parameters
@@ -40,11 +40,7 @@ def learn_step(u: np.ndarray, error: np.ndarray, model_dt: tuple, period: float,
     gain : learning gain (1: the whole inverse-predicted correction).
     cutoff_hz : the zero-phase low-pass ``Q`` (None: no filter).
     """
-    from scipy.signal import butter, filtfilt
-
     e = np.asarray(error, float)
-    correction = stable_inverse(e - e[0], *model_dt) + e[0]
-    if cutoff_hz is not None and cutoff_hz < 0.5 / period:
-        b, a = butter(2, cutoff_hz * 2 * period)
-        correction = filtfilt(b, a, correction, padtype="constant")
+    correction = zero_phase_lowpass(stable_inverse(e - e[0], *model_dt) + e[0], period,
+                                    cutoff_hz)
     return np.asarray(u, float) + gain * correction

@@ -141,21 +141,21 @@ def _inverse(t, values, context):
     method = context.options.get("inverse_method", "zpetc")
     coulomb = bool(context.options.get("coulomb_friction", True))
 
+    def invert(axis, target, i):
+        if method != "feedforward":
+            return stable_inverse(target, *axis.model.discrete(period))
+        if axis.model.model != "cascade":
+            raise ValueError(f"inverse_method 'feedforward' needs a cascade model; "
+                             f"{context.machine.axis_names[i]} is {axis.model.model}")
+        return feedforward_prefilter(target, axis.model, period)
+
     def one(axis, r, i):
-        if method == "feedforward":
-            if axis.model.model != "cascade":
-                raise ValueError(f"inverse_method 'feedforward' needs a cascade model; "
-                                 f"{context.machine.axis_names[i]} is {axis.model.model}")
-            invert = lambda target: feedforward_prefilter(target, axis.model, period)  # noqa
-        else:
-            model_dt = axis.model.discrete(period)
-            invert = lambda target: stable_inverse(target, *model_dt)  # noqa: E731
         # the friction response along the reference is aimed off (the drive meets it along
         # the command, a little earlier); its Coulomb step at a reversal would need an
         # impulse in the command, which the band limit spreads (``coulomb_friction = False``:
         # the viscous part only)
         target = r - _friction(axis, r, period, coulomb=coulomb)
-        return r + _band_limited((invert(target) - r)[:, None], context)[:, 0]
+        return r + _band_limited(invert(axis, target, i) - r, context)
 
     return _each_axis(values, context, one)
 
@@ -184,18 +184,18 @@ STRATEGIES = {"none": _none, "static": _static, "corrected": _corrected, "invers
               "optimal": _optimal}
 
 
-def _sato(out, values, context):
-    """``out`` plus S1 + S2 of the reference ``values`` on the configured axes."""
+def _sato(values, context):
+    """``values`` plus S1 + S2 of them on the axes with a ``[compensation.<axis>]`` table."""
     from .sato import sato_compensation
 
     tables = getattr(context.machine, "compensation", {}) or {}
     names = context.machine.axis_names
     units = context.machine.kinematics.axis_units
-    out = np.array(out, float)
+    _, _, j = context.machine.limit_arrays()
+    out = np.array(values, float)
     for axis, table in tables.items():
         if axis in names and isinstance(table, dict):
             i = names.index(axis)
-            _, _, j = context.machine.limit_arrays()
             out[:, i] += sato_compensation(values[:, i], context.period, table,
                                            rotary=units[i] == "rad", j_max=float(j[i]))
     return out
@@ -205,22 +205,16 @@ def loop_target(values: np.ndarray, machine, period: float) -> np.ndarray:
     """What each axis's loop must follow for the axis to be at ``values``: the values plus
     Sato's S1/S2 where the machine configures them (a semi-closed loop sees the motor, on the
     other side of the backlash and the worm)."""
-    return _sato(values, values, Context(machine=machine, period=period))
+    return _sato(values, Context(machine=machine, period=period))
 
 
 def _band_limited(correction: np.ndarray, context: Context) -> np.ndarray:
-    """The correction through a zero-phase 2nd-order Butterworth at ``correction_cutoff_hz``
-    (default 10 Hz; None or 0: unfiltered). An exact inverse answers every kink of the command
-    with an impulse in its derivatives; above the loop's bandwidth it buys little accuracy
-    and would break the jerk limit."""
-    from scipy.signal import butter, sosfiltfilt
+    """The correction through the zero-phase low-pass at ``correction_cutoff_hz``
+    (:data:`compensation.inversion.CUTOFF_HZ` by default; None or 0: unfiltered)."""
+    from .inversion import CUTOFF_HZ, zero_phase_lowpass
 
-    cutoff = context.options.get("correction_cutoff_hz", 10.0)
-    nyquist = 0.5 / context.period
-    if not cutoff or cutoff >= nyquist or correction.shape[0] < 16:
-        return correction
-    sos = butter(2, cutoff / nyquist, output="sos")
-    return sosfiltfilt(sos, correction, axis=0, padtype="constant")
+    return zero_phase_lowpass(correction, context.period,
+                              context.options.get("correction_cutoff_hz", CUTOFF_HZ))
 
 
 def prewarp(t: np.ndarray, values: np.ndarray, method: str = "none",
@@ -236,7 +230,7 @@ def prewarp(t: np.ndarray, values: np.ndarray, method: str = "none",
         return values
     # Sato's S1/S2 first: the loop must bring the motor to ``r + S`` for the table to be at
     # ``r``, so the strategies shape that target
-    target = _sato(values, values, context)
+    target = _sato(values, context)
     out = STRATEGIES[method](t, target, context)
     # optimal keeps the limits itself (from a band-limited start); inverse band-limits itself
     if method not in ("optimal", "inverse"):

@@ -120,6 +120,15 @@ def _machine(machine, sha256: str):
     return _MACHINES[sha256]
 
 
+def _error_record(task: dict, error: str = "") -> dict:
+    """A task's manifest line before (or without) a result."""
+    record = {k: task[k] for k in ("input", "input_sha256", "machine_sha256", "options",
+                                   "options_hash")}
+    record.update(status="error", error=error, duration_s=None, peaks=None, output=None,
+                  output_sha256=None, seconds=None)
+    return record
+
+
 def run_task(task: dict) -> dict:
     """Convert one input and write its output; never raises for the input's own errors
     (the record says ``status: error`` and the one-line message)."""
@@ -128,10 +137,7 @@ def run_task(task: dict) -> dict:
     from .pipeline import convert
 
     t0 = time.perf_counter()
-    record = {k: task[k] for k in ("input", "input_sha256", "machine_sha256", "options",
-                                   "options_hash")}
-    record.update(status="error", error="", duration_s=None, peaks=None, output=None,
-                  output_sha256=None)
+    record = _error_record(task)
     try:
         mach = _machine(task["machine"], task["machine_sha256"])
         options = dict(task["options"])
@@ -308,8 +314,6 @@ def _run_pool(tasks, workers: int, finished) -> bool:
                         pending.append(task)
                         continue
                     if finished(rec):
-                        for other in waiting:
-                            other.cancel()
                         pool.shutdown(wait=False, cancel_futures=True)
                         return True
         except KeyboardInterrupt:
@@ -336,12 +340,7 @@ def _isolated(task: dict) -> dict:
         try:
             return pool.submit(run_task, task).result()
         except BrokenProcessPool:
-            rec = {k: task[k] for k in ("input", "input_sha256", "machine_sha256", "options",
-                                        "options_hash")}
-            rec.update(status="error", error="internal error: the worker process died",
-                       duration_s=None, peaks=None, output=None, output_sha256=None,
-                       seconds=None)
-            return rec
+            return _error_record(task, "internal error: the worker process died")
 
 
 def _run_dask(tasks, workers, scheduler, finished) -> bool:
