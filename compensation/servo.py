@@ -319,7 +319,7 @@ def from_config(table: dict) -> ServoModel:
     if not isinstance(table, dict):
         raise ServoConfigError("model", "the servo section must be a table")
     kind = table.get("model")
-    if kind not in MODELS:
+    if not isinstance(kind, str) or kind not in MODELS:
         raise ServoConfigError("model", f"unknown servo model {kind!r} "
                                f"(known: {', '.join(MODELS)})")
     unknown = sorted(set(table) - _KEYS[kind] - {"model"})
