@@ -1,12 +1,16 @@
 """Fuzz: convert on random programs (valid and broken) and random machine files raises only
-the documented error types, and never returns a NaN."""
+the documented error types, never returns a NaN, and never runs away with the memory (an
+address-space limit turns a runaway allocation into a failing example instead of the OOM
+killer ending the whole test run, as it once did on a far-off G3 in inverse time)."""
 
 from __future__ import annotations
 
 import copy
+import resource
 import tomllib
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -64,6 +68,18 @@ def machines(draw):
         else:
             table[draw(st.sampled_from(["name", "extra"]))] = value
     return table
+
+
+@pytest.fixture(autouse=True)
+def memory_cap():
+    """At most 8 GiB of address space while a fuzz test runs (a convert needs well under 1)."""
+    soft, hard = resource.getrlimit(resource.RLIMIT_AS)
+    cap = 8 << 30
+    if hard != resource.RLIM_INFINITY:
+        cap = min(cap, hard)
+    resource.setrlimit(resource.RLIMIT_AS, (cap, hard))
+    yield
+    resource.setrlimit(resource.RLIMIT_AS, (soft, hard))
 
 
 def _check(program: str, table: dict, retime: str) -> None:

@@ -165,6 +165,30 @@ def test_feed_move_outside_the_stroke_raises():
     assert info.value.limit == 200.0
 
 
+def test_a_path_end_far_outside_the_stroke_is_refused_before_retiming():
+    # X a million metres off: TOPP-RA used to work a minute on it before the stroke check
+    with pytest.raises(LimitError, match="axis X: position .* [(]the path at line 2 leaves") as e:
+        trajgen.convert("G21 G1 X0 Y0 C0 F600\nG1 X-1000000000.0 F600\nM2", retime="toppra")
+    assert e.value.sample is None and e.value.limit == -200.0
+
+
+@pytest.mark.parametrize("method", LIMITED)
+def test_too_long_rapid_or_span_is_refused_before_it_is_sampled(method):
+    from trajgen.errors import RetimeError
+
+    slow = {"X.v_max": 0.01}        # mm/s: the 100 mm rapid takes 10^4 s (Ruckig: -101)
+    with pytest.raises(RetimeError, match="line 2: the rapid takes at least 1e.04 s .*"
+                                          "more than max_samples 200,000"):
+        trajgen.convert("G21 G1 X0 Y0 C0 F600\nG0 X100\nM2", retime=method, limits=slow,
+                        max_samples=200_000)
+    # an arc a million kilometres round in inverse time (programmed in 46 ms, ends in the
+    # stroke): its span law would take 3e7 s, and sampling it would allocate 26 GiB
+    with pytest.raises((RetimeError, LimitError)):
+        trajgen.convert("G93\nG1\nG3 X0 Y-88.628 I1000000000.0 J1000000000.0 F1298\n",
+                        retime=method, period=0.01,
+                        max_samples=200_000)
+
+
 def test_limit_overrides_change_the_result():
     slow = trajgen.convert(TOOLPATHS / "sato_ellipse.nc", retime="toppra",
                            limits={"C.a_max": 90.0})

@@ -68,8 +68,9 @@ class LimitError(TrajgenError, ValueError):
     ----------
     axis : str
         Machine axis name (``"C"``, ``"L3"``).
-    sample : int
-        Index of the servo sample (or path sample) where the limit is exceeded.
+    sample : int or None
+        Index of the servo sample (or path sample) where the limit is exceeded; None for a
+        path refused before it is sampled (the hint names the line).
     quantity : str
         ``"position"``, ``"velocity"``, ``"acceleration"`` or ``"jerk"``.
     value, limit : float
@@ -79,12 +80,13 @@ class LimitError(TrajgenError, ValueError):
     def __init__(self, axis: str, sample: int, quantity: str, value: float, limit: float,
                  unit: str = "", hint: str = ""):
         self.axis = axis
-        self.sample = int(sample)
+        self.sample = None if sample is None else int(sample)
         self.quantity = quantity
         self.value = float(value)
         self.limit = float(limit)
         u = f" {unit}" if unit else ""
-        msg = (f"axis {axis}: sample {self.sample}: {quantity} {self.value:.6g}{u} "
+        where = "" if sample is None else f"sample {self.sample}: "
+        msg = (f"axis {axis}: {where}{quantity} {self.value:.6g}{u} "
                f"exceeds the limit {self.limit:.6g}{u}")
         if hint:
             msg += f" ({hint})"

@@ -197,6 +197,16 @@ def _check_length(geometry: Path, prog: Program, period: float, max_samples: int
                                   period, max_samples)
 
 
+def _check_path_stroke(geometry: Path, mach: Machine) -> None:
+    """Refuse before retiming a path whose segment ends leave an axis's stroke: the retimers
+    would work for nothing (TOPP-RA for a minute on an X a million metres off). The sampled
+    commands, arcs' bulges included, are checked again after."""
+    from .retime.core import check_stroke
+
+    ends = mach.axes_of(np.vstack([geometry.q0[:1], geometry.q1]))
+    check_stroke(mach, ends, lines=np.concatenate([geometry.line[:1], geometry.line]))
+
+
 def _smoothed_law(law: TimeLaw, mach: Machine, period: float, smooth) -> TimeLaw:
     """The law averaged for compensation: over the widths ``smooth`` (s), or for ``True``
     widths from the machine's servo models."""
@@ -365,10 +375,12 @@ def convert(program, machine=None, *, period: float = 1e-3, retime: str = "feed"
     geometry = build_path(prog, chord_tol=chord_tol)
     if len(geometry) == 0:
         raise GCodeError(1, 1, "the program has no motion", prog.source)
+    _check_path_stroke(geometry, mach)
     _check_length(geometry, prog, period, max_samples)
     t0 = time.perf_counter()
     if retime != "feed":
-        retime_options.update(blend_tol=blend_tol, blend_tol_rot=blend_tol_rot)
+        retime_options.update(blend_tol=blend_tol, blend_tol_rot=blend_tol_rot,
+                              max_samples=max_samples)
     law = run_retime(geometry, timing, period, retime, **retime_options)
     solve_s = time.perf_counter() - t0
     geometry = law.info.get("path", geometry)  # the blended path when corners were blended
@@ -418,8 +430,8 @@ def convert(program, machine=None, *, period: float = 1e-3, retime: str = "feed"
                             if allow_limit_scale else
                             f"the {what} exceeds it; --allow-limit-scale slows the time law")
                     raise violation_error(mach, worst, hint=hint)
-                retime_options.pop("blend_tol", None)
-                retime_options.pop("blend_tol_rot", None)
+                for key in ("blend_tol", "blend_tol_rot", "max_samples"):
+                    retime_options.pop(key, None)
                 return convert(prog, mach, period=period, retime=retime,
                                compensate=compensate, chord_tol=chord_tol,
                                blend_tol=blend_tol, blend_tol_rot=blend_tol_rot,

@@ -20,7 +20,7 @@ from .blend import blend_path
 from .spans import Span, split_spans
 
 __all__ = ["SpanLaw", "Context", "run_method", "hermite_law", "check_limits", "LIMIT_MARGIN",
-           "rapid_law", "sample_law", "on_grid", "violation_error"]
+           "rapid_law", "sample_law", "check_duration", "on_grid", "violation_error"]
 
 #: sampled commands may exceed a limit by this factor (the issue's 1 %)
 LIMIT_MARGIN = 1.01
@@ -55,6 +55,7 @@ class Context:
     j: np.ndarray
     options: dict = field(default_factory=dict)
     info: dict = field(default_factory=dict)
+    max_samples: int | None = None  # refuse a rapid longer than this many periods
 
 
 def hermite_law(t: np.ndarray, s: np.ndarray, v: np.ndarray) -> SpanLaw:
@@ -84,6 +85,11 @@ def rapid_law(ctx: Context, span: Span) -> SpanLaw:
     delta = a1 - a0
     if not np.any(np.abs(delta) > 0):
         return SpanLaw(np.array([0.0, 0.0]), np.array([[span.s1, 0.0, 0.0, 0.0]]))
+    least = float(np.max(np.abs(delta) / ctx.v))  # s: no axis goes faster than its v_max
+    if ctx.max_samples is not None and least / ctx.period > ctx.max_samples:
+        raise RetimeError(f"line {ctx.path.line[k]}: the rapid takes at least {least:.4g} s at "
+                          f"the axes' velocity limits, more than max_samples "
+                          f"{ctx.max_samples:,} at {ctx.period * 1e3:g} ms")
     inp = ruckig.InputParameter(m)
     inp.current_position = a0.tolist()
     inp.current_velocity = [0.0] * m
@@ -97,9 +103,13 @@ def rapid_law(ctx: Context, span: Span) -> SpanLaw:
     inp.synchronization = ruckig.Synchronization.Phase
     otg = ruckig.Ruckig(m)
     traj = ruckig.Trajectory(m)
-    result = otg.calculate(inp, traj)
+    try:
+        result = otg.calculate(inp, traj)
+    except ValueError as exc:  # a code the binding's Result enum lacks (-101: too long)
+        result = str(exc).split(" ")[0]
     if result not in (ruckig.Result.Working, ruckig.Result.Finished):
-        raise RetimeError(f"Ruckig could not plan the rapid of line {ctx.path.line[k]}: {result}")
+        raise RetimeError(f"line {ctx.path.line[k]}: Ruckig could not plan the rapid "
+                          f"(result {result}; it takes at least {least:.4g} s)")
     duration = traj.duration
     n = max(int(np.ceil(duration / (ctx.period / 4))), 2) + 1
     t = np.linspace(0.0, duration, n)
@@ -115,8 +125,12 @@ def rapid_law(ctx: Context, span: Span) -> SpanLaw:
     return hermite_law(t, span.s0 + frac * span.length, dfrac * span.length)
 
 
-def check_stroke(machine, axes: np.ndarray, line=None, offset: int = 0) -> None:
-    """LimitError for the first sample outside an axis's stroke (min/max in the file)."""
+def check_stroke(machine, axes: np.ndarray, line=None, offset: int = 0,
+                 lines: np.ndarray | None = None) -> None:
+    """LimitError for the first sample outside an axis's stroke (min/max in the file).
+
+    ``line`` names the rapid the samples belong to; ``lines`` (one per row) marks ``axes`` as
+    the path's segment ends, checked before any sample exists."""
     for i, name in enumerate(machine.axis_names):
         lim = machine.axes[name]
         for bound, bad in ((lim.min, axes[:, i] < (lim.min if lim.min is not None else -np.inf)),
@@ -124,19 +138,34 @@ def check_stroke(machine, axes: np.ndarray, line=None, offset: int = 0) -> None:
             if bound is not None and bad.any():
                 k = int(np.argmax(bad))
                 f = lim.scale
-                where = f"the rapid of line {line}" if line is not None else "the path"
-                raise LimitError(name, offset + k, "position", axes[k, i] * f, bound * f,
+                if lines is not None:
+                    where, sample = f"the path at line {lines[k]}", None
+                else:
+                    where = f"the rapid of line {line}" if line is not None else "the path"
+                    sample = offset + k
+                raise LimitError(name, sample, "position", axes[k, i] * f, bound * f,
                                  lim.units, f"{where} leaves the stroke")
 
 
-def sample_law(law: SpanLaw, sampler, period: float, phase: float = 0.0):
-    """Axes sampled every ``period`` from ``phase`` over the span law, with a rest sample
-    before and after so that the differences see the start and end."""
+def check_duration(law: SpanLaw, ctx: Context) -> None:
+    """RetimeError for a span law longer than the context's ``max_samples`` periods, before
+    anything samples it (a far-off arc in inverse time would need gigabytes)."""
+    if ctx.max_samples is not None and law.duration > ctx.max_samples * ctx.period:
+        raise RetimeError(f"a span takes {law.duration:.4g} s at the limits, more than "
+                          f"max_samples {ctx.max_samples:,} at {ctx.period * 1e3:g} ms")
+
+
+def sample_law(law: SpanLaw, ctx: Context, phase: float = 0.0):
+    """Axes sampled every period from ``phase`` over the span law, with a rest sample before
+    and after so that the differences see the start and end. A law longer than the context's
+    ``max_samples`` is refused before it is sampled (the samples would not fit in memory)."""
+    period = ctx.period
+    check_duration(law, ctx)
     n = int(np.ceil((law.duration - phase) / period)) + 1
     t = phase + np.arange(max(n, 1)) * period
     t = np.concatenate(([phase - 2 * period, phase - period], t, t[-1] + period * np.arange(1, 3)))
     s, _, _ = law.evaluate(np.clip(t, 0.0, law.duration))
-    return t, s, sampler.axes(s)
+    return t, s, ctx.sampler.axes(s)
 
 
 def check_limits(values: np.ndarray, period: float, v, a, j, orders=(1, 2, 3), axes=None,
@@ -169,7 +198,7 @@ def violation_error(machine, worst, offset: int = 0, hint: str = "") -> LimitErr
 
 def run_method(path: Path, machine, period: float, method: str, solve_span, *,
                blend_tol: float | None = None, blend_tol_rot: float | None = None,
-               **options) -> TimeLaw:
+               max_samples: int | None = None, **options) -> TimeLaw:
     """Blend, split, solve each span (rapids by Ruckig), add the dwells, join into a TimeLaw.
 
     The TimeLaw's ``info`` holds the solve time, the blended path (``path``), warnings, and
@@ -182,7 +211,7 @@ def run_method(path: Path, machine, period: float, method: str, solve_span, *,
     sampler = Sampler(blended, machine)
     v, a, j = machine.limit_arrays()
     ctx = Context(blended, machine, sampler, period, v, a, j, options,
-                  {"warnings": warnings})
+                  {"warnings": warnings}, max_samples)
     knots, coeffs = [np.array([0.0])], []
     clock = 0.0
     if blended.dwell_before > 0:

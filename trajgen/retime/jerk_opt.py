@@ -34,8 +34,8 @@ import time
 
 import numpy as np
 
-from .core import (Context, SpanLaw, check_limits, on_grid, run_method, sample_law,
-                   violation_error)
+from .core import (Context, SpanLaw, check_duration, check_limits, on_grid, run_method,
+                   sample_law, violation_error)
 from .geometry import AxisGrid, axis_grid, grid_for, resolve_features
 from .sato import moving_average_law
 from .spans import Span
@@ -67,7 +67,7 @@ def _solve_span(ctx: Context, span: Span) -> SpanLaw:
         if law is not None and added is not None and s.size - 1 > window:
             local = _solve_locally(ctx, grid, mids, scale, law, added, window)
         law = local if local is not None else _solve_grid(ctx, grid, mids, scale)
-        t, s_k, axes = sample_law(on_grid(law, ctx.period), ctx.sampler, ctx.period)
+        t, s_k, axes = sample_law(on_grid(law, ctx.period), ctx)
         worst = check_limits(axes, ctx.period, ctx.v, ctx.a, ctx.j)
         if worst is None:
             ctx.info["grid_points"] = ctx.info.get("grid_points", 0) + s.size
@@ -181,6 +181,7 @@ def _warm_start(ctx: Context, grid: AxisGrid, scale):
     """Jerk-limited start point: TOPP-RA, then a moving average over 2 a / j."""
     sd = toppra_velocity(grid, ctx.v * scale[0] * _TIGHT, ctx.a * scale[1] * _TIGHT)
     law = velocity_law(grid.s, sd)
+    check_duration(law, ctx)
     moving = np.flatnonzero(np.abs(grid.q1).max(axis=0) > 0)
     tau = float(np.max(2 * ctx.a[moving] / ctx.j[moving])) if moving.size else ctx.period
     smooth = moving_average_law(law, ctx.period, tau)

@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .core import Context, SpanLaw, check_limits, hermite_law, run_method
+from .core import Context, SpanLaw, check_duration, check_limits, hermite_law, run_method
 from .geometry import axis_grid, grid_for
 from .spans import Span
 from .toppra_ import toppra_velocity, velocity_law
@@ -65,7 +65,9 @@ def _solve_span(ctx: Context, span: Span) -> SpanLaw:
             sd = toppra_velocity(_feed_only(grid), free, free)   # C does not move: the feed
         else:
             sd = toppra_velocity(grid, v_lim, a_lim, scale_points=slow)
-        law = moving_average_law(velocity_law(s, sd), T, tau)
+        law = velocity_law(s, sd)
+        check_duration(law, ctx)
+        law = moving_average_law(law, T, tau)
         t, s_k, values = _sampled(law, ctx.sampler)
         worst = check_limits(values, T, ctx.v, ctx.a, ctx.j, axes=axes, margin=1.0)
         if worst is None:

@@ -134,7 +134,7 @@ def _violations(ctx: Context, law: SpanLaw):
     The law is checked as it will be sampled: stretched to whole periods, from phase 0."""
     worst_all, where = None, []
     for phase in (0.0,):
-        t, s, axes = sample_law(on_grid(law, ctx.period), ctx.sampler, ctx.period, phase)
+        t, s, axes = sample_law(on_grid(law, ctx.period), ctx, phase)
         worst = check_limits(axes, ctx.period, ctx.v, ctx.a, ctx.j, orders=(1, 2))
         if worst is None:
             continue
