@@ -17,10 +17,14 @@ and one Gauss-Newton step over a window solves the QP::
 
 in ``du`` over the window (and ``y`` over the window plus the model's settling tail, so that a
 change near the window's end is paid for after it). Windows overlap by a third and are solved
-in order, each from the command the previous ones left. A window whose start point already
-predicts less than ``tolerance`` of contour error and meets the limits is left as it is (with
-the same model in the compensator and the machine, that is most of a program: the inverse is
-exact there), so the cost grows with what needs solving, not with the program.
+in order, each from the command the previous ones left; a step is kept only when the full
+(nonlinear: friction) prediction agrees that it helps. That prediction is updated over the
+window and the models' settling length only: the models are linear filters of the command and
+of a pointwise friction of its velocity, so the update is exact but for the tail beyond the
+settling length (below 1e-10 of the impulse responses), and a long program costs in
+proportion to its length, not to its square. A window whose start point already predicts less
+than ``tolerance`` of contour error and meets the limits is left as it is (with the same model
+in the compensator and the machine, that is most of a program: the inverse is exact there).
 """
 
 from __future__ import annotations
@@ -115,22 +119,26 @@ def _solver(w: int, tail: int, m: int, orders: tuple[int, ...]):
 
 def optimise(u0: np.ndarray, predict, models, q_ref: np.ndarray, pj: np.ndarray,
              tj: np.ndarray, limits, period: float, *, window: int = 150, tail: int = 30,
-             tolerance: float = 1e-5, mu: float = 1e-2, lam: float = 1e-4, info=None):
+             tolerance: float = 1e-5, mu: float = 1e-2, lam: float = 1e-4,
+             settle: int | None = None, info=None):
     """Improve ``u0`` (n, m) window by window; see the module docstring.
 
     Parameters
     ----------
     u0 : (n, m) start command (the ``inverse``), mm/rad.
-    predict : callable (n, m) -> (n, m), the model's actual axes for a command.
+    predict : callable (n, m) -> (n, m), the model's actual axes for a command, starting at
+        rest at the first command: a linear filter of the command plus one of a pointwise
+        function of its velocity when ``settle`` is given.
     models : list of (num, den) per axis (discrete, ascending z^-1, den[0] = 1), or None for
         an axis without a model (kept as it is).
     q_ref : (n, m) the reference axes.
     pj, tj : (n, 3, m), (n, m) from :func:`contour_jacobians`.
     limits : (v, a, j) arrays (m,), internal units.
     tolerance : mm of predicted contour error below which a window is left alone.
+    settle : samples after which the models' impulse responses have died out: the prediction
+        is then updated over a window and this many samples after it (None: the whole
+        command again after every window).
     """
-    from scipy.signal import lfilter
-
     u = np.array(u0, float)
     n, m = u.shape
     if n < window + 8:
@@ -161,7 +169,7 @@ def optimise(u0: np.ndarray, predict, models, q_ref: np.ndarray, pj: np.ndarray,
                 # keep the step only if the full (nonlinear: friction) prediction agrees
                 trial = u.copy()
                 trial[start:stop, free] += du
-                y_trial = predict(trial)
+                y_trial = _repredict(predict, u, y, trial, start, stop, settle)
                 new = np.einsum("nim,nm->ni", pj[start:ext], y_trial[start:ext]
                                 - q_ref[start:ext])
                 if np.sum(new ** 2) < np.sum(err ** 2) or over:
@@ -173,6 +181,19 @@ def optimise(u0: np.ndarray, predict, models, q_ref: np.ndarray, pj: np.ndarray,
     if info is not None:
         info["optimal_windows_solved"] = solved
     return u
+
+
+def _repredict(predict, u, y, trial, start, stop, settle):
+    """The prediction for ``trial``, which differs from ``u`` on [start, stop) only: ``y`` plus
+    the difference of the two predictions over the stretch the change reaches. Both start at
+    rest at the same sample, so their (linear) start-up cancels; the velocity two samples
+    before the change is the same in both."""
+    if settle is None:
+        return predict(trial)
+    lo, hi = max(start - 4, 0), min(stop + settle, u.shape[0])
+    out = y.copy()
+    out[lo:hi] += predict(trial[lo:hi]) - predict(u[lo:hi])
+    return out
 
 
 def _window(u, y, q_ref, pj, tj, models, free, lim, start, w, tail, mu, lam):

@@ -177,7 +177,28 @@ def _optimal(t, values, context):
     return optimise(u0, lambda u: predict(models, names, u, period),
                     discrete, values, pj, tj, (v, a, j), period,
                     window=int(opts.get("optimal_window", 150)),
-                    tolerance=float(opts.get("optimal_tolerance", 1e-5)), info=context.info)
+                    tolerance=float(opts.get("optimal_tolerance", 1e-5)),
+                    settle=_settling_samples(models, period), info=context.info)
+
+
+def _settling_samples(models: dict, period: float, probe: int = 1 << 15,
+                      rel: float = 1e-10) -> int | None:
+    """Samples after which every axis's impulse responses (to the command and to a friction
+    torque) stay below ``rel`` of their peak; None when one has not settled within ``probe``."""
+    impulse = np.zeros(probe)
+    impulse[0] = 1.0
+    longest = 1
+    for axis in models.values():
+        for h in (axis.model.simulate(impulse, period, initial=0.0),
+                  axis.model.disturbance_response(impulse, period)):
+            peak = np.max(np.abs(h))
+            if peak == 0:
+                continue
+            last = int(np.flatnonzero(np.abs(h) > rel * peak)[-1])
+            if last >= probe - 2:
+                return None
+            longest = max(longest, last + 1)
+    return longest
 
 
 STRATEGIES = {"none": _none, "static": _static, "corrected": _corrected, "inverse": _inverse,

@@ -145,3 +145,29 @@ def test_learning_from_twin_runs_with_a_model_off_cuts_the_error(xc, tmp_path):
     assert [h["contour_error_max_um"] for h in result.summary["learning"]] == peaks
     assert (tmp_path / "run3.csv").exists()
     _check_within_limits(result)
+
+
+@pytest.mark.parametrize("machine_name", ["sato_xyc", "pmm"])
+def test_optimal_updates_the_prediction_locally_and_exactly(machine_name):
+    """The optimal strategy re-predicts only over a changed window and the models' settling
+    length: that must equal predicting the whole command again (friction included)."""
+    from compensation.optimal import _repredict
+    from compensation.prewarp import _settling_samples, axis_models, predict
+
+    machine = trajgen.load_machine(MACHINES / f"{machine_name}.toml")
+    models = axis_models(machine)
+    names = machine.axis_names
+    settle = _settling_samples(models, PERIOD)
+    assert settle is not None and 10 < settle < 5000
+    n = 3 * settle + 600
+    t = np.arange(n) * PERIOD
+    u = np.column_stack([np.sin(2 * np.pi * (0.7 + 0.1 * i) * t) for i in range(len(names))])
+    rng = np.random.default_rng(3)
+    trial = u.copy()
+    trial[settle:settle + 150] += 1e-3 * rng.standard_normal((150, len(names)))
+    whole = lambda v: predict(models, names, v, PERIOD)  # noqa: E731
+    y = whole(u)
+    local = _repredict(whole, u, y, trial, settle, settle + 150, settle)
+    expect = whole(trial)
+    assert np.max(np.abs(expect - y)) > 1e-5                     # the change does show
+    np.testing.assert_allclose(local, expect, rtol=0, atol=1e-10)
