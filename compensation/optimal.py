@@ -15,16 +15,19 @@ and one Gauss-Newton step over a window solves the QP::
     s.t. y = y0 + G du  (the model's difference equations, exact),
          |D1 u| <= v T, |D2 u| <= a T^2, |D3 u| <= j T^3   with u = u0 + du
 
-in ``du`` over the window (and ``y`` over the window plus the model's settling tail, so that a
-change near the window's end is paid for after it). Windows overlap by a third and are solved
-in order, each from the command the previous ones left; a step is kept only when the full
-(nonlinear: friction) prediction agrees that it helps. That prediction is updated over the
-window and the models' settling length only: the models are linear filters of the command and
-of a pointwise friction of its velocity, so the update is exact but for the tail beyond the
-settling length (below 1e-10 of the impulse responses), and a long program costs in
-proportion to its length, not to its square. A window whose start point already predicts less
-than ``tolerance`` of contour error and meets the limits is left as it is (with the same model
-in the compensator and the machine, that is most of a program: the inverse is exact there).
+in ``du`` over the window (and ``y`` over the window plus a short tail, so that a change near
+the window's end is paid for after it). Windows overlap by a third and are solved in order,
+each from the command the previous ones left. A step is kept only when it keeps the limits and
+the full (nonlinear: friction) prediction agrees that it helps: less squared and no larger
+maximum contour error over the window and the models' settling length after it.
+
+That prediction is updated over the window and the settling length only: the models are
+linear filters of the command and of a pointwise friction of its velocity, so the update is
+exact but for the tail beyond the settling length (below 1e-10 of the impulse responses), and
+a long program costs in proportion to its length, not to its square. A window whose start
+point already predicts less than ``tolerance`` of contour error and meets the limits is left
+as it is (with the same model in the compensator and the machine, that is most of a program:
+the inverse is exact there).
 """
 
 from __future__ import annotations
@@ -107,9 +110,12 @@ def _solver(w: int, tail: int, m: int, orders: tuple[int, ...]):
                    weights)
     x = ca.vertcat(ca.vec(du), ca.vec(dy))
     nlp = {"x": x, "p": p, "f": f, "g": ca.vertcat(*g)}
-    opts = {"ipopt.print_level": 0, "print_time": 0, "ipopt.sb": "yes", "ipopt.tol": 1e-9,
-            "ipopt.max_iter": 200, "ipopt.hessian_constant": "yes",
-            "ipopt.jac_c_constant": "yes", "ipopt.jac_d_constant": "yes"}
+    # a window that has not converged in 60 iterations seldom does in 200 (PMM windows took 9 s
+    # each that way)
+    opts = {"ipopt.print_level": 0, "print_time": 0, "ipopt.sb": "yes", "ipopt.tol": 1e-7,
+            "ipopt.max_iter": 60, "ipopt.mu_strategy": "adaptive",
+            "ipopt.hessian_constant": "yes", "ipopt.jac_c_constant": "yes",
+            "ipopt.jac_d_constant": "yes"}
     solver = ca.nlpsol("prewarp_optimal", "ipopt", nlp, opts)
     if len(_SOLVERS) > 8:
         _SOLVERS.clear()
@@ -170,9 +176,18 @@ def optimise(u0: np.ndarray, predict, models, q_ref: np.ndarray, pj: np.ndarray,
                 trial = u.copy()
                 trial[start:stop, free] += du
                 y_trial = _repredict(predict, u, y, trial, start, stop, settle)
-                new = np.einsum("nim,nm->ni", pj[start:ext], y_trial[start:ext]
-                                - q_ref[start:ext])
-                if np.sum(new ** 2) < np.sum(err ** 2) or over:
+                # judged over all the change reaches: the window, then the models' settling
+                reach = n if settle is None else min(stop + settle, n)
+                new = np.einsum("nim,nm->ni", pj[start:reach], y_trial[start:reach]
+                                - q_ref[start:reach])
+                now = np.einsum("nim,nm->ni", pj[start:reach], y[start:reach]
+                                - q_ref[start:reach])
+                d = [np.abs(np.diff(trial[start - 3:stop], k, axis=0))[-w:] for k in (1, 2, 3)]
+                within = all(np.all(d[k] <= fixed_lim[k] * (1 + 1e-9)) for k in range(3))
+                better = (np.sum(new ** 2) < np.sum(now ** 2)
+                          and np.max(np.linalg.norm(new, axis=1))
+                          <= np.max(np.linalg.norm(now, axis=1)))
+                if (within or over) and (better or over):
                     u, y = trial, y_trial
                     solved += 1
         if stop >= n:

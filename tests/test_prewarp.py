@@ -108,6 +108,22 @@ def test_inverse_cuts_the_contour_error_within_the_limits(xc):
     assert after["tcp_tracking_error_max_um"] < 0.05 * before["tcp_tracking_error_max_um"]
 
 
+def test_optimal_improves_on_its_inverse_start_within_the_limits(xc):
+    """On the X-C circle (twin = compensator, friction known to both) the optimal command keeps
+    every limit and lands closer than the inverse it starts from: max 4.67 against 5.45 um,
+    RMS 0.214 against 0.260 um when this was written."""
+    machine, program, headroom = xc
+    runs = {}
+    for strategy in ("inverse", "optimal"):
+        result = trajgen.convert(program, machine, retime="jerk-optimal", compensate=strategy,
+                                 timing_limits=headroom)
+        _check_within_limits(result)
+        runs[strategy] = trajgen.simulate(result, machine, program, plots=False).metrics
+    inv, opt = runs["inverse"], runs["optimal"]
+    assert opt["contour_error_max_um"] < 0.95 * inv["contour_error_max_um"]
+    assert opt["contour_error_rms_um"] < 0.95 * inv["contour_error_rms_um"]
+
+
 def test_a_compensation_over_a_limit_is_refused_or_slowed(xc):
     machine, program, _ = xc
     with pytest.raises(trajgen.LimitError, match="axis C: .*jerk.*--allow-limit-scale"):
