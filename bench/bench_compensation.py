@@ -1,8 +1,8 @@
 """Compensation on the twin: every strategy's contour error as a reduction against ``none``.
 
 Run: ``python bench/bench_compensation.py [toolpath ...] [--pmm-optimal]`` (default: the five
-shipped ones; ``optimal`` on the PMM only with ``--pmm-optimal``: it takes about 15 minutes
-for the rabbit).
+shipped ones; ``optimal`` on the PMM only with ``--pmm-optimal``: it takes about 5 minutes
+for the rabbit and would take about 35 for the RTCP sweep).
 
 For each toolpath the time law is found once: jerk-optimal on half the machine's jerk limits,
 averaged for compensation (:mod:`trajgen.retime.smoothing`), slowed further where the
@@ -96,7 +96,7 @@ def toolpath(name: str, machine_name: str) -> None:
           flush=True)
     common = dict(retime="jerk-optimal", smooth=True, timing_limits=timing)
     base = None
-    # optimal on the PMM: 932 s for the 15,536-sample rabbit on this machine (5 axes, a QP per
+    # optimal on the PMM: 273 s for the 15,536-sample rabbit on this machine (5 axes, a QP per
     # window): left out by default, ``--pmm-optimal`` runs it
     slow = machine_name == "pmm" and not PMM_OPTIMAL
     strategies = [s for s in ("none", "static", "corrected", "inverse", "optimal")
