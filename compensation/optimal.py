@@ -166,8 +166,7 @@ def optimise(u0: np.ndarray, predict, models, q_ref: np.ndarray, pj: np.ndarray,
         stop = start + w
         ext = min(stop + tail, n)
         err = np.einsum("nim,nm->ni", pj[start:ext], y[start:ext] - q_ref[start:ext])
-        d = [np.abs(np.diff(u[start - 3:stop], k, axis=0))[-w:] for k in (1, 2, 3)]
-        over = any(np.any(d[k] > fixed_lim[k] * (1 + 1e-9)) for k in range(3))
+        over = not _within_limits(u, start, stop, fixed_lim)
         if over or np.max(np.linalg.norm(err, axis=1)) > tolerance:
             du = _window(u, y, q_ref, pj, tj, models, free, fixed_lim, start, w, ext - stop,
                          mu, lam)
@@ -182,12 +181,10 @@ def optimise(u0: np.ndarray, predict, models, q_ref: np.ndarray, pj: np.ndarray,
                                 - q_ref[start:reach])
                 now = np.einsum("nim,nm->ni", pj[start:reach], y[start:reach]
                                 - q_ref[start:reach])
-                d = [np.abs(np.diff(trial[start - 3:stop], k, axis=0))[-w:] for k in (1, 2, 3)]
-                within = all(np.all(d[k] <= fixed_lim[k] * (1 + 1e-9)) for k in range(3))
                 better = (np.sum(new ** 2) < np.sum(now ** 2)
                           and np.max(np.linalg.norm(new, axis=1))
                           <= np.max(np.linalg.norm(now, axis=1)))
-                if (within or over) and (better or over):
+                if over or (better and _within_limits(trial, start, stop, fixed_lim)):
                     u, y = trial, y_trial
                     solved += 1
         if stop >= n:
@@ -196,6 +193,13 @@ def optimise(u0: np.ndarray, predict, models, q_ref: np.ndarray, pj: np.ndarray,
     if info is not None:
         info["optimal_windows_solved"] = solved
     return u
+
+
+def _within_limits(command: np.ndarray, start: int, stop: int, lim: np.ndarray) -> bool:
+    """Whether the 1st to 3rd differences of ``command`` ending in [start, stop) are within
+    ``lim`` (3, m): v T, a T^2, j T^3."""
+    return all(np.all(np.abs(np.diff(command[start - 3:stop], k, axis=0))[-(stop - start):]
+                      <= lim[k - 1] * (1 + 1e-9)) for k in (1, 2, 3))
 
 
 def _repredict(predict, u, y, trial, start, stop, settle):

@@ -55,7 +55,7 @@ class Context:
     j: np.ndarray
     options: dict = field(default_factory=dict)
     info: dict = field(default_factory=dict)
-    max_samples: int | None = None  # refuse a rapid longer than this many periods
+    max_samples: int | None = None  # refuse a rapid or span longer than this many periods
 
 
 def hermite_law(t: np.ndarray, s: np.ndarray, v: np.ndarray) -> SpanLaw:
@@ -86,10 +86,7 @@ def rapid_law(ctx: Context, span: Span) -> SpanLaw:
     if not np.any(np.abs(delta) > 0):
         return SpanLaw(np.array([0.0, 0.0]), np.array([[span.s1, 0.0, 0.0, 0.0]]))
     least = float(np.max(np.abs(delta) / ctx.v))  # s: no axis goes faster than its v_max
-    if ctx.max_samples is not None and least / ctx.period > ctx.max_samples:
-        raise RetimeError(f"line {ctx.path.line[k]}: the rapid takes at least {least:.4g} s at "
-                          f"the axes' velocity limits, more than max_samples "
-                          f"{ctx.max_samples:,} at {ctx.period * 1e3:g} ms")
+    check_duration(least, ctx, f"line {ctx.path.line[k]}: the rapid")
     inp = ruckig.InputParameter(m)
     inp.current_position = a0.tolist()
     inp.current_velocity = [0.0] * m
@@ -147,12 +144,13 @@ def check_stroke(machine, axes: np.ndarray, line=None, offset: int = 0,
                                  lim.units, f"{where} leaves the stroke")
 
 
-def check_duration(law: SpanLaw, ctx: Context) -> None:
-    """RetimeError for a span law longer than the context's ``max_samples`` periods, before
-    anything samples it (a far-off arc in inverse time would need gigabytes)."""
-    if ctx.max_samples is not None and law.duration > ctx.max_samples * ctx.period:
-        raise RetimeError(f"a span takes {law.duration:.4g} s at the limits, more than "
-                          f"max_samples {ctx.max_samples:,} at {ctx.period * 1e3:g} ms")
+def check_duration(seconds: float, ctx: Context, what: str = "a span") -> None:
+    """RetimeError when ``what`` takes at least ``seconds`` and that is more than the
+    context's ``max_samples`` periods: refused before anything samples it (a far-off arc in
+    inverse time would need gigabytes)."""
+    if ctx.max_samples is not None and seconds > ctx.max_samples * ctx.period:
+        raise RetimeError(f"{what} takes at least {seconds:.4g} s at the axes' limits, more "
+                          f"than max_samples {ctx.max_samples:,} at {ctx.period * 1e3:g} ms")
 
 
 def sample_law(law: SpanLaw, ctx: Context, phase: float = 0.0):
@@ -160,7 +158,7 @@ def sample_law(law: SpanLaw, ctx: Context, phase: float = 0.0):
     and after so that the differences see the start and end. A law longer than the context's
     ``max_samples`` is refused before it is sampled (the samples would not fit in memory)."""
     period = ctx.period
-    check_duration(law, ctx)
+    check_duration(law.duration, ctx)
     n = int(np.ceil((law.duration - phase) / period)) + 1
     t = phase + np.arange(max(n, 1)) * period
     t = np.concatenate(([phase - 2 * period, phase - period], t, t[-1] + period * np.arange(1, 3)))

@@ -181,7 +181,7 @@ def _warm_start(ctx: Context, grid: AxisGrid, scale):
     """Jerk-limited start point: TOPP-RA, then a moving average over 2 a / j."""
     sd = toppra_velocity(grid, ctx.v * scale[0] * _TIGHT, ctx.a * scale[1] * _TIGHT)
     law = velocity_law(grid.s, sd)
-    check_duration(law, ctx)
+    check_duration(law.duration, ctx)
     moving = np.flatnonzero(np.abs(grid.q1).max(axis=0) > 0)
     tau = float(np.max(2 * ctx.a[moving] / ctx.j[moving])) if moving.size else ctx.period
     smooth = moving_average_law(law, ctx.period, tau)

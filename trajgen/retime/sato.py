@@ -66,7 +66,7 @@ def _solve_span(ctx: Context, span: Span) -> SpanLaw:
         else:
             sd = toppra_velocity(grid, v_lim, a_lim, scale_points=slow)
         law = velocity_law(s, sd)
-        check_duration(law, ctx)
+        check_duration(law.duration, ctx)
         law = moving_average_law(law, T, tau)
         t, s_k, values = _sampled(law, ctx.sampler)
         worst = check_limits(values, T, ctx.v, ctx.a, ctx.j, axes=axes, margin=1.0)
