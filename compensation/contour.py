@@ -22,7 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["ContourError", "tracking_error", "wen_contour_error", "exact_contour_error"]
+__all__ = ["ContourError", "PathDistance", "tracking_error", "wen_contour_error",
+           "exact_contour_error"]
 
 
 @dataclass
@@ -95,35 +96,49 @@ def wen_contour_error(actual: np.ndarray, reference: np.ndarray,
     return ContourError(vector, np.linalg.norm(vector, axis=1), best)
 
 
+class PathDistance:
+    """The distance of points to one polyline (m, 3) of the reference path, mm: its KD-tree
+    (scipy's cKDTree over the vertices) is built once, for callers that measure many batches
+    of points against the same path (the ``optimal`` pre-warp judges every window by it).
+
+    The ``candidates`` nearest vertices and the segments on both sides of each are tried; the
+    projection onto each segment is clipped to it. Exact for the polyline; the caller makes
+    the polyline follow the geometry within its tolerance.
+    """
+
+    def __init__(self, polyline: np.ndarray, candidates: int = 8):
+        from scipy.spatial import cKDTree
+
+        self.line, _ = _distinct(np.asarray(polyline, float))
+        self.candidates = min(candidates, self.line.shape[0])
+        self.tree = cKDTree(self.line) if self.line.shape[0] > 1 else None
+
+    def __call__(self, actual: np.ndarray) -> ContourError:
+        pts = np.asarray(actual, float)
+        line = self.line
+        if self.tree is None:
+            vector = pts - line[0]
+            return ContourError(vector, np.linalg.norm(vector, axis=1),
+                                np.zeros(pts.shape[0], dtype=int))
+        kq = self.candidates
+        _, near = self.tree.query(pts, k=kq)
+        near = near.reshape(pts.shape[0], kq)
+        seg = np.concatenate([near - 1, near], axis=1)        # segments j: line[j] -> line[j+1]
+        seg = np.clip(seg, 0, line.shape[0] - 2)
+        a = line[seg]                                          # (n, 2k, 3)
+        d = line[seg + 1] - a
+        dd = np.sum(d * d, axis=2)
+        u = np.clip(np.sum((pts[:, None, :] - a) * d, axis=2) / np.where(dd > 0, dd, 1.0), 0, 1)
+        foot = a + u[..., None] * d
+        dist2 = np.sum((pts[:, None, :] - foot) ** 2, axis=2)
+        pick = np.argmin(dist2, axis=1)
+        rows = np.arange(pts.shape[0])
+        vector = pts - foot[rows, pick]
+        return ContourError(vector, np.sqrt(dist2[rows, pick]), seg[rows, pick])
+
+
 def exact_contour_error(actual: np.ndarray, polyline: np.ndarray, candidates: int = 8
                         ) -> ContourError:
-    """The distance of every actual point to a polyline (m, 3) of the reference path.
-
-    The ``candidates`` nearest vertices (scipy's cKDTree) and the segments on both sides of
-    each are tried; the projection onto each segment is clipped to it. Exact for the polyline;
-    the caller makes the polyline follow the geometry within its tolerance.
-    """
-    from scipy.spatial import cKDTree
-
-    pts = np.asarray(actual, float)
-    line, _ = _distinct(np.asarray(polyline, float))
-    if line.shape[0] == 1:
-        vector = pts - line[0]
-        return ContourError(vector, np.linalg.norm(vector, axis=1),
-                            np.zeros(pts.shape[0], dtype=int))
-    tree = cKDTree(line)
-    kq = min(candidates, line.shape[0])
-    _, near = tree.query(pts, k=kq)
-    near = near.reshape(pts.shape[0], kq)
-    seg = np.concatenate([near - 1, near], axis=1)            # segments j: line[j] -> line[j+1]
-    seg = np.clip(seg, 0, line.shape[0] - 2)
-    a = line[seg]                                              # (n, 2k, 3)
-    d = line[seg + 1] - a
-    dd = np.sum(d * d, axis=2)
-    u = np.clip(np.sum((pts[:, None, :] - a) * d, axis=2) / np.where(dd > 0, dd, 1.0), 0, 1)
-    foot = a + u[..., None] * d
-    dist2 = np.sum((pts[:, None, :] - foot) ** 2, axis=2)
-    pick = np.argmin(dist2, axis=1)
-    rows = np.arange(pts.shape[0])
-    vector = pts - foot[rows, pick]
-    return ContourError(vector, np.sqrt(dist2[rows, pick]), seg[rows, pick])
+    """The distance of every actual point to a polyline (m, 3) of the reference path: one
+    batch through :class:`PathDistance` (see there)."""
+    return PathDistance(polyline, candidates)(actual)

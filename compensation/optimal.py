@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["optimise", "contour_jacobians"]
+__all__ = ["optimise", "contour_jacobians", "corner_weights"]
 
 _SOLVERS: dict = {}
 
@@ -52,10 +52,13 @@ def contour_jacobians(kinematics, poses: np.ndarray, period: float):
     return proj @ jx, np.einsum("ni,nim->nm", tangent, jx)
 
 
-def _solver(w: int, tail: int, m: int, orders: tuple[int, ...]):
+def _solver(w: int, tail: int, m: int, orders: tuple[int, ...], forders: tuple[int, ...],
+            held: tuple[bool, ...]):
     """IPOPT for a window of ``w`` command samples and ``w + tail`` predicted samples, ``m``
-    axes whose discrete models have ``orders[i] + 1`` coefficients; built once."""
-    key = (w, tail, m, orders)
+    axes whose discrete models have ``orders[i] + 1`` coefficients and whose friction
+    responses have ``forders[i] + 1`` (-1: no friction), ``held[i]`` when the axis must keep
+    its direction of motion; built once."""
+    key = (w, tail, m, orders, forders, held)
     if key in _SOLVERS:
         return _SOLVERS[key]
     import casadi as ca
@@ -63,22 +66,47 @@ def _solver(w: int, tail: int, m: int, orders: tuple[int, ...]):
     n = w + tail
     du = ca.SX.sym("du", w, m)
     dy = ca.SX.sym("dy", n, m)
+    rubbing = [i for i in range(m) if forders[i] >= 0]
+    dyf = ca.SX.sym("dyf", n, len(rubbing))   # the friction response's change
     c = ca.SX.sym("c", n, 3)               # P J (y0 - q_ref), mm
     M = [ca.SX.sym(f"M{i}", n, 3) for i in range(m)]   # P J columns per axis
     tj = ca.SX.sym("tj", n, m)
     ct = ca.SX.sym("ct", n)                # t . J (y0 - q_ref)
     coef = [(ca.SX.sym(f"b{i}", o + 1), ca.SX.sym(f"a{i}", o + 1)) for i, o in enumerate(orders)]
+    fcoef = [(ca.SX.sym(f"fb{i}", forders[i] + 1), ca.SX.sym(f"fa{i}", forders[i] + 1),
+              ca.SX.sym(f"fg{i}", n)) for i in rubbing]
+    kept = [i for i in range(m) if held[i]]
+    ways = [(ca.SX.sym(f"way{i}", w), ca.SX.sym(f"rest{i}", w)) for i in kept]
     hist = ca.SX.sym("hist", 3, m)         # the three command changes before the window (du)
     base = ca.SX.sym("base", w + 3, m)     # u0 over the window and the three samples before
     lim = ca.SX.sym("lim", 3, m)           # v T, a T^2, j T^3
     weights = ca.SX.sym("weights", 2)      # mu, lambda
     g, lbg, ubg = [], [], []
+
+    def filtered(out, inp, b, a, order):
+        """out = (b / a) inp, as equality constraints (zero initial state)."""
+        for k in range(n):
+            expr = out[k]
+            for j in range(1, order + 1):
+                if k - j >= 0:
+                    expr += a[j] * out[k - j]
+            for j in range(order + 1):
+                if k - j >= 0:
+                    expr -= b[j] * inp[k - j]
+            g.append(expr)
+            lbg.append(0.0)
+            ubg.append(0.0)
+
     scale = 1e3                            # mm -> um in the objective
+    moved = dy
+    if rubbing:
+        moved = ca.horzcat(*[dy[:, i] + dyf[:, rubbing.index(i)] if i in rubbing else dy[:, i]
+                             for i in range(m)])
     err = c
     for i in range(m):
-        err = err + dy[:, i] @ ca.DM.ones(1, 3) * M[i]
+        err = err + moved[:, i] @ ca.DM.ones(1, 3) * M[i]
     f = scale ** 2 * ca.sumsqr(err)
-    along = ct + ca.sum2(dy * tj)
+    along = ct + ca.sum2(moved * tj)
     f += weights[0] * scale ** 2 * ca.sumsqr(along)
     du_ext = ca.vertcat(hist, du)
     d3 = du_ext[3:, :] - 3 * du_ext[2:-1, :] + 3 * du_ext[1:-2, :] - du_ext[:-3, :]
@@ -86,36 +114,44 @@ def _solver(w: int, tail: int, m: int, orders: tuple[int, ...]):
     for i, o in enumerate(orders):
         b, a = coef[i]
         u_full = ca.vertcat(du[:, i], ca.SX.zeros(tail))     # no change after the window
-        for k in range(n):                                    # dy_k = sum b_j du_k-j - ...
-            expr = dy[k, i]
-            for j in range(1, o + 1):
-                if k - j >= 0:
-                    expr += a[j] * dy[k - j, i]
-            for j in range(o + 1):
-                if k - j >= 0:
-                    expr -= b[j] * u_full[k - j]
-            g.append(expr)
-            lbg.append(0.0)
-            ubg.append(0.0)
+        filtered(dy[:, i], u_full, b, a, o)
+        if i in rubbing:
+            # the friction torque's change: its slope at the command's velocity (central
+            # difference, as the prediction takes it) times the velocity's change
+            fb, fa, fg = fcoef[rubbing.index(i)]
+            around = ca.vertcat(hist[2, i], u_full, 0)
+            filtered(dyf[:, rubbing.index(i)], fg * (around[2:] - around[:-2]), fb, fa,
+                     forders[i])
         u = base[:, i] + du_ext[:, i]
+        if i in kept:
+            # a drive train with play: every step keeps the sign the command had, and a
+            # command at rest stays at rest (the twin's backlash and worm follow the
+            # motor's direction; a new reversal would move the table by the play)
+            way, rest = ways[kept.index(i)]
+            step = u[3:] - u[2:-1]
+            for k in range(w):
+                g.extend([way[k] * step[k] / lim[0, i],        # in v T: well scaled
+                          rest[k] * (du_ext[3 + k, i] - du_ext[2 + k, i]) / lim[0, i]])
+                lbg.extend([0.0, 0.0])
+                ubg.extend([np.inf, 0.0])
         for order, diff in ((1, u[1:] - u[:-1]), (2, u[2:] - 2 * u[1:-1] + u[:-2]),
                             (3, u[3:] - 3 * u[2:-1] + 3 * u[1:-2] - u[:-3])):
             diff = diff[-w:]
-            for k in range(w):
+            for k in range(w):             # IPOPT may overstep a bound by 1e-8: aim inside
                 g.append(diff[k] / lim[order - 1, i])
-                lbg.append(-1.0)
-                ubg.append(1.0)
+                lbg.append(-1.0 + 1e-6)
+                ubg.append(1.0 - 1e-6)
     p = ca.vertcat(ca.vec(c), *[ca.vec(x) for x in M], ca.vec(tj), ct,
-                   *[ca.vertcat(b, a) for b, a in coef], ca.vec(hist), ca.vec(base), ca.vec(lim),
-                   weights)
-    x = ca.vertcat(ca.vec(du), ca.vec(dy))
+                   *[ca.vertcat(b, a) for b, a in coef], *[ca.vertcat(*x) for x in fcoef],
+                   *[ca.vertcat(*x) for x in ways], ca.vec(hist), ca.vec(base), ca.vec(lim), weights)
+    x = ca.vertcat(ca.vec(du), ca.vec(dy), ca.vec(dyf))
     nlp = {"x": x, "p": p, "f": f, "g": ca.vertcat(*g)}
     # a window that has not converged in 60 iterations seldom does in 200 (PMM windows took 9 s
     # each that way)
     opts = {"ipopt.print_level": 0, "print_time": 0, "ipopt.sb": "yes", "ipopt.tol": 1e-7,
             "ipopt.max_iter": 60, "ipopt.mu_strategy": "adaptive",
             "ipopt.hessian_constant": "yes", "ipopt.jac_c_constant": "yes",
-            "ipopt.jac_d_constant": "yes"}
+            "ipopt.jac_d_constant": "yes", "ipopt.bound_relax_factor": 0.0}
     solver = ca.nlpsol("prewarp_optimal", "ipopt", nlp, opts)
     if len(_SOLVERS) > 8:
         _SOLVERS.clear()
@@ -123,10 +159,42 @@ def _solver(w: int, tail: int, m: int, orders: tuple[int, ...]):
     return _SOLVERS[key]
 
 
+def corner_weights(points: np.ndarray, mu: float, reach: float = 0.02,
+                   angle_deg: float = 2.0) -> np.ndarray:
+    """The weight of the tangential error per sample (n,): ``mu`` where the path runs straight
+    (or gently curved) for ``reach`` mm on both sides of the reference point, 1 where its
+    direction turns by more than ``angle_deg`` within that reach (a corner, an exact stop, an
+    arc of radius below about ``reach / angle``).
+
+    Why: a tangential deviation moves the point along the path only where the path is straight
+    over that deviation; at a corner it leaves the path, and the same-instant projection
+    would call it free. The tracking error (weight 1 on both parts) bounds the contour error
+    everywhere, since the reference point lies on the path, so it is the safe measure there.
+    """
+    x = np.asarray(points, float)
+    n = x.shape[0]
+    out = np.full(n, float(mu))
+    if n < 3:
+        return out
+    s = np.concatenate(([0.0], np.cumsum(np.linalg.norm(np.diff(x, axis=0), axis=1))))
+    lo = np.clip(np.searchsorted(s, s - reach, side="right") - 1, 0, n - 1)
+    hi = np.clip(np.searchsorted(s, s + reach, side="left"), 0, n - 1)
+    before = x - x[lo]
+    after = x[hi] - x
+    nb = np.linalg.norm(before, axis=1)
+    na = np.linalg.norm(after, axis=1)
+    ok = (nb > 1e-9) & (na > 1e-9)
+    cos = np.ones(n)
+    cos[ok] = np.sum(before[ok] * after[ok], axis=1) / (nb[ok] * na[ok])
+    out[cos < np.cos(np.radians(angle_deg))] = 1.0
+    return out
+
+
 def optimise(u0: np.ndarray, predict, models, q_ref: np.ndarray, pj: np.ndarray,
              tj: np.ndarray, limits, period: float, *, window: int = 150, tail: int = 30,
-             tolerance: float = 1e-5, mu: float = 1e-2, lam: float = 1e-4,
-             settle: int | None = None, info=None):
+             tolerance: float = 1e-5, mu=1e-2, lam: float = 1e-4,
+             settle: int | None = None, measure=None, friction=None, held=None,
+             info=None):
     """Improve ``u0`` (n, m) window by window; see the module docstring.
 
     Parameters
@@ -141,9 +209,19 @@ def optimise(u0: np.ndarray, predict, models, q_ref: np.ndarray, pj: np.ndarray,
     pj, tj : (n, 3, m), (n, m) from :func:`contour_jacobians`.
     limits : (v, a, j) arrays (m,), internal units.
     tolerance : mm of predicted contour error below which a window is left alone.
+    mu : weight of the tangential error, a number or one per sample (:func:`corner_weights`).
     settle : samples after which the models' impulse responses have died out: the prediction
         is then updated over a window and this many samples after it (None: the whole
         command again after every window).
+    measure : callable ``(axes (k, m), rows slice) -> (k,)``, the contour error in mm of
+        predicted axes at those samples, by which a step is judged and a window found good
+        enough (default: the linearised error ``|P J (y - q_ref)|``).
+    friction : ``(filters, gain)`` or None: per axis the discrete (num, den) from a friction
+        torque to the axis (None: no friction), and ``gain(u) -> (k, m)``, the friction
+        torque's change per change of ``u[k+1] - u[k-1]`` at the command ``u`` (k, m): the
+        friction's part of the prediction, linearised in the step.
+    held : per axis, whether its motion must keep the direction it has in ``u0`` (an axis
+        with backlash or a worm: a new reversal would move its table by the play).
     """
     u = np.array(u0, float)
     n, m = u.shape
@@ -154,7 +232,14 @@ def optimise(u0: np.ndarray, predict, models, q_ref: np.ndarray, pj: np.ndarray,
     v, a, j = (np.asarray(x, float) for x in limits)
     lim = np.vstack([v * period, a * period ** 2, j * period ** 3])
     free = [i for i in range(m) if models[i] is not None]
+    held = [False] * m if held is None else list(held)
     fixed_lim = np.where(np.isfinite(lim), lim, 1e12)
+    # the tangential term with its weight folded in: sqrt(mu_k) (t . J (y - q_ref))
+    root_mu = np.sqrt(np.broadcast_to(np.asarray(mu, float), (n,)))
+    tj = tj * root_mu[:, None]
+    if measure is None:
+        def measure(axes, rows):
+            return np.linalg.norm(np.einsum("nim,nm->ni", pj[rows], axes - q_ref[rows]), axis=1)
     y = predict(u)
     solved = 0
     start = 3
@@ -165,28 +250,27 @@ def optimise(u0: np.ndarray, predict, models, q_ref: np.ndarray, pj: np.ndarray,
             w = n - start
         stop = start + w
         ext = min(stop + tail, n)
-        err = np.einsum("nim,nm->ni", pj[start:ext], y[start:ext] - q_ref[start:ext])
         over = not _within_limits(u, start, stop, fixed_lim)
-        if over or np.max(np.linalg.norm(err, axis=1)) > tolerance:
+        if over or np.max(measure(y[start:ext], slice(start, ext))) > tolerance:
             du = _window(u, y, q_ref, pj, tj, models, free, fixed_lim, start, w, ext - stop,
-                         mu, lam)
+                         lam, friction, held)
             if du is not None:
-                # keep the step only if the full (nonlinear: friction) prediction agrees
-                trial = u.copy()
-                trial[start:stop, free] += du
-                y_trial = _repredict(predict, u, y, trial, start, stop, settle)
-                # judged over all the change reaches: the window, then the models' settling
-                reach = n if settle is None else min(stop + settle, n)
-                new = np.einsum("nim,nm->ni", pj[start:reach], y_trial[start:reach]
-                                - q_ref[start:reach])
-                now = np.einsum("nim,nm->ni", pj[start:reach], y[start:reach]
-                                - q_ref[start:reach])
-                better = (np.sum(new ** 2) < np.sum(now ** 2)
-                          and np.max(np.linalg.norm(new, axis=1))
-                          <= np.max(np.linalg.norm(now, axis=1)))
-                if over or (better and _within_limits(trial, start, stop, fixed_lim)):
-                    u, y = trial, y_trial
-                    solved += 1
+                # keep the step only if the full prediction (friction) and the measure agree;
+                # a shorter step where the linearisation reached too far (friction's slope
+                # at a reversal): within the limits too, between two commands that keep them
+                reach = slice(start, n if settle is None else min(stop + settle, n))
+                now = measure(y[reach], reach)
+                for fraction in (1.0, 0.5, 0.25) if not over else (1.0,):
+                    trial = u.copy()
+                    trial[start:stop, free] += fraction * du
+                    y_trial = _repredict(predict, u, y, trial, start, stop, settle)
+                    new = measure(y_trial[reach], reach)
+                    better = np.sum(new ** 2) < np.sum(now ** 2) and np.max(new) <= np.max(now)
+                    if over or (better and _within_limits(trial, start, stop, fixed_lim)
+                                and _keeps_directions(trial, u, start, stop, held)):
+                        u, y = trial, y_trial
+                        solved += 1
+                        break
         if stop >= n:
             break
         start += keep
@@ -202,6 +286,22 @@ def _within_limits(command: np.ndarray, start: int, stop: int, lim: np.ndarray) 
                       <= lim[k - 1] * (1 + 1e-9)) for k in (1, 2, 3))
 
 
+def _keeps_directions(trial: np.ndarray, u: np.ndarray, start: int, stop: int, held) -> bool:
+    """Whether every step of ``trial`` into [start, stop) on the ``held`` axes has the
+    direction ``u``'s step has there (rest: rest)."""
+    return all(np.array_equal(_directions(trial[start - 1:stop, i], u[:, i]),
+                              _directions(u[start - 1:stop, i], u[:, i]))
+               for i in range(u.shape[1]) if held[i])
+
+
+def _directions(x: np.ndarray, whole: np.ndarray | None = None) -> np.ndarray:
+    """The sign (-1, 0, 1) of every step of ``x``, a step below 1e-12 of the size of
+    ``whole`` (default ``x``) counting as rest: the twin's threshold over a whole command."""
+    dx = np.diff(x)
+    tiny = 1e-12 * max(float(np.max(np.abs(x if whole is None else whole))), 1.0)
+    return np.sign(np.where(np.abs(dx) > tiny, dx, 0.0))
+
+
 def _repredict(predict, u, y, trial, start, stop, settle):
     """The prediction for ``trial``, which differs from ``u`` on [start, stop) only: ``y`` plus
     the difference of the two predictions over the stretch the change reaches. Both start at
@@ -215,23 +315,39 @@ def _repredict(predict, u, y, trial, start, stop, settle):
     return out
 
 
-def _window(u, y, q_ref, pj, tj, models, free, lim, start, w, tail, mu, lam):
+def _window(u, y, q_ref, pj, tj, models, free, lim, start, w, tail, lam, friction, held):
     orders = tuple(len(models[i][0]) - 1 for i in free)
-    solver, lbg, ubg = _solver(w, tail, len(free), orders)
+    filters, gain = friction if friction is not None else ([None] * u.shape[1], None)
+    forders = tuple(-1 if filters[i] is None else len(filters[i][0]) - 1 for i in free)
+    kept = tuple(bool(held[i]) for i in free)
+    solver, lbg, ubg = _solver(w, tail, len(free), orders, forders, kept)
+    ways = []
+    for i in free:
+        if held[i]:
+            way = _directions(u[start - 1:start + w, i], u[:, i])
+            ways.append(np.concatenate([way, (way == 0).astype(float)]))
     n = w + tail
     rows = slice(start, start + n)
+    fcoefs = []
+    if gain is not None and any(o >= 0 for o in forders):
+        around = u[start - 1:start + n + 1]
+        if start + n + 1 > u.shape[0]:            # the last window: its end held
+            around = np.vstack([around, around[-1:]])
+        slope = gain(around)[1:-1]
+        fcoefs = [np.concatenate([filters[i][0], filters[i][1], slope[:, i]]) for i in free
+                  if filters[i] is not None]
     dev = y[rows] - q_ref[rows]
     c = np.einsum("nim,nm->ni", pj[rows], dev)
-    ct = np.sum(tj[rows] * dev, axis=1)
+    ct = np.sum(tj[rows] * dev, axis=1)           # tj carries sqrt(mu) already
     M = [pj[rows][:, :, i] for i in free]
     coefs = [np.concatenate([models[i][0], models[i][1]]) for i in free]
     hist = np.zeros((3, len(free)))
     base = u[start - 3:start + w][:, free]
     p = np.concatenate([c.ravel(order="F"), *[x.ravel(order="F") for x in M],
-                        tj[rows][:, free].ravel(order="F"), ct, *coefs,
+                        tj[rows][:, free].ravel(order="F"), ct, *coefs, *fcoefs, *ways,
                         hist.ravel(order="F"), base.ravel(order="F"),
-                        lim[:, free].ravel(order="F"), [mu, lam]])
-    size = w * len(free) + n * len(free)
+                        lim[:, free].ravel(order="F"), [1.0, lam]])
+    size = w * len(free) + n * len(free) + n * sum(o >= 0 for o in forders)
     lbx = np.full(size, -np.inf)
     ubx = np.full(size, np.inf)
     if start + w < u.shape[0]:          # the window joins the command after it unchanged
@@ -239,8 +355,13 @@ def _window(u, y, q_ref, pj, tj, models, free, lim, start, w, tail, mu, lam):
             lbx[i * w + w - 3:i * w + w] = 0.0
             ubx[i * w + w - 3:i * w + w] = 0.0
     res = solver(x0=np.zeros(size), p=p, lbg=lbg, ubg=ubg, lbx=lbx, ubx=ubx)
+    # an iterate cut off at the iteration limit is still a proposal: the caller predicts it
+    # again and checks its limits exactly before keeping it
     if solver.stats().get("return_status") not in ("Solve_Succeeded",
-                                                   "Solved_To_Acceptable_Level"):
+                                                   "Solved_To_Acceptable_Level",
+                                                   "Maximum_Iterations_Exceeded"):
         return None
     x = np.asarray(res["x"]).ravel()
+    if not np.all(np.isfinite(x)):
+        return None
     return x[: w * len(free)].reshape(len(free), w).T

@@ -34,7 +34,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["STRATEGIES", "prewarp", "Context", "axis_models", "predict", "loop_target"]
+__all__ = ["STRATEGIES", "prewarp", "Context", "axis_models", "predict", "loop_target",
+           "contour_measure"]
 
 
 @dataclass
@@ -44,6 +45,8 @@ class Context:
     machine: object
     period: float
     poses: np.ndarray | None = None       # reference poses (n, k) at every sample
+    polyline: np.ndarray | None = None    # the reference path's tool points (m, 3), mm
+    reference: np.ndarray | None = None   # the commands before S1/S2 (set by prewarp)
     run_log: dict | None = None           # {axis: {"command", "feedback", "fe_drive", ...}}
     options: dict = field(default_factory=dict)
     info: dict = field(default_factory=dict)
@@ -161,7 +164,7 @@ def _inverse(t, values, context):
 
 
 def _optimal(t, values, context):
-    from .optimal import contour_jacobians, optimise
+    from .optimal import contour_jacobians, corner_weights, optimise
 
     if context.poses is None:
         raise ValueError("the optimal strategy needs the reference poses")
@@ -170,15 +173,79 @@ def _optimal(t, values, context):
     names = machine.axis_names
     models = axis_models(machine)
     u0 = _inverse(t, values, context)
-    pj, tj = contour_jacobians(machine.kinematics, context.poses, period)
+    poses = context.poses
+    pj, tj = contour_jacobians(machine.kinematics, poses, period)
     discrete = [models[n].model.discrete(period) if n in models else None for n in names]
     v, a, j = machine.limit_arrays()
     opts = context.options
+    mu = float(opts.get("optimal_mu", 1e-2))
+    # the machine's axes are the loop's less Sato's S1/S2 (what the loop adds for them)
+    offset = None if context.reference is None else values - context.reference
+    measure = contour_measure(machine.kinematics, poses, context.polyline, offset)
     return optimise(u0, lambda u: predict(models, names, u, period),
                     discrete, values, pj, tj, (v, a, j), period,
+                    friction=_friction_slopes(models, names, period),
+                    held=[n in models and models[n].semi_closed for n in names],
                     window=int(opts.get("optimal_window", 150)),
                     tolerance=float(opts.get("optimal_tolerance", 1e-5)),
-                    settle=_settling_samples(models, period), info=context.info)
+                    mu=corner_weights(poses[:, :3], mu), settle=_settling_samples(models, period),
+                    measure=measure, info=context.info)
+
+
+def contour_measure(kinematics, poses: np.ndarray, polyline: np.ndarray | None = None,
+                    offset: np.ndarray | None = None):
+    """``measure(axes, rows) -> (k,)``: the contour error (mm) of axis values (k, m) at the
+    samples ``rows``, as :func:`trajgen.simulate` measures it: through the forward kinematics
+    (started from the reference poses (n, k) of those samples), the distance of the tool
+    point to the reference path (``polyline`` (p, 3), mm; default the reference points).
+    ``offset`` (n, m) is taken off the axes first (Sato's S1/S2: the loop's target less the
+    table's)."""
+    from .contour import PathDistance
+
+    distance = PathDistance(poses[:, :3] if polyline is None else polyline)
+
+    def measure(axes, rows):
+        table = axes if offset is None else axes - offset[rows]
+        return distance(kinematics.forward(table, guess=poses[rows])[:, :3]).size
+
+    return measure
+
+
+def _friction_slopes(models: dict, names, period: float):
+    """``(filters, gain)`` for :func:`compensation.optimal.optimise`: the model's friction
+    response filters and the slope of its friction torque along a command, per command
+    change ``u[k+1] - u[k-1]`` (the central difference that gives the velocity)."""
+    from .servo import _zoh
+    from .twin import friction_torque
+
+    filters = []
+    for name in names:
+        axis = models.get(name)
+        if axis is None or not (axis.coulomb or axis.viscous):
+            filters.append(None)
+            continue
+        num, den = _zoh(*axis.model.disturbance_tf(), period)
+        size = max(len(num), len(den))
+        num = np.concatenate([num, np.zeros(size - len(num))]) / den[0]
+        den = np.concatenate([den, np.zeros(size - len(den))]) / den[0]
+        filters.append((num, den))
+    if all(f is None for f in filters):
+        return None
+
+    def gain(u):
+        out = np.zeros_like(u)
+        for i, name in enumerate(names):
+            if filters[i] is None:
+                continue
+            axis = models[name]
+            ratio = getattr(axis.model, "R", 1.0)
+            v = np.gradient(u[:, i], period) / ratio
+            step = 1e-6 * max(axis.coulomb_velocity, 1e-9)
+            slope = (friction_torque(axis, v + step) - friction_torque(axis, v - step)) / (2 * step)
+            out[:, i] = slope / (2 * period * ratio)
+        return out
+
+    return filters, gain
 
 
 def _settling_samples(models: dict, period: float, probe: int = 1 << 15,
@@ -252,6 +319,7 @@ def prewarp(t: np.ndarray, values: np.ndarray, method: str = "none",
     # Sato's S1/S2 first: the loop must bring the motor to ``r + S`` for the table to be at
     # ``r``, so the strategies shape that target
     target = _sato(values, context)
+    context.reference = values
     out = STRATEGIES[method](t, target, context)
     # optimal keeps the limits itself (from a band-limited start); inverse band-limits itself
     if method not in ("optimal", "inverse"):

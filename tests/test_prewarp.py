@@ -110,18 +110,24 @@ def test_inverse_cuts_the_contour_error_within_the_limits(xc):
 
 def test_optimal_improves_on_its_inverse_start_within_the_limits(xc):
     """On the X-C circle (twin = compensator, friction known to both) the optimal command keeps
-    every limit and lands closer than the inverse it starts from: max 4.67 against 5.45 um,
-    RMS 0.214 against 0.260 um when this was written."""
+    every limit and lands closer than the inverse it starts from (max 4.13 against 5.45 um, RMS
+    0.140 against 0.260 um when this was written), and C, which has backlash and a worm,
+    keeps the direction of every step the inverse takes."""
     machine, program, headroom = xc
-    runs = {}
+    runs, commands = {}, {}
     for strategy in ("inverse", "optimal"):
         result = trajgen.convert(program, machine, retime="jerk-optimal", compensate=strategy,
                                  timing_limits=headroom)
         _check_within_limits(result)
         runs[strategy] = trajgen.simulate(result, machine, program, plots=False).metrics
+        commands[strategy] = result.trajectory.values[:, machine.axis_names.index("C")]
     inv, opt = runs["inverse"], runs["optimal"]
-    assert opt["contour_error_max_um"] < 0.95 * inv["contour_error_max_um"]
-    assert opt["contour_error_rms_um"] < 0.95 * inv["contour_error_rms_um"]
+    assert opt["contour_error_max_um"] < 0.85 * inv["contour_error_max_um"]
+    assert opt["contour_error_rms_um"] < 0.65 * inv["contour_error_rms_um"]
+    from compensation.optimal import _directions
+
+    way = _directions(commands["inverse"])
+    assert np.all(_directions(commands["optimal"])[way != 0] * way[way != 0] >= 0)
 
 
 def test_a_compensation_over_a_limit_is_refused_or_slowed(xc):
@@ -187,3 +193,73 @@ def test_optimal_updates_the_prediction_locally_and_exactly(machine_name):
     expect = whole(trial)
     assert np.max(np.abs(expect - y)) > 1e-5                     # the change does show
     np.testing.assert_allclose(local, expect, rtol=0, atol=1e-10)
+
+
+def test_corner_weights_free_the_tangent_only_where_the_path_runs_straight():
+    """The tangential error costs mu along a line and a wide arc, and the full tracking error
+    (weight 1) within the reach of a corner or of a tight arc."""
+    from compensation.optimal import corner_weights
+
+    s = np.linspace(0.0, 10.0, 2001)                        # 5 um apart
+    line = np.column_stack([s, 0.5 * s, 0 * s])
+    assert np.all(corner_weights(line, 0.01) == 0.01)
+    phi = s / 20.0                                         # radius 20 mm
+    arc = np.column_stack([20 * np.cos(phi), 20 * np.sin(phi), 0 * s])
+    assert np.all(corner_weights(arc, 0.01) == 0.01)
+    corner = np.vstack([np.column_stack([s, 0 * s, 0 * s]),
+                        np.column_stack([10 + 0 * s[1:], s[1:], 0 * s[1:]])])
+    w = corner_weights(corner, 0.01, reach=0.02)
+    at = np.linalg.norm(corner - [10.0, 0.0, 0.0], axis=1)
+    assert np.all(w[at < 0.0199] == 1.0) and np.all(w[at > 0.0201] == 0.01)
+    phi = s / 0.2                                          # radius 0.2 mm: 5.7 deg per 20 um
+    tight = np.column_stack([0.2 * np.cos(phi), 0.2 * np.sin(phi), 0 * s])
+    assert np.all(corner_weights(tight, 0.01)[10:-10] == 1.0)
+
+
+def test_the_optimal_measure_is_the_simulated_contour_error():
+    """The measure optimal judges its steps by is the contour error simulate reports: on the
+    PMM (a linear twin: its axes are the compensator's prediction) to 1e-9 mm."""
+    from compensation.prewarp import axis_models, contour_measure, predict
+    from trajgen.simulate import _instant_points, reference_polyline
+
+    machine = trajgen.load_machine(MACHINES / "pmm.toml")
+    program = TOOLPATHS / "pmm_rabbit.nc"
+    result = trajgen.convert(program, machine, compensate="inverse")
+    sim = trajgen.simulate(result, machine, program, plots=False)
+    poses = _instant_points(result.path, result.time_law, machine)
+    measure = contour_measure(machine.kinematics, poses,
+                              reference_polyline(result.path, machine))
+    y = predict(axis_models(machine), machine.axis_names, result.trajectory.values, PERIOD)
+    rows = slice(0, y.shape[0])
+    np.testing.assert_allclose(measure(y, rows), sim.contour.size, rtol=0, atol=1e-9)
+    part = slice(4000, 4500)
+    np.testing.assert_allclose(measure(y[part], part), sim.contour.size[part], rtol=0,
+                               atol=1e-9)
+
+
+def test_the_friction_slope_linearises_the_prediction():
+    """optimal's step models the friction response's change as its filter of the friction
+    torque's slope times the velocity change: a small step's predicted change must match."""
+    from scipy.signal import lfilter
+
+    from compensation.prewarp import _friction_slopes, axis_models, predict
+
+    machine = trajgen.load_machine(MACHINES / "sato_xyc.toml")
+    models = axis_models(machine)
+    names = machine.axis_names
+    filters, gain = _friction_slopes(models, names, PERIOD)
+    i = names.index("X")
+    assert filters[i] is not None and filters[names.index("Z")] is None
+    t = np.arange(3000) * PERIOD
+    u = np.zeros((t.size, len(names)))
+    u[:, i] = 5.0 * np.sin(2 * np.pi * 0.4 * t)            # reverses at 0.625 s and 1.875 s
+    du = np.zeros_like(u)
+    du[1600:2200, i] = 2e-6 * np.sin(np.linspace(0, 3 * np.pi, 600)) ** 2
+    exact = (predict(models, names, u + du, PERIOD) - predict(models, names, u, PERIOD))[:, i]
+    num, den = models["X"].model.discrete(PERIOD)
+    change = np.zeros(t.size)
+    change[1:-1] = du[2:, i] - du[:-2, i]
+    linear = lfilter(num, den, du[:, i]) + lfilter(*filters[i], gain(u)[:, i] * change)
+    friction_part = exact - lfilter(num, den, du[:, i])
+    assert np.max(np.abs(friction_part)) > 0.1 * np.max(np.abs(exact))   # it does respond
+    np.testing.assert_allclose(linear, exact, rtol=0, atol=2e-3 * np.max(np.abs(exact)))

@@ -155,17 +155,20 @@ def _compensated(whole: Trajectory, path: Path, law: TimeLaw, mach: Machine, per
 
     from .retime.core import check_limits
 
-    poses = None
+    poses = polyline = None
     if compensate == "optimal":
+        from .simulate import reference_polyline
+
         s, _, _ = law.evaluate(whole.t)
         (q,) = path.evaluate(s, 0)
         poses = mach.poses(q)
+        polyline = reference_polyline(path, mach)
     if learn_from is not None:
         values = _learned(whole, mach, period, learn_from)
     else:
         log = _log_columns(run_log, whole) if run_log is not None else None
-        context = Context(machine=mach, period=period, poses=poses, run_log=log,
-                          options=dict(options))
+        context = Context(machine=mach, period=period, poses=poses, polyline=polyline,
+                          run_log=log, options=dict(options))
         try:
             values = prewarp(whole.t, whole.values, compensate, context)
         except ValueError as exc:
