@@ -52,6 +52,24 @@ def contour_jacobians(kinematics, poses: np.ndarray, period: float):
     return proj @ jx, np.einsum("ni,nim->nm", tangent, jx)
 
 
+def _single_threaded_blas() -> None:
+    """Run CasADi's own OpenBLAS (which IPOPT's MUMPS factorises with) on one thread. The
+    windows' KKT systems are small: its threads only spin, and on this 2-core machine the
+    100,000-sample bench spent 43 of its 70 s in the kernel that way (60 s with one thread).
+    numpy's BLAS is left alone; a CasADi build without that library is left as it is."""
+    import ctypes
+    from pathlib import Path
+
+    import casadi
+
+    for lib in sorted(Path(casadi.__file__).parent.glob("libcasadi-tp-openblas.so*")):
+        try:
+            ctypes.CDLL(str(lib)).openblas_set_num_threads(1)
+        except (OSError, AttributeError):
+            continue
+        return
+
+
 def _solver(w: int, tail: int, m: int, orders: tuple[int, ...], forders: tuple[int, ...],
             held: tuple[bool, ...]):
     """IPOPT for a window of ``w`` command samples and ``w + tail`` predicted samples, ``m``
@@ -63,11 +81,17 @@ def _solver(w: int, tail: int, m: int, orders: tuple[int, ...], forders: tuple[i
         return _SOLVERS[key]
     import casadi as ca
 
+    if not _SOLVERS:
+        _single_threaded_blas()
+
     n = w + tail
-    du = ca.SX.sym("du", w, m)
-    dy = ca.SX.sym("dy", n, m)
+    unit = 1e-3                            # the variables in um (mm in the equations)
+    du_um = ca.SX.sym("du", w, m)
+    dy_um = ca.SX.sym("dy", n, m)
+    du, dy = unit * du_um, unit * dy_um
     rubbing = [i for i in range(m) if forders[i] >= 0]
-    dyf = ca.SX.sym("dyf", n, len(rubbing))   # the friction response's change
+    dyf_um = ca.SX.sym("dyf", n, len(rubbing))   # the friction response's change
+    dyf = unit * dyf_um
     c = ca.SX.sym("c", n, 3)               # P J (y0 - q_ref), mm
     M = [ca.SX.sym(f"M{i}", n, 3) for i in range(m)]   # P J columns per axis
     tj = ca.SX.sym("tj", n, m)
@@ -113,14 +137,15 @@ def _solver(w: int, tail: int, m: int, orders: tuple[int, ...], forders: tuple[i
     f += weights[1] * scale ** 2 * ca.sumsqr(d3)
     for i, o in enumerate(orders):
         b, a = coef[i]
-        u_full = ca.vertcat(du[:, i], ca.SX.zeros(tail))     # no change after the window
-        filtered(dy[:, i], u_full, b, a, o)
+        # the filters in um (linear: the same equations, rows of a better scale)
+        u_full = ca.vertcat(du_um[:, i], ca.SX.zeros(tail))  # no change after the window
+        filtered(dy_um[:, i], u_full, b, a, o)
         if i in rubbing:
             # the friction torque's change: its slope at the command's velocity (central
             # difference, as the prediction takes it) times the velocity's change
             fb, fa, fg = fcoef[rubbing.index(i)]
-            around = ca.vertcat(hist[2, i], u_full, 0)
-            filtered(dyf[:, rubbing.index(i)], fg * (around[2:] - around[:-2]), fb, fa,
+            around = ca.vertcat(hist[2, i] / unit, u_full, 0)
+            filtered(dyf_um[:, rubbing.index(i)], fg * (around[2:] - around[:-2]), fb, fa,
                      forders[i])
         u = base[:, i] + du_ext[:, i]
         if i in kept:
@@ -144,7 +169,7 @@ def _solver(w: int, tail: int, m: int, orders: tuple[int, ...], forders: tuple[i
     p = ca.vertcat(ca.vec(c), *[ca.vec(x) for x in M], ca.vec(tj), ct,
                    *[ca.vertcat(b, a) for b, a in coef], *[ca.vertcat(*x) for x in fcoef],
                    *[ca.vertcat(*x) for x in ways], ca.vec(hist), ca.vec(base), ca.vec(lim), weights)
-    x = ca.vertcat(ca.vec(du), ca.vec(dy), ca.vec(dyf))
+    x = ca.vertcat(ca.vec(du_um), ca.vec(dy_um), ca.vec(dyf_um))
     nlp = {"x": x, "p": p, "f": f, "g": ca.vertcat(*g)}
     # a window that has not converged in 60 iterations seldom does in 200 (PMM windows took 9 s
     # each that way)
@@ -153,7 +178,7 @@ def _solver(w: int, tail: int, m: int, orders: tuple[int, ...], forders: tuple[i
             "ipopt.hessian_constant": "yes", "ipopt.jac_c_constant": "yes",
             "ipopt.jac_d_constant": "yes", "ipopt.bound_relax_factor": 0.0}
     solver = ca.nlpsol("prewarp_optimal", "ipopt", nlp, opts)
-    if len(_SOLVERS) > 8:
+    if len(_SOLVERS) > 16:
         _SOLVERS.clear()
     _SOLVERS[key] = (solver, np.array(lbg), np.array(ubg))
     return _SOLVERS[key]
@@ -194,7 +219,7 @@ def optimise(u0: np.ndarray, predict, models, q_ref: np.ndarray, pj: np.ndarray,
              tj: np.ndarray, limits, period: float, *, window: int = 150, tail: int = 30,
              tolerance: float = 1e-5, mu=1e-2, lam: float = 1e-4,
              settle: int | None = None, measure=None, friction=None, held=None,
-             info=None):
+             passes: int = 3, focus: float = 0.5, info=None):
     """Improve ``u0`` (n, m) window by window; see the module docstring.
 
     Parameters
@@ -222,6 +247,8 @@ def optimise(u0: np.ndarray, predict, models, q_ref: np.ndarray, pj: np.ndarray,
         friction's part of the prediction, linearised in the step.
     held : per axis, whether its motion must keep the direction it has in ``u0`` (an axis
         with backlash or a worm: a new reversal would move its table by the play).
+    passes, focus : sweeps over the command; after the first, only the windows whose error
+        exceeds ``focus`` times the largest one left are solved again.
     """
     u = np.array(u0, float)
     n, m = u.shape
@@ -242,41 +269,59 @@ def optimise(u0: np.ndarray, predict, models, q_ref: np.ndarray, pj: np.ndarray,
             return np.linalg.norm(np.einsum("nim,nm->ni", pj[rows], axes - q_ref[rows]), axis=1)
     y = predict(u)
     solved = 0
-    start = 3
-    while start < n - 3:
-        w = min(window, n - start)
-        if w < window:                 # the last window: full size, ending at the last sample
-            start = max(n - window, 3)
-            w = n - start
-        stop = start + w
-        ext = min(stop + tail, n)
-        over = not _within_limits(u, start, stop, fixed_lim)
-        if over or np.max(measure(y[start:ext], slice(start, ext))) > tolerance:
-            du = _window(u, y, q_ref, pj, tj, models, free, fixed_lim, start, w, ext - stop,
-                         lam, friction, held)
-            if du is not None:
-                # keep the step only if the full prediction (friction) and the measure agree;
-                # a shorter step where the linearisation reached too far (friction's slope
-                # at a reversal): within the limits too, between two commands that keep them
-                reach = slice(start, n if settle is None else min(stop + settle, n))
-                now = measure(y[reach], reach)
-                for fraction in (1.0, 0.5, 0.25) if not over else (1.0,):
-                    trial = u.copy()
-                    trial[start:stop, free] += fraction * du
-                    y_trial = _repredict(predict, u, y, trial, start, stop, settle)
-                    new = measure(y_trial[reach], reach)
-                    better = np.sum(new ** 2) < np.sum(now ** 2) and np.max(new) <= np.max(now)
-                    if over or (better and _within_limits(trial, start, stop, fixed_lim)
-                                and _keeps_directions(trial, u, start, stop, held)):
-                        u, y = trial, y_trial
-                        solved += 1
-                        break
-        if stop >= n:
-            break
-        start += keep
+    for sweep in range(max(int(passes), 1)):
+        # the first pass visits every window; later ones only those near the peak, which
+        # the windows' overlaps and the friction's nonlinearity leave for another step
+        floor = tolerance
+        if sweep:
+            everywhere = slice(0, n)
+            floor = max(tolerance, focus * float(np.max(measure(y, everywhere))))
+        start = 3
+        while start < n - 3:
+            w = min(window, n - start)
+            if w < window:             # the last window: full size, ending at the last sample
+                start = max(n - window, 3)
+                w = n - start
+            stop = start + w
+            ext = min(stop + tail, n)
+            over = not _within_limits(u, start, stop, fixed_lim)
+            if over or np.max(measure(y[start:ext], slice(start, ext))) > floor:
+                u, y, kept = _step(u, y, q_ref, pj, tj, models, free, fixed_lim, start, w,
+                                   ext - stop, lam, friction, held, predict, settle, measure,
+                                   over)
+                solved += kept
+            if stop >= n:
+                break
+            start += keep
     if info is not None:
         info["optimal_windows_solved"] = solved
     return u
+
+
+def _step(u, y, q_ref, pj, tj, models, free, lim, start, w, tail, lam, friction, held,
+          predict, settle, measure, over):
+    """One Gauss-Newton step on the window [start, start + w): ``(u, y, 1)`` with the step
+    taken, or ``(u, y, 0)`` when the prediction and the measure refuse it."""
+    n = u.shape[0]
+    stop = start + w
+    du = _window(u, y, q_ref, pj, tj, models, free, lim, start, w, tail, lam, friction, held)
+    if du is None:
+        return u, y, 0
+    # keep the step only if the full prediction (friction) and the measure agree; a shorter
+    # step where the linearisation reached too far (friction's slope at a reversal): within
+    # the limits too, between two commands that keep them
+    reach = slice(start, n if settle is None else min(stop + settle, n))
+    now = measure(y[reach], reach)
+    for fraction in (1.0, 0.5, 0.25) if not over else (1.0,):
+        trial = u.copy()
+        trial[start:stop, free] += fraction * du
+        y_trial = _repredict(predict, u, y, trial, start, stop, settle)
+        new = measure(y_trial[reach], reach)
+        better = np.sum(new ** 2) < np.sum(now ** 2) and np.max(new) <= np.max(now)
+        if over or (better and _within_limits(trial, start, stop, lim)
+                    and _keeps_directions(trial, u, start, stop, held)):
+            return trial, y_trial, 1
+    return u, y, 0
 
 
 def _within_limits(command: np.ndarray, start: int, stop: int, lim: np.ndarray) -> bool:
@@ -317,7 +362,20 @@ def _repredict(predict, u, y, trial, start, stop, settle):
 
 def _window(u, y, q_ref, pj, tj, models, free, lim, start, w, tail, lam, friction, held):
     orders = tuple(len(models[i][0]) - 1 for i in free)
+    n = w + tail
+    rows = slice(start, start + n)
     filters, gain = friction if friction is not None else ([None] * u.shape[1], None)
+    slope = None
+    if gain is not None:
+        around = u[start - 1:start + n + 1]
+        if start + n + 1 > u.shape[0]:            # the last window: its end held
+            around = np.vstack([around, around[-1:]])
+        slope = gain(around)[1:-1]
+        # the friction's part only where its slope matters: near a reversal (away from one
+        # the Coulomb torque is flat, and the small viscous slope is left to the prediction)
+        steepest = np.abs(gain(np.zeros((3, u.shape[1])))[1])
+        filters = [f if f is not None and np.max(np.abs(slope[:, i])) > 1e-2 * steepest[i]
+                   else None for i, f in enumerate(filters)]
     forders = tuple(-1 if filters[i] is None else len(filters[i][0]) - 1 for i in free)
     kept = tuple(bool(held[i]) for i in free)
     solver, lbg, ubg = _solver(w, tail, len(free), orders, forders, kept)
@@ -326,16 +384,8 @@ def _window(u, y, q_ref, pj, tj, models, free, lim, start, w, tail, lam, frictio
         if held[i]:
             way = _directions(u[start - 1:start + w, i], u[:, i])
             ways.append(np.concatenate([way, (way == 0).astype(float)]))
-    n = w + tail
-    rows = slice(start, start + n)
-    fcoefs = []
-    if gain is not None and any(o >= 0 for o in forders):
-        around = u[start - 1:start + n + 1]
-        if start + n + 1 > u.shape[0]:            # the last window: its end held
-            around = np.vstack([around, around[-1:]])
-        slope = gain(around)[1:-1]
-        fcoefs = [np.concatenate([filters[i][0], filters[i][1], slope[:, i]]) for i in free
-                  if filters[i] is not None]
+    fcoefs = [np.concatenate([filters[i][0], filters[i][1], slope[:, i]]) for i in free
+              if filters[i] is not None]
     dev = y[rows] - q_ref[rows]
     c = np.einsum("nim,nm->ni", pj[rows], dev)
     ct = np.sum(tj[rows] * dev, axis=1)           # tj carries sqrt(mu) already
@@ -364,4 +414,4 @@ def _window(u, y, q_ref, pj, tj, models, free, lim, start, w, tail, lam, frictio
     x = np.asarray(res["x"]).ravel()
     if not np.all(np.isfinite(x)):
         return None
-    return x[: w * len(free)].reshape(len(free), w).T
+    return 1e-3 * x[: w * len(free)].reshape(len(free), w).T       # um -> mm
