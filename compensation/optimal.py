@@ -11,26 +11,37 @@ kinematics' Jacobian) and ``P = I - t t^T`` the projection across the path tange
 
 and one Gauss-Newton step over a window solves the QP::
 
-    min  sum_k |e_k|^2 + mu (t_k . J_k (y_k - q_ref_k))^2 + lambda |D3 du|^2
-    s.t. y = y0 + G du  (the model's difference equations, exact),
-         |D1 u| <= v T, |D2 u| <= a T^2, |D3 u| <= j T^3   with u = u0 + du
+    min  sum_k |e_k|^2 + mu_k (t_k . J_k (y_k - q_ref_k))^2 + lambda |D3 du|^2
+    s.t. y = y0 + G du + F (f'(v0) D du)   (the model's difference equations, exact, and
+                                             the friction response's change, linearised),
+         |D1 u| <= v T, |D2 u| <= a T^2, |D3 u| <= j T^3   with u = u0 + du,
+         sign(D1 u) = sign(D1 u0) on an axis with backlash or a worm
 
 in ``du`` over the window (and ``y`` over the window plus a short tail, so that a change near
-the window's end is paid for after it). Windows overlap by a third and are solved in order,
-each from the command the previous ones left. A step is kept only when it keeps the limits and
-the full (nonlinear: friction) prediction agrees that it helps: less squared and no larger
-maximum contour error over the window and the models' settling length after it.
+the window's end is paid for after it). ``mu_k`` is small where the path runs straight (a
+tangential lag stays on the path) and 1 near a corner (:func:`corner_weights`: there the
+tracking error, which bounds the contour error, is the safe measure). The direction
+constraint keeps the drive train's play where Sato's S1/S2 expect it: a new reversal would
+move the table by the backlash. Windows overlap by a third and are solved in order, each from
+the command the previous ones left; later passes solve again the windows near the largest
+error left.
 
-That prediction is updated over the window and the settling length only: the models are
-linear filters of the command and of a pointwise friction of its velocity, so the update is
-exact but for the tail beyond the settling length (below 1e-10 of the impulse responses), and
-a long program costs in proportion to its length, not to its square. A window whose start
-point already predicts less than ``tolerance`` of contour error and meets the limits is left
-as it is (with the same model in the compensator and the machine, that is most of a program:
-the inverse is exact there).
+A step is kept only when it keeps the limits and the directions and the full (nonlinear:
+friction) prediction agrees that it helps, by the contour error :func:`trajgen.simulate`
+measures (forward kinematics, distance to the reference path): less squared and no larger
+maximum over the window and the models' settling length after it; else half and a quarter of
+it are tried. That prediction is updated over the window and the settling length only: the
+models are linear filters of the command and of a pointwise friction of its velocity, so the
+update is exact but for the tail beyond the settling length (below 1e-10 of the impulse
+responses), and a long program costs in proportion to its length, not to its square. A window
+whose error is already below ``tolerance`` and meets the limits is left as it is (with the
+same model in the compensator and the machine, that is most of a program: the inverse is
+exact there).
 """
 
 from __future__ import annotations
+
+from contextlib import contextmanager
 
 import numpy as np
 
@@ -52,22 +63,40 @@ def contour_jacobians(kinematics, poses: np.ndarray, period: float):
     return proj @ jx, np.einsum("ni,nim->nm", tangent, jx)
 
 
-def _single_threaded_blas() -> None:
-    """Run CasADi's own OpenBLAS (which IPOPT's MUMPS factorises with) on one thread. The
-    windows' KKT systems are small: its threads only spin, and on this 2-core machine the
-    100,000-sample bench spent 43 of its 70 s in the kernel that way (60 s with one thread).
-    numpy's BLAS is left alone; a CasADi build without that library is left as it is."""
+@contextmanager
+def _one_blas_thread():
+    """CasADi's own OpenBLAS (which IPOPT's MUMPS factorises with) on one thread while the
+    windows are solved, its thread count restored after (the retimers' IPOPT runs keep
+    theirs). The windows' KKT systems are small: the threads only spin, and on this 2-core
+    machine the PMM rabbit spent 81 of its 173 s in the kernel that way (108 s on one
+    thread). One thread also makes the result independent of the machine's core count. The
+    library is found among the loaded ones (/proc/self/maps); elsewhere nothing changes."""
     import ctypes
-    from pathlib import Path
 
     import casadi
 
-    for lib in sorted(Path(casadi.__file__).parent.glob("libcasadi-tp-openblas.so*")):
-        try:
-            ctypes.CDLL(str(lib)).openblas_set_num_threads(1)
-        except (OSError, AttributeError):
-            continue
-        return
+    def loaded():
+        with open("/proc/self/maps") as maps:
+            return sorted({line.split()[-1] for line in maps
+                           if "libcasadi-tp-openblas" in line})
+
+    libs = []
+    try:
+        paths = loaded()
+        if not paths:                  # IPOPT not loaded yet (a second load would warn)
+            casadi.load_nlpsol("ipopt")
+            paths = loaded()
+        for path in paths:
+            lib = ctypes.CDLL(path)
+            libs.append((lib, lib.openblas_get_num_threads()))
+            lib.openblas_set_num_threads(1)
+    except (OSError, AttributeError, RuntimeError):
+        pass
+    try:
+        yield
+    finally:
+        for lib, threads in libs:
+            lib.openblas_set_num_threads(threads)
 
 
 def _solver(w: int, tail: int, m: int, orders: tuple[int, ...], forders: tuple[int, ...],
@@ -81,8 +110,6 @@ def _solver(w: int, tail: int, m: int, orders: tuple[int, ...], forders: tuple[i
         return _SOLVERS[key]
     import casadi as ca
 
-    if not _SOLVERS:
-        _single_threaded_blas()
 
     n = w + tail
     unit = 1e-3                            # the variables in um (mm in the equations)
@@ -269,33 +296,38 @@ def optimise(u0: np.ndarray, predict, models, q_ref: np.ndarray, pj: np.ndarray,
             return np.linalg.norm(np.einsum("nim,nm->ni", pj[rows], axes - q_ref[rows]), axis=1)
     y = predict(u)
     solved = 0
-    for sweep in range(max(int(passes), 1)):
-        # the first pass visits every window; later ones only those near the peak, which
-        # the windows' overlaps and the friction's nonlinearity leave for another step
-        floor = tolerance
-        if sweep:
-            everywhere = slice(0, n)
-            floor = max(tolerance, focus * float(np.max(measure(y, everywhere))))
-        start = 3
-        while start < n - 3:
-            w = min(window, n - start)
-            if w < window:             # the last window: full size, ending at the last sample
-                start = max(n - window, 3)
-                w = n - start
-            stop = start + w
-            ext = min(stop + tail, n)
-            over = not _within_limits(u, start, stop, fixed_lim)
-            if over or np.max(measure(y[start:ext], slice(start, ext))) > floor:
-                u, y, kept = _step(u, y, q_ref, pj, tj, models, free, fixed_lim, start, w,
-                                   ext - stop, lam, friction, held, predict, settle, measure,
-                                   over)
-                solved += kept
-            if stop >= n:
-                break
-            start += keep
+    with _one_blas_thread():
+        for sweep in range(max(int(passes), 1)):
+            # the first pass visits every window; later ones only those near the peak, which
+            # the windows' overlaps and the friction's nonlinearity leave for another step
+            floor = tolerance
+            if sweep:
+                floor = max(tolerance, focus * float(np.max(measure(y, slice(0, n)))))
+            for start, stop in _windows(n, window, keep):
+                ext = min(stop + tail, n)
+                over = not _within_limits(u, start, stop, fixed_lim)
+                if over or np.max(measure(y[start:ext], slice(start, ext))) > floor:
+                    u, y, kept = _step(u, y, q_ref, pj, tj, models, free, fixed_lim, start,
+                                       stop - start, ext - stop, lam, friction, held, predict,
+                                       settle, measure, over)
+                    solved += kept
     if info is not None:
         info["optimal_windows_solved"] = solved
     return u
+
+
+def _windows(n: int, window: int, keep: int):
+    """``(start, stop)`` of the windows over n samples: ``window`` long from sample 3, each
+    ``keep`` after the last, the last one full size and ending at the last sample."""
+    start = 3
+    while start < n - 3:
+        if n - start < window:
+            start = max(n - window, 3)
+        stop = min(start + window, n)
+        yield start, stop
+        if stop >= n:
+            return
+        start += keep
 
 
 def _step(u, y, q_ref, pj, tj, models, free, lim, start, w, tail, lam, friction, held,

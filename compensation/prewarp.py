@@ -188,6 +188,7 @@ def _optimal(t, values, context):
                     held=[n in models and models[n].semi_closed for n in names],
                     window=int(opts.get("optimal_window", 150)),
                     tolerance=float(opts.get("optimal_tolerance", 1e-5)),
+                    passes=int(opts.get("optimal_passes", 3)),
                     mu=corner_weights(poses[:, :3], mu), settle=_settling_samples(models, period),
                     measure=measure, info=context.info)
 

@@ -263,3 +263,30 @@ def test_the_friction_slope_linearises_the_prediction():
     friction_part = exact - lfilter(num, den, du[:, i])
     assert np.max(np.abs(friction_part)) > 0.1 * np.max(np.abs(exact))   # it does respond
     np.testing.assert_allclose(linear, exact, rtol=0, atol=2e-3 * np.max(np.abs(exact)))
+
+
+def test_optimal_improves_on_its_inverse_start_at_a_pmm_corner(tmp_path):
+    """At a sharp corner on the PMM the same-instant linearisation calls a step along the
+    corner's bisector free (the rabbit went from 11.3 to 28.9 um that way); judged by the
+    simulated contour error and with the tracking error weighed at the corner, optimal lands
+    closer than its inverse start: max 0.67 against 1.48 um, RMS 0.083 against 0.255 um when
+    this was written."""
+    program = tmp_path / "corner.nc"
+    program.write_text("G21 G90 G94 G17\nG0 X-20 Y0 Z-1150 A45 B10\nG1 X0 Y0 F3000\n"
+                       "G1 X-10 Y17.320508\nM2\n")
+    machine = trajgen.load_machine(MACHINES / "pmm.toml")
+    half = {f"{n}.j_max": machine.axes[n].in_file_units()["j_max"] * 0.5
+            for n in machine.axis_names}
+    # the time law the inverse keeps the limits on (as the bench finds it), for both
+    first = trajgen.convert(program, machine, retime="jerk-optimal", compensate="inverse",
+                            timing_limits=half, allow_limit_scale=True)
+    timing = trajgen.pipeline.parse_limits(first.metadata["timing_limits"])
+    runs = {}
+    for strategy in ("inverse", "optimal"):
+        result = trajgen.convert(program, machine, retime="jerk-optimal", compensate=strategy,
+                                 smooth=True, timing_limits=timing)
+        _check_within_limits(result)
+        runs[strategy] = trajgen.simulate(result, machine, program, plots=False).metrics
+    inv, opt = runs["inverse"], runs["optimal"]
+    assert opt["contour_error_max_um"] < 0.7 * inv["contour_error_max_um"]
+    assert opt["contour_error_rms_um"] < 0.5 * inv["contour_error_rms_um"]

@@ -316,7 +316,7 @@ def convert(program, machine=None, *, period: float = 1e-3, retime: str = "feed"
         for ``feed``): a ``LimitError`` otherwise.
     compensate_options : dict, optional
         Strategy options (``inverse_method``, ``k_window``, ``optimal_window``,
-        ``optimal_tolerance``).
+        ``optimal_tolerance``, ``optimal_mu``, ``optimal_passes``).
     run_log : path or Log, optional
         A measured run's log for ``corrected`` (its actual tracking error).
     learn_from : path or Log, optional
