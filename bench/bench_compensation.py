@@ -1,8 +1,7 @@
 """Compensation on the twin: every strategy's contour error as a reduction against ``none``.
 
-Run: ``python bench/bench_compensation.py [toolpath ...] [--pmm-optimal]`` (default: the five
-shipped ones; ``optimal`` on the PMM only with ``--pmm-optimal``: it takes about 5 minutes
-for the rabbit and would take about 35 for the RTCP sweep).
+Run: ``python bench/bench_compensation.py [toolpath ...]`` (default: the five shipped ones;
+about 30 minutes on a 2-core machine).
 
 For each toolpath the time law is found once: jerk-optimal on half the machine's jerk limits,
 averaged for compensation (:mod:`trajgen.retime.smoothing`), slowed further where the
@@ -36,7 +35,6 @@ import trajgen  # noqa: E402
 TOOLPATHS = {"sato_xc_circle": "sato_xyc", "sato_ellipse": "sato_xyc",
              "sato_3axis_nonuniform": "sato_xyc", "pmm_rabbit": "pmm",
              "pmm_rtcp_sweep": "pmm"}
-PMM_OPTIMAL = "--pmm-optimal" in sys.argv
 OFF = {"Kpp": 1.2, "wn": 0.8, "J": 1.2, "Kvp": 0.85, "Kvi": 1.15, "Kpi": 0.8, "delay": 0.8}
 
 
@@ -96,17 +94,12 @@ def toolpath(name: str, machine_name: str) -> None:
           flush=True)
     common = dict(retime="jerk-optimal", smooth=True, timing_limits=timing)
     base = None
-    # optimal on the PMM: 273 s for the 15,536-sample rabbit on this machine (5 axes, a QP per
-    # window): left out by default, ``--pmm-optimal`` runs it
-    slow = machine_name == "pmm" and not PMM_OPTIMAL
-    strategies = [s for s in ("none", "static", "corrected", "inverse", "optimal")
-                  if not (slow and s == "optimal")]
-    for strategy in strategies:
+    for strategy in ("none", "static", "corrected", "inverse", "optimal"):
         m = measure(program, machine, machine, strategy, common, strategy, base)
         if base is None and m is not None:
             base = (m["contour_error_max_um"], m["contour_error_rms_um"])
     off = off_machine(machine_name)
-    for strategy in [s for s in ("inverse", "optimal") if not (slow and s == "optimal")]:
+    for strategy in ("inverse", "optimal"):
         measure(program, off, machine, strategy, common, f"off: {strategy}", base)
     t0 = time.perf_counter()
     runs = []

@@ -267,7 +267,8 @@ def optimise(u0: np.ndarray, predict, models, q_ref: np.ndarray, pj: np.ndarray,
         command again after every window).
     measure : callable ``(axes (k, m), rows slice) -> (k,)``, the contour error in mm of
         predicted axes at those samples, by which a step is judged and a window found good
-        enough (default: the linearised error ``|P J (y - q_ref)|``).
+        enough (default: the linearised error ``|P J (y - q_ref)|``); its ``accept(axes,
+        rows)``, if it has one, is told of every step taken (a measure with state).
     friction : ``(filters, gain)`` or None: per axis the discrete (num, den) from a friction
         torque to the axis (None: no friction), and ``gain(u) -> (k, m)``, the friction
         torque's change per change of ``u[k+1] - u[k-1]`` at the command ``u`` (k, m): the
@@ -342,7 +343,7 @@ def _step(u, y, q_ref, pj, tj, models, free, lim, start, w, tail, lam, friction,
     # keep the step only if the full prediction (friction) and the measure agree; a shorter
     # step where the linearisation reached too far (friction's slope at a reversal): within
     # the limits too, between two commands that keep them
-    reach = slice(start, n if settle is None else min(stop + settle, n))
+    reach = slice(max(start - 4, 0), n if settle is None else min(stop + settle, n))
     now = measure(y[reach], reach)
     for fraction in (1.0, 0.5, 0.25) if not over else (1.0,):
         trial = u.copy()
@@ -352,6 +353,8 @@ def _step(u, y, q_ref, pj, tj, models, free, lim, start, w, tail, lam, friction,
         better = np.sum(new ** 2) < np.sum(now ** 2) and np.max(new) <= np.max(now)
         if over or (better and _within_limits(trial, start, stop, lim)
                     and _keeps_directions(trial, u, start, stop, held)):
+            if hasattr(measure, "accept"):
+                measure.accept(y_trial[reach], reach)
             return trial, y_trial, 1
     return u, y, 0
 

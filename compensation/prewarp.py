@@ -35,7 +35,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 __all__ = ["STRATEGIES", "prewarp", "Context", "axis_models", "predict", "loop_target",
-           "contour_measure"]
+           "ContourMeasure"]
 
 
 @dataclass
@@ -181,7 +181,8 @@ def _optimal(t, values, context):
     mu = float(opts.get("optimal_mu", 1e-2))
     # the machine's axes are the loop's less Sato's S1/S2 (what the loop adds for them)
     offset = None if context.reference is None else values - context.reference
-    measure = contour_measure(machine.kinematics, poses, context.polyline, offset)
+    measure = ContourMeasure(machine.kinematics, poses, context.polyline, offset, models, names,
+                             predict(models, names, u0, period))
     return optimise(u0, lambda u: predict(models, names, u, period),
                     discrete, values, pj, tj, (v, a, j), period,
                     friction=_friction_slopes(models, names, period),
@@ -193,23 +194,84 @@ def _optimal(t, values, context):
                     measure=measure, info=context.info)
 
 
-def contour_measure(kinematics, poses: np.ndarray, polyline: np.ndarray | None = None,
-                    offset: np.ndarray | None = None):
-    """``measure(axes, rows) -> (k,)``: the contour error (mm) of axis values (k, m) at the
-    samples ``rows``, as :func:`trajgen.simulate` measures it: through the forward kinematics
-    (started from the reference poses (n, k) of those samples), the distance of the tool
-    point to the reference path (``polyline`` (p, 3), mm; default the reference points).
-    ``offset`` (n, m) is taken off the axes first (Sato's S1/S2: the loop's target less the
-    table's)."""
-    from .contour import PathDistance
+class ContourMeasure:
+    """``measure(axes, rows) -> (k,)``: the contour error (mm) of predicted loop positions
+    (k, m) at the samples ``rows``, as :func:`trajgen.simulate` measures it: through the
+    forward kinematics (started from the reference poses (n, k) of those samples), the
+    distance of the tool point to the reference path (``polyline`` (p, 3), mm; default the
+    reference points).
 
-    distance = PathDistance(poses[:, :3] if polyline is None else polyline)
+    An axis whose model has a drive train (``models[name].semi_closed``: backlash, worm) goes
+    through it (:func:`compensation.twin.drive_train`), continued from the table of the
+    accepted command ``loop`` (n, m) before ``rows``; :meth:`accept` records a step taken. A
+    change whose table has not come back to the accepted one by the end of ``rows`` (the
+    backlash taken up on the other side) or that changes the side the play first closes on
+    measures infinite. Other axes have ``offset`` (n, m) taken off (Sato's S1/S2: the loop's
+    target less the table's)."""
 
-    def measure(axes, rows):
-        table = axes if offset is None else axes - offset[rows]
-        return distance(kinematics.forward(table, guess=poses[rows])[:, :3]).size
+    def __init__(self, kinematics, poses: np.ndarray, polyline: np.ndarray | None = None,
+                 offset: np.ndarray | None = None, models: dict | None = None, names=(),
+                 loop: np.ndarray | None = None):
+        from .contour import PathDistance
 
-    return measure
+        self.kinematics, self.poses, self.offset = kinematics, poses, offset
+        self.distance = PathDistance(poses[:, :3] if polyline is None else polyline)
+        models = models or {}
+        self.trains = {i: models[name] for i, name in enumerate(names)
+                       if name in models and models[name].semi_closed and loop is not None}
+        self.loop = None if loop is None else np.array(loop, float)
+        self.table, self.first, self.scale, self.far = {}, {}, {}, {}
+        for i, axis in self.trains.items():
+            x = self.loop[:, i]
+            from .twin import contact_side, drive_train
+
+            self.scale[i] = float(np.max(np.abs(x)))
+            self.first[i] = contact_side(x, axis.backlash, self.scale[i])
+            far = np.flatnonzero(np.abs(x - x[0]) > axis.backlash / 2)
+            self.far[i] = int(far[0]) if far.size else x.size
+            self.table[i] = drive_train(axis, x, scale=self.scale[i])[0]
+
+    def __call__(self, axes: np.ndarray, rows: slice) -> np.ndarray:
+        table = np.array(axes, float)
+        if self.offset is not None:
+            table -= self.offset[rows]
+        for i in self.trains:
+            train = self._train(i, axes[:, i], rows)
+            if train is None:
+                return np.full(axes.shape[0], np.inf)
+            table[:, i] = train[1]
+        return self.distance(self.kinematics.forward(table, guess=self.poses[rows])[:, :3]).size
+
+    def accept(self, axes: np.ndarray, rows: slice) -> None:
+        """Record that the loop positions ``axes`` at ``rows`` are the accepted ones now."""
+        for i in self.trains:
+            self.table[i][rows] = self._train(i, axes[:, i], rows)[0]
+        if self.loop is not None:
+            self.loop[rows] = axes
+
+    def _train(self, i: int, x: np.ndarray, rows: slice):
+        """``(table, actual)`` of the drive train of axis ``i`` for loop positions ``x`` at
+        ``rows``, continued from the accepted table; None if the change would outlast
+        ``rows`` or move the side of first contact."""
+        from .twin import contact_side, drive_train
+
+        axis, n = self.trains[i], self.loop.shape[0]
+        lo, hi = rows.start or 0, min(rows.stop, n)
+        if lo <= self.far[i]:
+            head = np.concatenate([self.loop[:lo, i], x])
+            if contact_side(head, axis.backlash, self.scale[i]) != self.first[i]:
+                return None
+        before = [self.loop[lo - 1, i]] if lo > 0 else []
+        after = [self.loop[hi, i]] if hi < n else []
+        run = np.concatenate([before, x, after])
+        start = self.table[i][lo - 1] if lo > 0 else None
+        table, actual = drive_train(axis, run, start=start, first=self.first[i],
+                                    scale=self.scale[i])
+        keep = slice(len(before), len(before) + x.size)
+        table, actual = table[keep], actual[keep]
+        if hi < n and abs(table[-1] - self.table[i][hi - 1]) > 1e-12 * max(self.scale[i], 1.0):
+            return None
+        return table, actual
 
 
 def _friction_slopes(models: dict, names, period: float):

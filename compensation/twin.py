@@ -85,10 +85,16 @@ class TwinResult:
     velocity: np.ndarray        # the loop's velocity, units / s
 
 
-def play(x: np.ndarray, width: float) -> np.ndarray:
+def play(x: np.ndarray, width: float, *, start: float | None = None,
+         first: float | None = None, scale: float | None = None) -> np.ndarray:
     """The table behind a backlash of total ``width`` driven by the motor position ``x`` (n,):
     ``y_k = clip(y_k-1, x_k - width/2, x_k + width/2)``, in contact on the side of the first
     motion that exceeds half the play and offset so that ``y_0 = x_0``.
+
+    ``start``, ``first``: continue a run instead: the table was at ``start`` at the sample
+    ``x[0]``, in contact on the side ``first`` (+1, -1; :func:`contact_side` of the whole
+    run). ``scale``: the size whose 1e-12 is a step too small to count as motion (default the
+    largest ``|x|``; give the whole run's to continue it exactly).
 
     Within a run of one direction the recursion is a running maximum (or minimum), so the
     loop is over the reversals of ``x``, not its samples.
@@ -97,24 +103,15 @@ def play(x: np.ndarray, width: float) -> np.ndarray:
     if width <= 0 or x.size == 0:
         return x.copy()
     half = width / 2
-    dx = np.diff(x)
-    tiny = 1e-12 * max(float(np.max(np.abs(x))), 1.0)
-    direction = np.sign(np.where(np.abs(dx) > tiny, dx, 0.0))
-    moving = np.flatnonzero(direction)
-    if moving.size == 0:
-        return x - half
-    # carry the last direction over steps without motion
-    filled = direction[moving][np.maximum(np.searchsorted(moving, np.arange(dx.size),
-                                                          side="right") - 1, 0)]
-    filled[:moving[0]] = direction[moving[0]]
-    # contact on the side of the first motion that takes the play up (a motion smaller than
-    # the play, noise of a pre-warp at rest, does not decide the side)
-    far = np.flatnonzero(np.abs(x - x[0]) > half)
-    first = np.sign(x[far[0]] - x[0]) if far.size else filled[0]
+    filled = _steps(x, scale)
+    if first is None:
+        first = contact_side(x, width, scale)
+    if filled is None:
+        return np.full_like(x, x[0] if start is None else start)
     y = np.empty_like(x)
-    y[0] = x[0] - half * first
+    y[0] = (x[0] if start is None else start) - half * first
     starts = np.concatenate(([0], np.flatnonzero(np.diff(filled)) + 1))
-    stops = np.concatenate((starts[1:], [dx.size]))
+    stops = np.concatenate((starts[1:], [filled.size]))
     for a, b in zip(starts, stops):     # one numpy call per run of one direction
         seg = x[a + 1:b + 1]
         if filled[a] > 0:
@@ -122,6 +119,48 @@ def play(x: np.ndarray, width: float) -> np.ndarray:
         else:
             y[a + 1:b + 1] = np.minimum.accumulate(np.minimum(seg + half, y[a]))
     return y + half * first            # measured from that contact: the table starts at x[0]
+
+
+def _steps(x: np.ndarray, scale: float | None = None) -> np.ndarray | None:
+    """The direction (+1, -1) of every step of ``x``, carried over steps without motion (and
+    the first motion's back to the start); None when ``x`` does not move."""
+    dx = np.diff(x)
+    tiny = 1e-12 * max(float(np.max(np.abs(x))) if scale is None else scale, 1.0)
+    direction = np.sign(np.where(np.abs(dx) > tiny, dx, 0.0))
+    moving = np.flatnonzero(direction)
+    if moving.size == 0:
+        return None
+    filled = direction[moving][np.maximum(np.searchsorted(moving, np.arange(dx.size),
+                                                          side="right") - 1, 0)]
+    filled[:moving[0]] = direction[moving[0]]
+    return filled
+
+
+def contact_side(x: np.ndarray, width: float, scale: float | None = None) -> float:
+    """The side (+1, -1) the backlash of ``width`` is in contact on over the run ``x``: that of
+    the first motion that exceeds half the play (a motion smaller than the play, noise of a
+    pre-warp at rest, does not decide the side), else of the first motion at all."""
+    x = np.asarray(x, float)
+    far = np.flatnonzero(np.abs(x - x[0]) > width / 2)
+    if far.size:
+        return float(np.sign(x[far[0]] - x[0]))
+    filled = _steps(x, scale)
+    return 1.0 if filled is None else float(filled[0])
+
+
+def drive_train(axis: AxisTwin, loop: np.ndarray, *, start: float | None = None,
+                first: float | None = None, scale: float | None = None):
+    """``(table, actual)`` (n,) of a semi-closed axis driven by the motor ``loop`` (n,): the
+    table behind the backlash (:func:`play`; ``start``, ``first`` and ``scale`` continue a run)
+    and the actual position with the worm fluctuation of the turning direction."""
+    table = play(loop, axis.backlash, start=start, first=first, scale=scale)
+    actual = table
+    if axis.worm_teeth and (axis.worm_cw or axis.worm_ccw):
+        turning = np.sign(np.gradient(loop)) if loop.size > 1 else np.ones_like(loop)
+        ccw = _carry(turning) >= 0
+        amp = np.where(ccw, axis.worm_ccw, axis.worm_cw)
+        actual = table + amp * np.sin(axis.worm_teeth * table)
+    return table, actual
 
 
 def _delayed(x: np.ndarray, cycles: int) -> np.ndarray:
@@ -174,12 +213,7 @@ class Twin:
             loop = loop + model.disturbance_response(torque, period)
         actual = loop
         if axis.semi_closed:
-            actual = play(loop, axis.backlash)
-            if axis.worm_teeth and (axis.worm_cw or axis.worm_ccw):
-                turning = np.sign(np.gradient(loop))
-                ccw = _carry(turning) >= 0
-                amp = np.where(ccw, axis.worm_ccw, axis.worm_cw)
-                actual = actual + amp * np.sin(axis.worm_teeth * actual)
+            _, actual = drive_train(axis, loop)
         seen = _quantised(loop, axis.quantum)
         feedback = _delayed(seen, model.delay_cycles(period))
         return dict(actual=actual, loop=loop, feedback=feedback, fe_controller=r - feedback,

@@ -110,9 +110,10 @@ def test_inverse_cuts_the_contour_error_within_the_limits(xc):
 
 def test_optimal_improves_on_its_inverse_start_within_the_limits(xc):
     """On the X-C circle (twin = compensator, friction known to both) the optimal command keeps
-    every limit and lands closer than the inverse it starts from (max 4.13 against 5.45 um, RMS
-    0.140 against 0.260 um when this was written), and C, which has backlash and a worm,
-    keeps the direction of every step the inverse takes."""
+    every limit and lands closer than the inverse it starts from (max 0.69 against 5.45 um,
+    RMS 0.046 against 0.260 um when this was written: the Coulomb glitch at X's reversal is
+    mostly gone), and C, which has backlash and a worm, keeps the direction of every step the
+    inverse takes."""
     machine, program, headroom = xc
     runs, commands = {}, {}
     for strategy in ("inverse", "optimal"):
@@ -122,8 +123,8 @@ def test_optimal_improves_on_its_inverse_start_within_the_limits(xc):
         runs[strategy] = trajgen.simulate(result, machine, program, plots=False).metrics
         commands[strategy] = result.trajectory.values[:, machine.axis_names.index("C")]
     inv, opt = runs["inverse"], runs["optimal"]
-    assert opt["contour_error_max_um"] < 0.85 * inv["contour_error_max_um"]
-    assert opt["contour_error_rms_um"] < 0.65 * inv["contour_error_rms_um"]
+    assert opt["contour_error_max_um"] < 0.3 * inv["contour_error_max_um"]
+    assert opt["contour_error_rms_um"] < 0.35 * inv["contour_error_rms_um"]
     from compensation.optimal import _directions
 
     way = _directions(commands["inverse"])
@@ -216,25 +217,41 @@ def test_corner_weights_free_the_tangent_only_where_the_path_runs_straight():
     assert np.all(corner_weights(tight, 0.01)[10:-10] == 1.0)
 
 
-def test_the_optimal_measure_is_the_simulated_contour_error():
-    """The measure optimal judges its steps by is the contour error simulate reports: on the
-    PMM (a linear twin: its axes are the compensator's prediction) to 1e-9 mm."""
-    from compensation.prewarp import axis_models, contour_measure, predict
+@pytest.mark.parametrize("machine_name, program_name", [("pmm", "pmm_rabbit"),
+                                                         ("sato_xyc", "sato_xc_circle")])
+def test_the_optimal_measure_is_the_simulated_contour_error(machine_name, program_name):
+    """The measure optimal judges its steps by is the contour error simulate reports, over
+    the whole command and over a stretch continued from the accepted command (on the X-Y-C
+    machine through C's backlash and worm, after a step was recorded elsewhere), to 1e-9 mm;
+    and a step that takes C's backlash up on the other side measures infinite."""
+    from compensation.prewarp import ContourMeasure, axis_models, predict
     from trajgen.simulate import _instant_points, reference_polyline
 
-    machine = trajgen.load_machine(MACHINES / "pmm.toml")
-    program = TOOLPATHS / "pmm_rabbit.nc"
-    result = trajgen.convert(program, machine, compensate="inverse")
+    machine = trajgen.load_machine(MACHINES / f"{machine_name}.toml")
+    program = TOOLPATHS / f"{program_name}.nc"
+    options = {}
+    if machine_name == "sato_xyc":
+        options = dict(retime="jerk-optimal", timing_limits={
+            f"{n}.j_max": machine.axes[n].in_file_units()["j_max"] * 0.5
+            for n in machine.axis_names})
+    result = trajgen.convert(program, machine, compensate="inverse", **options)
     sim = trajgen.simulate(result, machine, program, plots=False)
     poses = _instant_points(result.path, result.time_law, machine)
-    measure = contour_measure(machine.kinematics, poses,
-                              reference_polyline(result.path, machine))
-    y = predict(axis_models(machine), machine.axis_names, result.trajectory.values, PERIOD)
-    rows = slice(0, y.shape[0])
-    np.testing.assert_allclose(measure(y, rows), sim.contour.size, rtol=0, atol=1e-9)
+    models, names = axis_models(machine), machine.axis_names
+    y = predict(models, names, result.trajectory.values, PERIOD)
+    measure = ContourMeasure(machine.kinematics, poses, reference_polyline(result.path, machine),
+                             None, models, names, y)
+    everywhere = slice(0, y.shape[0])
+    np.testing.assert_allclose(measure(y, everywhere), sim.contour.size, rtol=0, atol=1e-9)
+    measure.accept(y[100:300], slice(100, 300))          # the same command: nothing changes
     part = slice(4000, 4500)
     np.testing.assert_allclose(measure(y[part], part), sim.contour.size[part], rtol=0,
                                atol=1e-9)
+    if "C" in names:
+        c = names.index("C")
+        moved = y[part].copy()
+        moved[:, c] += np.where(np.arange(500) < 250, 0.0, -3 * models["C"].backlash)
+        assert np.all(np.isinf(measure(moved, part)))
 
 
 def test_the_friction_slope_linearises_the_prediction():

@@ -141,6 +141,23 @@ def test_play_side_is_set_by_the_first_motion_beyond_the_play():
     assert y[0] == 0.0 and y[-1] == pytest.approx(1.0)    # in contact on the + side
 
 
+def test_play_and_the_drive_train_continue_a_run_exactly():
+    """The drive train of a run equals that of its first part continued from the table where
+    the first part ended (the optimal pre-warp measures a window that way)."""
+    from compensation.twin import contact_side, drive_train
+
+    axis = c_twin(backlash=0.004, worm_teeth=72, worm_ccw=0.0008, worm_cw=0.0012).axes["C"]
+    t = np.arange(4000) * PERIOD
+    x = 0.3 * np.sin(2 * np.pi * 0.6 * t) + 1e-4 * np.sin(2 * np.pi * 7 * t)
+    table, actual = drive_train(axis, x)
+    scale, first = float(np.max(np.abs(x))), contact_side(x, axis.backlash)
+    for k in (1, 900, 2500):                     # a cut in a run, at a reversal, anywhere
+        part, rest = drive_train(axis, x[k - 1:], start=table[k - 1], first=first, scale=scale)
+        np.testing.assert_allclose(part[1:], table[k:], rtol=0, atol=1e-15)
+        np.testing.assert_allclose(rest[2:], actual[k + 1:], rtol=0, atol=1e-15)
+    assert np.ptp(actual - table) > 1e-5                       # the worm is in it
+
+
 def test_coulomb_friction_is_a_tanh_of_the_velocity():
     from compensation.twin import AxisTwin, friction_torque
 
