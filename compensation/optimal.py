@@ -110,7 +110,6 @@ def _solver(w: int, tail: int, m: int, orders: tuple[int, ...], forders: tuple[i
         return _SOLVERS[key]
     import casadi as ca
 
-
     n = w + tail
     unit = 1e-3                            # the variables in um (mm in the equations)
     du_um = ca.SX.sym("du", w, m)
@@ -131,7 +130,7 @@ def _solver(w: int, tail: int, m: int, orders: tuple[int, ...], forders: tuple[i
     hist = ca.SX.sym("hist", 3, m)         # the three command changes before the window (du)
     base = ca.SX.sym("base", w + 3, m)     # u0 over the window and the three samples before
     lim = ca.SX.sym("lim", 3, m)           # v T, a T^2, j T^3
-    weights = ca.SX.sym("weights", 2)      # mu, lambda
+    weights = ca.SX.sym("weights", 2)      # tangential (1: tj carries sqrt(mu_k)), lambda
     g, lbg, ubg = [], [], []
 
     def filtered(out, inp, b, a, order):
@@ -195,7 +194,8 @@ def _solver(w: int, tail: int, m: int, orders: tuple[int, ...], forders: tuple[i
                 ubg.append(1.0 - 1e-6)
     p = ca.vertcat(ca.vec(c), *[ca.vec(x) for x in M], ca.vec(tj), ct,
                    *[ca.vertcat(b, a) for b, a in coef], *[ca.vertcat(*x) for x in fcoef],
-                   *[ca.vertcat(*x) for x in ways], ca.vec(hist), ca.vec(base), ca.vec(lim), weights)
+                   *[ca.vertcat(*x) for x in ways], ca.vec(hist), ca.vec(base), ca.vec(lim),
+                   weights)
     x = ca.vertcat(ca.vec(du_um), ca.vec(dy_um), ca.vec(dyf_um))
     nlp = {"x": x, "p": p, "f": f, "g": ca.vertcat(*g)}
     # a window that has not converged in 60 iterations seldom does in 200 (PMM windows took 9 s

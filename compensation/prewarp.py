@@ -304,7 +304,8 @@ def _friction_slopes(models: dict, names, period: float):
             ratio = getattr(axis.model, "R", 1.0)
             v = np.gradient(u[:, i], period) / ratio
             step = 1e-6 * max(axis.coulomb_velocity, 1e-9)
-            slope = (friction_torque(axis, v + step) - friction_torque(axis, v - step)) / (2 * step)
+            slope = (friction_torque(axis, v + step)
+                     - friction_torque(axis, v - step)) / (2 * step)
             out[:, i] = slope / (2 * period * ratio)
         return out
 
