@@ -368,18 +368,16 @@ def _within_limits(command: np.ndarray, start: int, stop: int, lim: np.ndarray) 
 
 def _keeps_directions(trial: np.ndarray, u: np.ndarray, start: int, stop: int, held) -> bool:
     """Whether every step of ``trial`` into [start, stop) on the ``held`` axes has the
-    direction ``u``'s step has there (rest: rest)."""
-    return all(np.array_equal(_directions(trial[start - 1:stop, i], u[:, i]),
-                              _directions(u[start - 1:stop, i], u[:, i]))
-               for i in range(u.shape[1]) if held[i])
+    direction ``u``'s step has there (rest: rest), by the twin's threshold over ``u``."""
+    from .twin import step_signs
 
-
-def _directions(x: np.ndarray, whole: np.ndarray | None = None) -> np.ndarray:
-    """The sign (-1, 0, 1) of every step of ``x``, a step below 1e-12 of the size of
-    ``whole`` (default ``x``) counting as rest: the twin's threshold over a whole command."""
-    dx = np.diff(x)
-    tiny = 1e-12 * max(float(np.max(np.abs(x if whole is None else whole))), 1.0)
-    return np.sign(np.where(np.abs(dx) > tiny, dx, 0.0))
+    for i in range(u.shape[1]):
+        if held[i]:
+            scale = float(np.max(np.abs(u[:, i])))
+            if not np.array_equal(step_signs(trial[start - 1:stop, i], scale),
+                                  step_signs(u[start - 1:stop, i], scale)):
+                return False
+    return True
 
 
 def _repredict(predict, u, y, trial, start, stop, settle):
@@ -396,6 +394,8 @@ def _repredict(predict, u, y, trial, start, stop, settle):
 
 
 def _window(u, y, q_ref, pj, tj, models, free, lim, start, w, tail, lam, friction, held):
+    from .twin import step_signs
+
     orders = tuple(len(models[i][0]) - 1 for i in free)
     n = w + tail
     rows = slice(start, start + n)
@@ -417,7 +417,7 @@ def _window(u, y, q_ref, pj, tj, models, free, lim, start, w, tail, lam, frictio
     ways = []
     for i in free:
         if held[i]:
-            way = _directions(u[start - 1:start + w, i], u[:, i])
+            way = step_signs(u[start - 1:start + w, i], float(np.max(np.abs(u[:, i]))))
             ways.append(np.concatenate([way, (way == 0).astype(float)]))
     fcoefs = [np.concatenate([filters[i][0], filters[i][1], slope[:, i]]) for i in free
               if filters[i] is not None]

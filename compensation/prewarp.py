@@ -213,18 +213,18 @@ class ContourMeasure:
                  offset: np.ndarray | None = None, models: dict | None = None, names=(),
                  loop: np.ndarray | None = None):
         from .contour import PathDistance
+        from .twin import contact_side, drive_train
 
         self.kinematics, self.poses, self.offset = kinematics, poses, offset
         self.distance = PathDistance(poses[:, :3] if polyline is None else polyline)
         models = models or {}
-        self.trains = {i: models[name] for i, name in enumerate(names)
-                       if name in models and models[name].semi_closed and loop is not None}
         self.loop = None if loop is None else np.array(loop, float)
+        self.trains = {} if loop is None else {
+            i: models[name] for i, name in enumerate(names)
+            if name in models and models[name].semi_closed}
         self.table, self.first, self.scale, self.far = {}, {}, {}, {}
         for i, axis in self.trains.items():
             x = self.loop[:, i]
-            from .twin import contact_side, drive_train
-
             self.scale[i] = float(np.max(np.abs(x)))
             self.first[i] = contact_side(x, axis.backlash, self.scale[i])
             far = np.flatnonzero(np.abs(x - x[0]) > axis.backlash / 2)
@@ -278,20 +278,11 @@ def _friction_slopes(models: dict, names, period: float):
     """``(filters, gain)`` for :func:`compensation.optimal.optimise`: the model's friction
     response filters and the slope of its friction torque along a command, per command
     change ``u[k+1] - u[k-1]`` (the central difference that gives the velocity)."""
-    from .servo import _zoh
     from .twin import friction_torque
 
-    filters = []
-    for name in names:
-        axis = models.get(name)
-        if axis is None or not (axis.coulomb or axis.viscous):
-            filters.append(None)
-            continue
-        num, den = _zoh(*axis.model.disturbance_tf(), period)
-        size = max(len(num), len(den))
-        num = np.concatenate([num, np.zeros(size - len(num))]) / den[0]
-        den = np.concatenate([den, np.zeros(size - len(den))]) / den[0]
-        filters.append((num, den))
+    filters = [models[name].model.disturbance_discrete(period)
+               if name in models and (models[name].coulomb or models[name].viscous) else None
+               for name in names]
     if all(f is None for f in filters):
         return None
 

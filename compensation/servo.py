@@ -130,10 +130,21 @@ class ServoModel:
     def discrete(self, period: float) -> tuple[np.ndarray, np.ndarray]:
         """The discrete closed loop at ``period`` (command -> position, with an in-loop delay),
         (num, den) in ascending powers of z^-1, of equal length; cached."""
-        cache = self.__dict__.setdefault("_discrete_cache", {})
+        return self._cached("_discrete_cache", period, lambda: self._discrete(period))
+
+    def disturbance_discrete(self, period: float) -> tuple[np.ndarray, np.ndarray]:
+        """The discrete response of the axis position to a motor torque (N m) held over each
+        period (zero-order hold of :meth:`disturbance_tf`), as :meth:`discrete`; cached."""
+        return self._cached("_disturbance_cache", period,
+                            lambda: _zoh(*self.disturbance_tf(), period))
+
+    def _cached(self, name: str, period: float, make):
+        """(num, den) from ``make()``, padded to equal length and scaled to ``den[0] = 1``,
+        kept per period in the attribute ``name``."""
+        cache = self.__dict__.setdefault(name, {})
         key = float(period)
         if key not in cache:
-            num, den = self._discrete(period)
+            num, den = make()
             size = max(len(num), len(den))
             num = np.concatenate([num, np.zeros(size - len(num))])
             den = np.concatenate([den, np.zeros(size - len(den))])
@@ -144,8 +155,7 @@ class ServoModel:
         """Axis displacement (n,) for a motor torque (n,) in N m held over each period."""
         from scipy.signal import lfilter
 
-        num, den = _zoh(*self.disturbance_tf(), period)
-        return lfilter(num, den, np.asarray(torque, float))
+        return lfilter(*self.disturbance_discrete(period), np.asarray(torque, float))
 
     def _discrete(self, period: float):
         raise NotImplementedError

@@ -121,16 +121,22 @@ def play(x: np.ndarray, width: float, *, start: float | None = None,
     return y + half * first            # measured from that contact: the table starts at x[0]
 
 
+def step_signs(x: np.ndarray, scale: float | None = None) -> np.ndarray:
+    """The sign (-1, 0, +1) of every step of ``x`` (n - 1,), a step below 1e-12 of ``scale``
+    (default the largest ``|x|``) counting as none: the twin's threshold for motion."""
+    dx = np.diff(x)
+    tiny = 1e-12 * max(float(np.max(np.abs(x))) if scale is None else scale, 1.0)
+    return np.sign(np.where(np.abs(dx) > tiny, dx, 0.0))
+
+
 def _steps(x: np.ndarray, scale: float | None = None) -> np.ndarray | None:
     """The direction (+1, -1) of every step of ``x``, carried over steps without motion (and
     the first motion's back to the start); None when ``x`` does not move."""
-    dx = np.diff(x)
-    tiny = 1e-12 * max(float(np.max(np.abs(x))) if scale is None else scale, 1.0)
-    direction = np.sign(np.where(np.abs(dx) > tiny, dx, 0.0))
+    direction = step_signs(x, scale)
     moving = np.flatnonzero(direction)
     if moving.size == 0:
         return None
-    filled = direction[moving][np.maximum(np.searchsorted(moving, np.arange(dx.size),
+    filled = direction[moving][np.maximum(np.searchsorted(moving, np.arange(direction.size),
                                                           side="right") - 1, 0)]
     filled[:moving[0]] = direction[moving[0]]
     return filled

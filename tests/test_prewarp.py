@@ -125,10 +125,10 @@ def test_optimal_improves_on_its_inverse_start_within_the_limits(xc):
     inv, opt = runs["inverse"], runs["optimal"]
     assert opt["contour_error_max_um"] < 0.3 * inv["contour_error_max_um"]
     assert opt["contour_error_rms_um"] < 0.35 * inv["contour_error_rms_um"]
-    from compensation.optimal import _directions
+    from compensation.twin import step_signs
 
-    way = _directions(commands["inverse"])
-    assert np.all(_directions(commands["optimal"])[way != 0] * way[way != 0] >= 0)
+    way = step_signs(commands["inverse"])
+    assert np.all(step_signs(commands["optimal"])[way != 0] * way[way != 0] >= 0)
 
 
 def test_a_compensation_over_a_limit_is_refused_or_slowed(xc):
