@@ -481,7 +481,7 @@ class _Interpreter:
         if line0 == self.percent_end:
             return ("end", None)
         if not _SPECIAL.search(raw):
-            return raw
+            return raw if raw.strip() else ("skip",)
         try:
             s = clean_line(raw, self.notes)
         except Fail as exc:
