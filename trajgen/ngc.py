@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import array
 import dataclasses
+import gc
 import hashlib
 import os
 import re
@@ -65,6 +66,9 @@ _END_WORD = re.compile(r"M0*(?:2|30)(?![0-9.])")
 _OWORD = re.compile(r"(?:N\d+\.?\d*)?O(\d+|<[^>]*>)(ENDSUB|SUB|CALL|RETURN|ELSEIF|ELSE|ENDIF|IF|"
                     r"ENDWHILE|WHILE|DO|ENDREPEAT|REPEAT|BREAK|CONTINUE)?")
 _OWORD_START = re.compile(r"\s*(?:/\s*)?(?:[Nn]\s*\d+\.?\d*\s*)?[Oo]")
+_TRACKED = re.compile(r"#\s*<\s*_\s*(?:m\s*e\s*t|i\s*m\s*p|a\s*b\s*s\s*o|i\s*n\s*c|i\s*n\s*v|"
+                      r"u\s*n\s*i\s*t|i\s*j\s*k|p\s*l\s*a|m\s*o\s*t|c\s*o\s*o|f\s*e\s*e|r\s*p\s*m)",
+                      re.I)
 _G_WORDS = re.compile(r"G(\d+\.?\d*)")
 _F_WORD = re.compile(r"F([+-]?\d*\.?\d*)")
 _S_WORD = re.compile(r"S([+-]?\d*\.?\d*)")
@@ -175,9 +179,15 @@ def parse_ngc(source, **kw):
     interp = _Interpreter(text, display, parameters, max_lines)
     flat: list[str] = []
     where = array.array("i")
-    for line, words in interp.run():
-        flat.append(words)
-        where.append(line)
+    collecting = gc.isenabled()
+    gc.disable()   # the compiled closures are long-lived: collecting them over and over is waste
+    try:
+        for line, words in interp.run():
+            flat.append(words)
+            where.append(line)
+    finally:
+        if collecting:
+            gc.enable()
     kw["name"] = display
     try:
         program = gcode.parse("\n".join(flat) + "\n", **kw)
@@ -237,7 +247,8 @@ class _Interpreter:
         self.code: list = [None] * self.n_lines
         self.args: dict[int, tuple] = {}
         # modal state for the system parameters (tracked only when the program reads one)
-        self.track = re.search(r"#\s*<\s*_", text) is not None
+        self.track = _TRACKED.search(text) is not None
+        self.compiled: dict[str, list] = {}   # cleaned text -> items (identical lines share)
         self.modal = {"units": 21.0, "dist": 90.0, "arc": 91.1, "feed_mode": 94.0,
                       "plane": 17.0, "motion": 80.0, "wcs": 54.0, "F": 0.0, "S": 0.0}
         for key, value in (parameters or {}).items():
@@ -265,6 +276,11 @@ class _Interpreter:
         line0 = where[k] - 1
         col = err.col
         code = self.code[line0]
+        if code is None:
+            try:
+                code = self._compile(line0)
+            except GCodeError:
+                code = None
         if isinstance(code, tuple) and code[0] == "L":
             # the flat line is the line's words back to back: find the word at err.col
             text = flat[k]
@@ -370,6 +386,17 @@ class _Interpreter:
                 for line, member in members:
                     self.ostmt[line] = ("break", start, i) if member == "BREAK" else \
                         ("continue", start, again)
+        # lines inside a subroutine or a loop run more than once: only those keep their
+        # compiled form (a straight program compiles, runs and forgets each line)
+        depth = np.zeros(self.n_lines + 1, dtype=np.int32)
+        for start, stmt in self.ostmt.items():
+            end = {"sub": 1, "while": 1, "repeat": 1}.get(stmt[0]) and stmt[1]
+            if stmt[0] == "dowhile":
+                start, end = stmt[1], start
+            if end:
+                depth[start] += 1
+                depth[end + 1] -= 1
+        self.reused = np.cumsum(depth[:-1]).astype(bool).tolist()
         if stack:
             kind, label, line0, _, _ = stack[-1]
             raise self.fail(line0, 0, f"o<{label.lower()}> {kind.lower()} is never closed "
@@ -498,10 +525,14 @@ class _Interpreter:
                     raise self.fail(line0, m.start(1) - 1, "Unknown control command in o word")
                 raise self.fail(line0, 0, "O-word outside its block")
             return ("end", raw) if _END_WORD.search(s) else raw
-        try:
-            items = compile_line(s, self)
-        except Fail as exc:
-            raise self.fail(line0, exc.offset, exc.message) from None
+        items = self.compiled.get(s)
+        if items is None:
+            try:
+                items = compile_line(s, self)
+            except Fail as exc:
+                raise self.fail(line0, exc.offset, exc.message) from None
+            if self.reused[line0]:
+                self.compiled[s] = items
         end = any(it[2] is None and it[1] is None and _END_WORD.fullmatch(it[0])
                   for it in items)
         return ("L", items, end)
@@ -528,6 +559,7 @@ class _Interpreter:
         lines_n = self.n_lines
         budget = self.max_lines
         track = self.track
+        reused = self.reused
         pc = 0
         while pc < lines_n:
             budget -= 1
@@ -537,7 +569,9 @@ class _Interpreter:
                                        "meant to")
             c = code[pc]
             if c is None:
-                c = code[pc] = self._compile(pc)
+                c = self._compile(pc)
+                if reused[pc]:
+                    code[pc] = c
             if c.__class__ is str:
                 if track:
                     self._track(clean_line(c))

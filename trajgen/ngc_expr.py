@@ -41,6 +41,9 @@ _LITERAL = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?=[A-Z#]|$)")
 _BINARY = [("**", 6), ("*", 5), ("/", 5), ("MOD", 5), ("+", 4), ("-", 4),
            ("EQ", 3), ("NE", 3), ("GT", 3), ("GE", 3), ("LT", 3), ("LE", 3),
            ("AND", 2), ("OR", 2), ("XOR", 2)]
+_BINARY_BY_FIRST: dict[str, list] = {}
+for _name, _prec in _BINARY:
+    _BINARY_BY_FIRST.setdefault(_name[0], []).append((_name, _prec))
 _UNARY = ("ABS", "ACOS", "ASIN", "ATAN", "COS", "EXISTS", "EXP", "FIX", "FUP", "LN", "ROUND",
           "SIN", "SQRT", "TAN")
 _MESSAGE_COMMENT = re.compile(r"\s*(DEBUG|PRINT|MSG|LOGOPEN|LOGAPPEND|LOGCLOSE|LOG|PROBEOPEN|"
@@ -180,7 +183,7 @@ class _Line:
         s = self.s
         while self.i < len(s) and s[self.i] != "]":
             op = None
-            for name, prec in _BINARY:
+            for name, prec in _BINARY_BY_FIRST.get(s[self.i], ()):
                 if s.startswith(name, self.i):
                     op = (name, prec)
                     break
