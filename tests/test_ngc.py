@@ -309,6 +309,11 @@ def test_flat_parse_errors_name_the_source_line_and_column():
         parse_ngc(prog, name="prog.ngc")
 
 
+def test_polar_words_reach_the_parser_which_names_them():
+    with pytest.raises(GCodeError, match=r"^<program>:2:9: not supported: polar coordinate"):
+        parse_ngc("G1 X1 F100\nG91 G81 ^[360/17] R.1 Z-0.5 L17")
+
+
 # ------------------------------------------------------------------ parse_ngc
 def test_parse_ngc_maps_moves_to_source_lines():
     prog = """G21 G90 F600

@@ -284,7 +284,7 @@ class _Interpreter:
         if isinstance(code, tuple) and code[0] == "L":
             # the flat line is the line's words back to back: find the word at err.col
             text = flat[k]
-            word = sum(1 for ch in text[:max(col, 1)] if ch.isalpha()) - 1
+            word = sum(1 for ch in text[:max(col, 1)] if ch.isalpha() or ch in "@^$") - 1
             offsets = [it[3] for it in code[1] if it[2] is None]
             if 0 <= word < len(offsets):
                 col = raw_column(self.lines[line0], offsets[word])

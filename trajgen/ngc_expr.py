@@ -37,7 +37,7 @@ _180_L = np.longdouble(180)
 _WS = str.maketrans("", "", " \t\r\f\v")
 _COMMENT = re.compile(r"\([^()]*\)|;.*|[()]")
 _NUMBER = re.compile(r"\d+\.?\d*|\.\d+")
-_LITERAL = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?=[A-Z#]|$)")
+_LITERAL = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?=[A-Z#@^$]|$)")
 _BINARY = [("**", 6), ("*", 5), ("/", 5), ("MOD", 5), ("+", 4), ("-", 4),
            ("EQ", 3), ("NE", 3), ("GT", 3), ("GE", 3), ("LT", 3), ("LE", 3),
            ("AND", 2), ("OR", 2), ("XOR", 2)]
@@ -289,7 +289,7 @@ class _Line:
                 self.i += 1
                 out.append((None, self.value(), target, at))
                 continue
-            if not ("A" <= c <= "Z"):
+            if not ("A" <= c <= "Z" or c in "@^$"):   # @ ^ polar words, $ spindle
                 raise Fail(at, "Bad character used")
             self.i += 1
             m = _LITERAL.match(s, self.i)
