@@ -346,7 +346,6 @@ def test_parse_ngc_without_the_language_is_the_vectorised_parse():
 
 # ------------------------------------------------------------------ LinuxCNC itself
 RS274 = shutil.which("rs274")
-TOOLS = Path("/work/shared/tools/tools.tbl")
 
 _DIFF_PROGRAMS = {
     "subs_and_loops": """G21 G90 G17 F500
@@ -378,7 +377,8 @@ G0 X[#<r>] Y0 Z0
 #1 = 1
 o1 do
   #<a> = [360 / #<n> * #1]
-  G3 X[#<r> * COS[#<a>]] Y[#<r> * SIN[#<a>]] I[-#<r> * COS[360 / #<n> * [#1 - 1]]] J[-#<r> * SIN[360 / #<n> * [#1 - 1]]]
+  #<b> = [360 / #<n> * [#1 - 1]]
+  G3 X[#<r> * COS[#<a>]] Y[#<r> * SIN[#<a>]] I[-#<r> * COS[#<b>]] J[-#<r> * SIN[#<b>]]
   #1 = [#1 + 1]
 o1 while [#1 LE #<n>]
 G1 X[SQRT[2] * 3] Y[ATAN[1]/[2]] Z[EXP[0.5] - LN[3]]
@@ -415,7 +415,9 @@ M30
 
 
 def _rs274_points(path: Path) -> np.ndarray:
-    r = subprocess.run([RS274, "-t", str(TOOLS), "-g", str(path)], capture_output=True,
+    tools = path.parent / "tools.tbl"
+    tools.write_text("T1 P1 D0.25 Z0 ;\n")
+    r = subprocess.run([RS274, "-t", str(tools), "-g", str(path)], capture_output=True,
                        text=True, timeout=60, cwd=path.parent, stdin=subprocess.DEVNULL)
     assert r.returncode == 0, r.stdout[-500:] + r.stderr[-500:]
     scale, pts = 1.0, []
@@ -433,9 +435,8 @@ def _rs274_points(path: Path) -> np.ndarray:
     return np.array(pts)
 
 
-@pytest.mark.skipif(RS274 is None or not TOOLS.exists(),
-                    reason="LinuxCNC's rs274 (Debian linuxcnc-uspace) or the tool table is "
-                           "not installed")
+@pytest.mark.skipif(RS274 is None, reason="LinuxCNC's rs274 (Debian package "
+                                          "linuxcnc-uspace) is not installed")
 @pytest.mark.parametrize("name", sorted(_DIFF_PROGRAMS))
 def test_end_points_agree_with_linuxcnc(name, tmp_path):
     path = tmp_path / f"{name}.ngc"

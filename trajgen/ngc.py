@@ -50,13 +50,14 @@ import numpy as np
 
 from .errors import GCodeError, InputFileError
 from .ngc_expr import (NUM_PARAMETERS, Fail, check_index, clean_line, compile_expression,
-                       compile_line, format_value, raw_column)
+                       compile_line, compile_template, format_value, raw_column, shape_of)
 
 __all__ = ["needs_interpreter", "expand", "parse_ngc", "MAX_LINES"]
 
 #: default budget of executed lines (a loop that never ends is refused when it is spent)
 MAX_LINES = 50_000_000
 _MAX_CALL_LEVEL = 9            # LinuxCNC refuses the 10th nested call
+_MAX_TEMPLATES = 20_000        # distinct line shapes kept compiled
 
 _NEEDS = re.compile(
     r"^[^(;\n]*(?:\([^)\n]*\)[^(;\n]*)*[#\[]"                 # '#' or '[' outside comments
@@ -248,7 +249,7 @@ class _Interpreter:
         self.args: dict[int, tuple] = {}
         # modal state for the system parameters (tracked only when the program reads one)
         self.track = _TRACKED.search(text) is not None
-        self.compiled: dict[str, list] = {}   # cleaned text -> items (identical lines share)
+        self.templates: dict[str, tuple] = {}   # line shape -> (items, cell)
         self.modal = {"units": 21.0, "dist": 90.0, "arc": 91.1, "feed_mode": 94.0,
                       "plane": 17.0, "motion": 80.0, "wcs": 54.0, "F": 0.0, "S": 0.0}
         for key, value in (parameters or {}).items():
@@ -275,17 +276,17 @@ class _Interpreter:
             return GCodeError(self.n_lines, 1, err.msg, self.source)
         line0 = where[k] - 1
         col = err.col
-        code = self.code[line0]
-        if code is None:
-            try:
-                code = self._compile(line0)
-            except GCodeError:
-                code = None
-        if isinstance(code, tuple) and code[0] == "L":
+        raw = self.lines[line0]
+        try:
+            s = clean_line(raw)
+            items = compile_line(s, self) if ("#" in s or "[" in s) else None
+        except Fail:
+            items = None
+        if items is not None:
             # the flat line is the line's words back to back: find the word at err.col
             text = flat[k]
             word = sum(1 for ch in text[:max(col, 1)] if ch.isalpha() or ch in "@^$") - 1
-            offsets = [it[3] for it in code[1] if it[2] is None]
+            offsets = [it[3] for it in items if it[2] is None]
             if 0 <= word < len(offsets):
                 col = raw_column(self.lines[line0], offsets[word])
             else:
@@ -525,17 +526,33 @@ class _Interpreter:
                     raise self.fail(line0, m.start(1) - 1, "Unknown control command in o word")
                 raise self.fail(line0, 0, "O-word outside its block")
             return ("end", raw) if _END_WORD.search(s) else raw
-        items = self.compiled.get(s)
-        if items is None:
+        shape, texts = shape_of(s) if "\x00" not in s else (s, [])
+        template = self.templates.get(shape)
+        if template is None:
             try:
-                items = compile_line(s, self)
-            except Fail as exc:
-                raise self.fail(line0, exc.offset, exc.message) from None
-            if self.reused[line0]:
-                self.compiled[s] = items
-        end = any(it[2] is None and it[1] is None and _END_WORD.fullmatch(it[0])
-                  for it in items)
-        return ("L", items, end)
+                template = compile_template(shape, self)
+            except Fail:
+                raise self._exact_error(line0) from None
+            if len(self.templates) < _MAX_TEMPLATES:
+                self.templates[shape] = template
+        items, cell = template
+        end = "M" in shape and any(it[2] is None and (
+            (it[1] is None and _END_WORD.fullmatch(it[0])) or
+            (it[1].__class__ is int and _END_WORD.fullmatch(it[0] + texts[it[1]])))
+            for it in items)
+        return ("L", items, end, cell, [float(t) for t in texts], texts)
+
+    def _exact_error(self, line0: int) -> GCodeError:
+        """The error of a line, located exactly: the line compiled and run without template."""
+        raw = self.lines[line0]
+        try:
+            items = compile_line(clean_line(raw), self)
+            self._execute(items, (), dry=True)
+        except Fail as exc:
+            return self.fail(line0, exc.offset, exc.message)
+        except ArithmeticError as exc:
+            return self.fail(line0, 0, str(exc))
+        return self.fail(line0, 0, "cannot read this line")
 
     def _compile_args(self, line0: int, rest: str, many: bool):
         """The bracketed arguments after an O-word keyword (compiled once)."""
@@ -580,12 +597,11 @@ class _Interpreter:
                 continue
             kind = c[0]
             if kind == "L":
+                c[3][:] = c[4]
                 try:
-                    text = self._execute(c[1])
-                except Fail as exc:
-                    raise self.fail(pc, exc.offset, exc.message) from None
-                except ArithmeticError as exc:
-                    raise self.fail(pc, 0, str(exc)) from None
+                    text = self._execute(c[1], c[5])
+                except (Fail, ArithmeticError):
+                    raise self._exact_error(pc) from None
                 if text:
                     if track:
                         self._track(text)
@@ -607,14 +623,18 @@ class _Interpreter:
                     yield pc + 1, c[1]
                 return
 
-    def _execute(self, items) -> str:
-        """Evaluate one compiled line: its flat words; its parameter settings applied after."""
+    def _execute(self, items, texts, dry: bool = False) -> str:
+        """Evaluate one compiled line: its flat words; its parameter settings applied after
+        (not when ``dry``: the line is only run to locate its error)."""
         out = []
         pending = None
         for prefix, fn, target, at in items:
             if target is None:
                 if fn is None:
                     out.append(prefix)
+                elif fn.__class__ is int:
+                    out.append(prefix)
+                    out.append(texts[fn])
                 else:
                     out.append(prefix)
                     try:
@@ -640,7 +660,7 @@ class _Interpreter:
             if pending is None:
                 pending = []
             pending.append((key, value))
-        if pending:
+        if pending and not dry:
             for (store, key), value in pending:
                 store[key] = value
         return "".join(out)

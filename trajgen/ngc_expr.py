@@ -25,8 +25,8 @@ import re
 
 import numpy as np
 
-__all__ = ["Fail", "clean_line", "raw_column", "compile_line", "compile_expression",
-           "format_value", "NUM_PARAMETERS"]
+__all__ = ["Fail", "clean_line", "raw_column", "compile_line", "compile_template",
+           "compile_expression", "format_value", "shape_of", "NUM_PARAMETERS"]
 
 NUM_PARAMETERS = 5602          # LinuxCNC's RS274NGC_MAX_PARAMETERS: #1 .. #5601
 _TOLERANCE_EQUAL = 0.0001      # LinuxCNC's TOLERANCE_EQUAL (EQ, NE, LE, GE)
@@ -46,6 +46,10 @@ for _name, _prec in _BINARY:
     _BINARY_BY_FIRST.setdefault(_name[0], []).append((_name, _prec))
 _UNARY = ("ABS", "ACOS", "ASIN", "ATAN", "COS", "EXISTS", "EXP", "FIX", "FUP", "LN", "ROUND",
           "SIN", "SQRT", "TAN")
+_SHAPE = re.compile(r"<[^>]*>|(?<![#\d.])(?:\d+\.?\d*|\.\d+)")
+_SHAPE_SPLIT = re.compile(r"(?<![#\d.])(\d+\.?\d*|\.\d+)")
+_NAME_WITH_DIGIT = re.compile(r"<[^>\d]*\d")
+_HOLE = "\x00"
 _MESSAGE_COMMENT = re.compile(r"\s*(DEBUG|PRINT|MSG|LOGOPEN|LOGAPPEND|LOGCLOSE|LOG|PROBEOPEN|"
                               r"PROBECLOSE|ABORT)\s*,?", re.I)
 
@@ -130,10 +134,19 @@ def format_value(value: float) -> str:
 class _Line:
     """Recursive descent over one cleaned line (LinuxCNC's read_real_value & co.)."""
 
-    def __init__(self, s: str, state):
+    def __init__(self, s: str, state, cell: list | None = None):
         self.s = s
         self.i = 0
         self.st = state
+        self.cell = cell      # template mode: each hole reads the line's number from here
+        self.holes = 0
+
+    def hole(self):
+        """The closure reading the next number of a template line."""
+        cell, k = self.cell, self.holes
+        self.holes += 1
+        self.i += 1
+        return lambda: cell[k]
 
     # ---- values
     def value(self):
@@ -155,6 +168,8 @@ class _Line:
             return lambda: -v()
         if "A" <= c <= "Z":
             return self.unary()
+        if c == _HOLE and self.cell is not None:
+            return self.hole()
         m = _NUMBER.match(s, i)
         if not m:
             raise Fail(i, "Bad number format")
@@ -292,6 +307,14 @@ class _Line:
             if not ("A" <= c <= "Z" or c in "@^$"):   # @ ^ polar words, $ spindle
                 raise Fail(at, "Bad character used")
             self.i += 1
+            if self.cell is not None:
+                j = self.i + (1 if s.startswith(("+", "-"), self.i) else 0)
+                if s.startswith(_HOLE, j) and (j + 1 == n or s[j + 1] in _FOLLOWS):
+                    # a plain number after the letter: the line's own text is emitted
+                    out.append((c + s[self.i:j], self.holes, None, at))
+                    self.holes += 1
+                    self.i = j + 1
+                    continue
             m = _LITERAL.match(s, self.i)
             if m:
                 self.i = m.end()
@@ -306,6 +329,39 @@ class _Line:
                 except ArithmeticError as exc:
                     raise Fail(at, str(exc)) from None
         return out
+
+
+_FOLLOWS = frozenset("ABCDEFGHIJKLMNOPQRSTUVWXYZ#@^$")
+
+
+def shape_of(s: str) -> tuple[str, list[str]]:
+    """A cleaned line with its numbers taken out (``\\x00`` each) and the numbers' texts.
+
+    Lines that differ only in their numbers share one compiled template; parameter numbers
+    (``#12``) and names stay part of the shape.
+    """
+    if "<" not in s or not _NAME_WITH_DIGIT.search(s):
+        parts = _SHAPE_SPLIT.split(s)
+        return _HOLE.join(parts[0::2]), parts[1::2]
+    texts: list[str] = []
+
+    def take(m):
+        t = m.group()
+        if t[0] == "<":
+            return t
+        texts.append(t)
+        return _HOLE
+    return _SHAPE.sub(take, s), texts
+
+
+def compile_template(shape: str, state) -> tuple[list, list]:
+    """(items, cell) of a line shape: the items read the line's numbers from ``cell``.
+
+    Items are those of :func:`compile_line`, except that a word whose value is a plain number
+    has ``fn`` an int: the index of its text among the line's numbers (emitted as written).
+    """
+    cell: list = []
+    return _Line(shape, state, cell).items(), cell
 
 
 def check_index(v: float, at: int) -> int:
