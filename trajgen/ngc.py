@@ -533,14 +533,15 @@ class _Interpreter:
                 template = compile_template(shape, self)
             except Fail:
                 raise self._exact_error(line0) from None
+            template = template + (_words_runner(template[0]),)
             if len(self.templates) < _MAX_TEMPLATES:
                 self.templates[shape] = template
-        items, cell = template
+        items, cell, runner = template
         end = "M" in shape and any(it[2] is None and (
             (it[1] is None and _END_WORD.fullmatch(it[0])) or
             (it[1].__class__ is int and _END_WORD.fullmatch(it[0] + texts[it[1]])))
             for it in items)
-        return ("L", items, end, cell, [float(t) for t in texts], texts)
+        return ("L", items, end, cell, [float(t) for t in texts], texts, runner)
 
     def _exact_error(self, line0: int) -> GCodeError:
         """The error of a line, located exactly: the line compiled and run without template."""
@@ -554,20 +555,56 @@ class _Interpreter:
             return self.fail(line0, 0, str(exc))
         return self.fail(line0, 0, "cannot read this line")
 
-    def _compile_args(self, line0: int, rest: str, many: bool):
-        """The bracketed arguments after an O-word keyword (compiled once)."""
-        s = clean_line(self.lines[line0])
-        start = len(s) - len(rest)
+    @staticmethod
+    def _compile_args(text: str, state, many: bool, cell: list | None):
+        """The bracketed arguments ``text`` after an O-word keyword: values or closures."""
         out = []
-        i = start
-        while i < len(s):
-            if s[i] != "[":
+        i = 0
+        while i < len(text):
+            if text[i] != "[":
                 raise Fail(i, "Bad character used after the o-word command")
-            v, i = compile_expression(s, self, i)
+            v, i = compile_expression(text, state, i, cell)
             out.append(v)
-            if not many and i < len(s):
+            if not many and i < len(text):
                 raise Fail(i, "Bad character used after the o-word command")
         return out
+
+    def _arg_values(self, pc: int, rest: str, many: bool) -> list[float]:
+        """The values of an O-word's arguments (compiled once per shape, like lines)."""
+        entry = self.args.get(pc)
+        if entry is None:
+            shape, texts = shape_of(rest) if "\x00" not in rest else (rest, [])
+            key = ("args", shape, many)
+            template = self.templates.get(key)
+            if template is None:
+                cell: list = []
+                try:
+                    template = (self._compile_args(shape, self, many, cell), cell)
+                except Fail:
+                    self._exact_args(pc, rest, many)
+                    raise
+                if len(self.templates) < _MAX_TEMPLATES:
+                    self.templates[key] = template
+            entry = (template[0], template[1], [float(t) for t in texts])
+            if self.reused[pc]:
+                self.args[pc] = entry
+        fns, cell, k = entry
+        cell[:] = k
+        try:
+            return [v() if callable(v) else v for v in fns]
+        except (Fail, ArithmeticError, ValueError):
+            self._exact_args(pc, rest, many)
+            raise
+
+    def _exact_args(self, pc: int, rest: str, many: bool):
+        """Raise the error of an O-word's arguments with its exact offset in the line."""
+        base = len(clean_line(self.lines[pc])) - len(rest)
+        try:
+            for v in self._compile_args(rest, self, many, None):
+                if callable(v):
+                    v()
+        except Fail as exc:
+            raise Fail(exc.offset + base, exc.message) from None
 
     # ---------------------------------------------------------------- run
     def run(self) -> Iterator[tuple[int, str]]:
@@ -599,7 +636,7 @@ class _Interpreter:
             if kind == "L":
                 c[3][:] = c[4]
                 try:
-                    text = self._execute(c[1], c[5])
+                    text = c[6](c[5]) if c[6] is not None else self._execute(c[1], c[5])
                 except (Fail, ArithmeticError):
                     raise self._exact_error(pc) from None
                 if text:
@@ -665,15 +702,12 @@ class _Interpreter:
                 store[key] = value
         return "".join(out)
 
-    def _cond(self, pc: int, rest: str):
-        args = self.args.get(pc)
-        if args is None:
-            args = self.args[pc] = self._compile_args(pc, rest, False)
+    def _cond(self, pc: int, rest: str) -> float:
+        args = self._arg_values(pc, rest, False)
         if not args:
             raise Fail(len(clean_line(self.lines[pc])), "Left bracket missing after the o-word "
                                                           "command")
-        v = args[0]
-        return v() if callable(v) else v
+        return args[0]
 
     def _oword(self, pc: int, c: tuple) -> int:
         """Run one O-word line; the next line to run (-1: the program ended)."""
@@ -718,11 +752,7 @@ class _Interpreter:
         if kind in ("return", "endsub"):
             rest = c[3]
             if rest:
-                args = self.args.get(pc)
-                if args is None:
-                    args = self.args[pc] = self._compile_args(pc, rest, False)
-                v = args[0]
-                self.value = v() if callable(v) else v
+                self.value = self._arg_values(pc, rest, False)[0]
                 self.value_returned = 1.0
             if not self.stack:
                 raise Fail(0, f"o<{c[2].lower()}> {kind}: not in a subroutine call")
@@ -740,12 +770,9 @@ class _Interpreter:
                           "define this subroutine)")
         if len(self.stack) >= _MAX_CALL_LEVEL:
             raise Fail(0, "Too many subroutine levels")
-        args = self.args.get(pc)
-        if args is None:
-            args = self.args[pc] = self._compile_args(pc, rest, True)
-        if len(args) > 30:
+        values = self._arg_values(pc, rest, True)
+        if len(values) > 30:
             raise Fail(0, "Too many arguments to a subroutine call (at most 30)")
-        values = [v() if callable(v) else v for v in args]
         self.stack.append(_Frame(pc + 1, self.P[1:31], self.locals, self.repeats, label, pc))
         self.P[1:31] = values + [0.0] * (30 - len(values))
         self.locals = {}
@@ -783,6 +810,28 @@ class _Interpreter:
                     modal[key] = float(m.group(1))
                 except ValueError:
                     pass
+
+
+def _words_runner(items):
+    """A function ``run(texts) -> flat line`` for a template of words only (no settings).
+
+    The template's items are joined by one generated expression instead of a loop over them:
+    the per-line cost of the hot path. None for a line that sets parameters.
+    """
+    if any(target is not None for _, _, target, _ in items):
+        return None
+    env = {"fmt": format_value}
+    terms = []
+    for j, (prefix, fn, _, _) in enumerate(items):
+        if fn is None:
+            terms.append(repr(prefix))
+        elif fn.__class__ is int:
+            terms.append(f"{prefix!r} + texts[{int(fn)}]")
+        else:
+            env[f"f{j}"] = fn
+            terms.append(f"{prefix!r} + fmt(f{j}())")
+    exec("def run(texts):\n    return " + (" + ".join(terms) or "''") + "\n", env)  # noqa: S102
+    return env["run"]
 
 
 _READ_ONLY = {"_METRIC", "_IMPERIAL", "_ABSOLUTE", "_INCREMENTAL", "_INVERSE_TIME",

@@ -139,12 +139,13 @@ class _Line:
         self.i = 0
         self.st = state
         self.cell = cell      # template mode: each hole reads the line's number from here
-        self.holes = 0
+        self.holes = len(cell) if cell is not None else 0
 
     def hole(self):
         """The closure reading the next number of a template line."""
         cell, k = self.cell, self.holes
         self.holes += 1
+        cell.append(0.0)
         self.i += 1
         return lambda: cell[k]
 
@@ -313,6 +314,7 @@ class _Line:
                     # a plain number after the letter: the line's own text is emitted
                     out.append((c + s[self.i:j], self.holes, None, at))
                     self.holes += 1
+                    self.cell.append(0.0)
                     self.i = j + 1
                     continue
             m = _LITERAL.match(s, self.i)
@@ -374,9 +376,12 @@ def check_index(v: float, at: int) -> int:
     return int(n)
 
 
-def compile_expression(s: str, state, start: int = 0):
-    """A bracketed expression of ``s`` at ``start``: (value or closure, end offset)."""
-    p = _Line(s, state)
+def compile_expression(s: str, state, start: int = 0, cell: list | None = None):
+    """A bracketed expression of ``s`` at ``start``: (value or closure, end offset).
+
+    With ``cell``, ``s`` is a shape (:func:`shape_of`) whose numbers are read from ``cell``.
+    """
+    p = _Line(s, state, cell)
     p.i = start
     v = p.bracket()
     return v, p.i
