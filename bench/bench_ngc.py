@@ -83,7 +83,7 @@ def main(n_lines: int = 100_000) -> None:
         print("gcodeparser is not installed (pip install gcodeparser): no ratio")
         t_peer = float("nan")
     else:
-        t_peer = best_of(lambda: list(parse_gcode_lines(flat_text)), 1)
+        t_peer = best_of(lambda: list(parse_gcode_lines(flat_text)), 3)
 
     tracemalloc.start()
     for _ in expand(text):

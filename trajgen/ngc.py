@@ -66,7 +66,8 @@ _SPECIAL = re.compile(r"[#\[Oo%/(;]|[Mm]")
 _END_WORD = re.compile(r"M0*(?:2|30)(?![0-9.])")
 _OWORD = re.compile(r"(?:N\d+\.?\d*)?O(\d+|<[^>]*>)(ENDSUB|SUB|CALL|RETURN|ELSEIF|ELSE|ENDIF|IF|"
                     r"ENDWHILE|WHILE|DO|ENDREPEAT|REPEAT|BREAK|CONTINUE)?")
-_OWORD_START = re.compile(r"\s*(?:/\s*)?(?:[Nn]\s*\d+\.?\d*\s*)?[Oo]")
+_OWORD_LINE = re.compile(r"^[ \t\f\v]*(?:/[ \t\f\v]*)?(?:[Nn][ \t\f\v]*\d+\.?\d*[ \t\f\v]*)?[Oo]",
+                         re.M)
 _TRACKED = re.compile(r"#\s*<\s*_\s*(?:m\s*e\s*t|i\s*m\s*p|a\s*b\s*s\s*o|i\s*n\s*c|i\s*n\s*v|"
                       r"u\s*n\s*i\s*t|i\s*j\s*k|p\s*l\s*a|m\s*o\s*t|c\s*o\s*o|f\s*e\s*e|r\s*p\s*m)",
                       re.I)
@@ -262,7 +263,7 @@ class _Interpreter:
             else:
                 name = str(key).strip().strip("<>").replace(" ", "").upper()
                 (self.globals if name.startswith("_") else self.locals)[name] = float(value)
-        self._structure()
+        self._structure(text)
 
     # ---------------------------------------------------------------- errors
     def fail(self, line0: int, offset: int, message: str) -> GCodeError:
@@ -294,7 +295,7 @@ class _Interpreter:
         return GCodeError(line0 + 1, col, err.msg, self.source)
 
     # ---------------------------------------------------------------- O-word structure
-    def _structure(self):
+    def _structure(self, text: str):
         """Match every O-word with its block (LinuxCNC finds them by seeking the file)."""
         self.subs: dict[str, int] = {}
         self.ostmt: dict[int, tuple] = {}
@@ -304,9 +305,8 @@ class _Interpreter:
         if first is not None and self.lines[first].strip() == "%":
             self.percent_end = next((i for i in range(first + 1, self.n_lines)
                                      if self.lines[i].lstrip().startswith("%")), None)
-        for i, raw in enumerate(self.lines):
-            if ("o" not in raw and "O" not in raw) or not _OWORD_START.match(raw):
-                continue
+        for i in self._oword_lines(text):
+            raw = self.lines[i]
             try:
                 s = clean_line(raw)
             except Fail:
@@ -402,6 +402,15 @@ class _Interpreter:
             kind, label, line0, _, _ = stack[-1]
             raise self.fail(line0, 0, f"o<{label.lower()}> {kind.lower()} is never closed "
                                       f"(end of file)")
+
+    def _oword_lines(self, text: str):
+        """0-based indices of the lines that start with an O-word (one regex over the text)."""
+        line, last = 0, 0
+        for m in _OWORD_LINE.finditer(text):
+            line += text.count("\n", last, m.start())
+            last = m.start()
+            if line < self.n_lines:
+                yield line
 
     # ---------------------------------------------------------------- parameter access
     def named_reader(self, name: str, at: int):
