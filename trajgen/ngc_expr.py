@@ -90,7 +90,13 @@ def clean_line(raw: str, notes: dict | None = None) -> str:
                     notes[f"({kind.group(1).upper()}, ...) comments ignored (offline)"] = None
             return ""
         raw = _COMMENT.sub(drop, raw)
-    return raw.translate(_WS).upper()
+    # str.replace is many times faster than str.translate with deletions
+    raw = raw.replace(" ", "")
+    if "\t" in raw:
+        raw = raw.replace("\t", "")
+    if "\f" in raw or "\v" in raw or "\r" in raw:
+        raw = raw.translate(_WS)
+    return raw.upper()
 
 
 def raw_column(raw: str, offset: int) -> int:
