@@ -59,9 +59,10 @@ MAX_LINES = 50_000_000
 _MAX_CALL_LEVEL = 9            # LinuxCNC refuses the 10th nested call
 _MAX_TEMPLATES = 20_000        # distinct line shapes kept compiled
 
-_NEEDS = re.compile(
-    r"^[^(;\n]*(?:\([^)\n]*\)[^(;\n]*)*[#\[]"                 # '#' or '[' outside comments
-    r"|^[ \t]*(?:/[ \t]*)?(?:[Nn][ \t]*\d+[ \t]*)?[Oo][ \t]*(?:<|\d+[ \t]*[a-zA-Z])", re.M)
+_UPPER = bytes.maketrans(b"abcdefghijklmnopqrstuvwxyz", b"ABCDEFGHIJKLMNOPQRSTUVWXYZ")
+_OWORD_PREFIX = re.compile(rb"/?(?:N[0-9.]+)?")            # what may stand before an O-word
+_OWORD_AFTER = re.compile(rb"<|[0-9]+[A-Z]")               # a name, or a number and a keyword
+_CODE_HASH = re.compile(r"[^(;]*(?:\([^)]*\)[^(;]*)*[#\[]")   # '#' or '[' outside comments
 _SPECIAL = re.compile(r"[#\[Oo%/(;]|[Mm]")
 _END_WORD = re.compile(r"M0*(?:2|30)(?![0-9.])")
 _OWORD = re.compile(r"(?:N\d+\.?\d*)?O(\d+|<[^>]*>)(ENDSUB|SUB|CALL|RETURN|ELSEIF|ELSE|ENDIF|IF|"
@@ -106,7 +107,27 @@ def needs_interpreter(text: str) -> bool:
     -------
     bool
     """
-    return _NEEDS.search(text) is not None
+    # str.find and bytes.find run at memory speed; a regular-expression scan of a whole
+    # file does not (about 0.3 s for 40 MB even for a one-character class)
+    for ch in "#[":
+        i = text.find(ch)
+        while i >= 0:   # each line with a '#' or '[': is one outside its comments?
+            start = text.rfind("\n", 0, i) + 1
+            end = text.find("\n", i)
+            end = len(text) if end < 0 else end
+            if _CODE_HASH.match(text, start, end):
+                return True
+            i = text.find(ch, end)
+    if "o" not in text and "O" not in text:
+        return False
+    data = b"\n" + text.encode("utf-8", "replace").translate(_UPPER, b" \t\f\v\r")
+    j = data.find(b"O")
+    while j >= 0:   # an O-word: at the start of its line (after '/' and an N number)
+        start = data.rfind(b"\n", 0, j) + 1
+        if _OWORD_PREFIX.fullmatch(data, start, j) and _OWORD_AFTER.match(data, j + 1):
+            return True
+        j = data.find(b"O", j + 1)
+    return False
 
 
 def expand(text: str, source: str | None = None, *, parameters: dict | None = None,
