@@ -67,8 +67,6 @@ _SPECIAL = re.compile(r"[#\[Oo%/(;]|[Mm]")
 _END_WORD = re.compile(r"M0*(?:2|30)(?![0-9.])")
 _OWORD = re.compile(r"(?:N\d+\.?\d*)?O(\d+|<[^>]*>)(ENDSUB|SUB|CALL|RETURN|ELSEIF|ELSE|ENDIF|IF|"
                     r"ENDWHILE|WHILE|DO|ENDREPEAT|REPEAT|BREAK|CONTINUE)?")
-_OWORD_LINE = re.compile(r"^[ \t\f\v]*(?:/[ \t\f\v]*)?(?:[Nn][ \t\f\v]*\d+\.?\d*[ \t\f\v]*)?[Oo]",
-                         re.M)
 _TRACKED = re.compile(r"#\s*<\s*_\s*(?:m\s*e\s*t|i\s*m\s*p|a\s*b\s*s\s*o|i\s*n\s*c|i\s*n\s*v|"
                       r"u\s*n\s*i\s*t|i\s*j\s*k|p\s*l\s*a|m\s*o\s*t|c\s*o\s*o|f\s*e\s*e|r\s*p\s*m)",
                       re.I)
@@ -425,13 +423,22 @@ class _Interpreter:
                                       f"(end of file)")
 
     def _oword_lines(self, text: str):
-        """0-based indices of the lines that start with an O-word (one regex over the text)."""
-        line, last = 0, 0
-        for m in _OWORD_LINE.finditer(text):
-            line += text.count("\n", last, m.start())
-            last = m.start()
-            if line < self.n_lines:
-                yield line
+        """0-based indices of the lines that start with an O-word (found with bytes.find)."""
+        data = b"\n" + text.encode("utf-8", "replace").translate(_UPPER, b" \t\f\v")
+        line, last, previous = -1, 0, -1
+        j = data.find(b"O")
+        while j >= 0:
+            start = data.rfind(b"\n", 0, j) + 1
+            if _OWORD_PREFIX.fullmatch(data, start, j):
+                line += data.count(b"\n", last, start)
+                last = start
+                if line != previous and line < self.n_lines:
+                    previous = line
+                    yield line
+            end = data.find(b"\n", j)
+            if end < 0:
+                return
+            j = data.find(b"O", end)
 
     # ---------------------------------------------------------------- parameter access
     def named_reader(self, name: str, at: int):
