@@ -447,3 +447,15 @@ def test_end_points_agree_with_linuxcnc(name, tmp_path):
     # LinuxCNC starts at the origin: its first traverse may go from there; compare the moves
     assert len(ours) == len(ref), (len(ours), len(ref))
     np.testing.assert_allclose(ours, ref, atol=2e-3)
+
+
+def test_parse_ngc_notes_digest_and_file(tmp_path):
+    import hashlib
+    path = tmp_path / "p.ngc"
+    text = "#1 = 2 (debug, one is #1)\nG1 X#1 F100\nM2\n"
+    path.write_text(text)
+    p = parse_ngc(path)
+    assert p.source == str(path)
+    assert p.sha256 == hashlib.sha256(text.encode()).hexdigest()
+    assert "(DEBUG, ...) comments ignored (offline)" in p.notes
+    assert p.line.tolist() == [2]

@@ -322,8 +322,10 @@ class _Interpreter:
         stack: list[list] = []   # [KIND, label, line0, members, rest]
         first = next((i for i, ln in enumerate(self.lines) if ln.strip()), None)
         if first is not None and self.lines[first].strip() == "%":
-            self.percent_end = next((i for i in range(first + 1, self.n_lines)
-                                     if self.lines[i].lstrip().startswith("%")), None)
+            # the closing '%' (at the start of a line; str.find, not a loop over the lines)
+            after = sum(len(ln) + 1 for ln in self.lines[:first + 1])
+            k = text.find("\n%", after - 1)
+            self.percent_end = text.count("\n", 0, k) + 1 if k >= 0 else None
         for i in self._oword_lines(text):
             raw = self.lines[i]
             try:
