@@ -82,9 +82,44 @@ def test_program_end_stops_reading():
     assert any("ignored" in n and "after the program end" in n for n in p.notes)
 
 
-@pytest.mark.parametrize("end", ["M2", "M30", "M0", "M1", "M02"])
+@pytest.mark.parametrize("end", ["M2", "M30", "M02", "M030"])
 def test_all_program_ends(end):
     assert len(parse(f"G1 X1 F10\n{end}\nG1 X2\n")) == 1
+
+
+@pytest.mark.parametrize("code", [0, 1, 60])
+def test_pause_codes_do_not_end_the_program(code):
+    # LinuxCNC: M0/M1/M60 stop and wait for cycle start; the program goes on after them
+    p = parse(f"G21 G1 X1 F10\nM{code}\nG1 X2\nG1 X3\nM2\n")
+    assert p.end[:, 0].tolist() == [1.0, 2.0, 3.0]
+    assert p.pause.tolist() == [code, -1, -1]
+    assert p.exact_stop.tolist() == [True, False, False]
+
+
+def test_pause_on_a_motion_line_acts_after_the_move():
+    p = parse("G21 G1 X1 F10\nG1 X2 M0\nG1 X3\nM2\n")
+    assert p.pause.tolist() == [-1, 0, -1]
+
+
+def test_pause_before_any_move_is_noted():
+    p = parse("G21\nM0\nG1 X1 F10\nM2\n")
+    assert p.pause.tolist() == [-1]
+    assert any("before the first move" in n for n in p.notes)
+
+
+def test_pause_in_a_later_chunk_attaches_to_the_previous_chunk(monkeypatch):
+    import trajgen.gcode as g
+
+    monkeypatch.setattr(g, "_CHUNK_BYTES", 16)
+    p = parse("G21 G1 X1 F10\nG1 X2\nG1 X3\nM1\nG1 X4\nM2\n")
+    assert p.pause.tolist() == [-1, -1, 1, -1]
+    assert p.exact_stop.tolist() == [False, False, True, False]
+
+
+def test_user_m_codes_are_ignored_with_a_note():
+    p = parse("G21 G1 X1 F10\nM101\nG1 X2\nM2\n")
+    assert len(p) == 2
+    assert any("M101" in n and "user M code" in n for n in p.notes)
 
 
 def test_ignored_words_listed_once():

@@ -15,7 +15,10 @@ Conventions chosen where RS274 dialects differ (each is stated in the Program's 
 - the start position of an axis is its first absolute coordinate in the program (0 when the axis
   is first moved incrementally or never), so the first rapid does not travel from a made-up origin;
 - G61 and G61.1 both request an exact stop at the end of every move (Fanuc's G61);
-- M0 and M1 end the program like M2 and M30; lines after the end are ignored;
+- M2 and M30 end the program; lines after the end are ignored. M0 (program stop), M1 (optional
+  stop) and M60 (pallet change stop) are pauses, as in LinuxCNC: the program goes on after them
+  (cycle start); the move before each is an exact stop and the pause is recorded in
+  ``Program.pause``. User M codes M100-M199 are ignored with a note;
 - G40, G49, G80, G43 (tool length from the machine file), G54 (one work offset, taken as the
   workpiece frame), G17-G19, G96/G97 and G98/G99 are accepted; every other G code is refused with
   its name;
@@ -63,7 +66,9 @@ _UPPER = bytes.maketrans(b"abcdefghijklmnopqrstuvwxyz", b"ABCDEFGHIJKLMNOPQRSTUV
 # lines that start with '%' (tape framing) or '/' (block delete), found after a newline
 _FRAMING = ((b"\n%", "'%' framing lines ignored"), (b"\n/", "block-deleted lines ('/') skipped"))
 _PROGRAM_NUMBER_RE = re.compile(rb"^O\d+$", re.M)
-_END_RE = re.compile(rb"M0*(?:30|2|1|0)(?![0-9.])")
+_END_RE = re.compile(rb"M0*(?:30|2)(?![0-9.])")
+#: M codes that pause the program (LinuxCNC: M0 program stop, M1 optional stop, M60 pallet stop)
+PAUSE_CODES = (0, 1, 60)
 _NONBLANK_RE = re.compile(rb"[^\n]")
 
 # G codes: code*10 -> (modal group, status, name). status: "ok", "ignore" (accepted, noted) or
@@ -203,6 +208,12 @@ class Program:
         True where the program asks to stop at the end of the move (G61, G61.1, dwell).
     blend_tol, blend_q : ndarray
         G64 P and Q of the move in mm, NaN where no tolerance is set.
+    pause : ndarray of int16
+        The M code of a pause after the move (0: M0 program stop, 1: M1 optional stop, 60: M60
+        pallet change stop), -1 where the program goes straight on. A move followed by a pause
+        is also an ``exact_stop``; the machine waits there for cycle start, and the time law
+        restarts from rest. A pause before the first move has no move to attach to and is only
+        noted.
     notes : tuple of str
         Ignored words and conventions applied, each listed once.
     source : str or None
@@ -222,6 +233,7 @@ class Program:
     exact_stop: np.ndarray
     blend_tol: np.ndarray
     blend_q: np.ndarray
+    pause: np.ndarray
     notes: tuple[str, ...] = ()
     source: str | None = None
     sha256: str = ""
@@ -576,7 +588,10 @@ class _Parser:
                 errors.append((ln, 3, lambda ln=ln: self.error_at(
                     ln, "M", "two M codes of one modal group on a line", 1)))
             for c in np.unique(m_int):
-                if int(c) not in (0, 1, 2, 30):
+                if 100 <= int(c) <= 199:
+                    self.notes[f"ignored: M{int(c)} (user M code: a program of the machine's "
+                               "controller)"] = None
+                elif int(c) not in (2, 30) + PAUSE_CODES:
                     self.notes[f"ignored: M{int(c)}"] = None
         for c, txt in _IGNORED_LETTERS.items():
             if np.any(P[c]):
@@ -720,6 +735,8 @@ class _Parser:
         dw = kind == DWELL
         duration[dw] = V["P"][mlines][dw]
         exact_stop = exact[mlines] | dw
+        pause = self._pauses(ml, m_int, mlines, done)
+        exact_stop |= pause >= 0
         center = np.full((n, 3), np.nan)
         turns = np.zeros(n, dtype=np.int16)
         arcs = np.flatnonzero((kind == CW) | (kind == CCW))
@@ -731,8 +748,32 @@ class _Parser:
             kind=kind, start=start, end=end, feed=feed, duration=duration, feed_mode=feed_mode,
             center=center, turns=turns, plane=plane[mlines].astype(np.int8),
             line=(mlines + 1 + self.offset).astype(np.int32), exact_stop=exact_stop,
-            blend_tol=tol[mlines], blend_q=tq[mlines],
+            blend_tol=tol[mlines], blend_q=tq[mlines], pause=pause,
         )
+
+    def _pauses(self, ml, m_int, mlines, done) -> np.ndarray:
+        """Per move: the M code of the pause after it (-1 none); see ``Program.pause``.
+
+        A pause on a line acts after the line's motion (LinuxCNC executes stops last in a block),
+        so it belongs to the last move on or before its line; a pause before the first move of
+        this chunk belongs to the last move of the chunks ``done``.
+        """
+        pause = np.full(len(mlines), -1, dtype=np.int16)
+        sel = np.isin(m_int, PAUSE_CODES)
+        if not np.any(sel):
+            return pause
+        owner = np.searchsorted(mlines, ml[sel], side="right") - 1
+        codes = m_int[sel]
+        pause[owner[owner >= 0]] = codes[owner >= 0]
+        if np.any(owner < 0):
+            earlier = [p for p in done if len(p["kind"])]
+            if earlier:
+                earlier[-1]["pause"][-1] = codes[owner < 0][-1]
+                earlier[-1]["exact_stop"][-1] = True
+            else:
+                self.notes["pause (M0/M1/M60) before the first move: nothing to stop"] = None
+        self.notes["M0/M1/M60 pauses: the machine stops and waits for cycle start"] = None
+        return pause
 
     def _first(self, errors, mask, order, letter, msg):
         hit = np.flatnonzero(mask)
