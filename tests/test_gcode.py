@@ -108,7 +108,7 @@ def test_pause_before_any_move_is_noted():
 
 
 def test_pause_in_a_later_chunk_attaches_to_the_previous_chunk(monkeypatch):
-    import trajgen.gcode as g
+    import trajgen.gcode.parser as g
 
     monkeypatch.setattr(g, "_CHUNK_BYTES", 16)
     p = parse("G21 G1 X1 F10\nG1 X2\nG1 X3\nM1\nG1 X4\nM2\n")
@@ -333,7 +333,7 @@ def test_non_utf8_byte_in_a_comment_is_fine_outside_is_an_error():
 
 
 def test_long_program_in_chunks_matches_small_pieces(monkeypatch):
-    import trajgen.gcode as g
+    import trajgen.gcode.parser as g
 
     lines = ["G21 G90", "G0 X0 Y0 Z1"]
     for i in range(3000):

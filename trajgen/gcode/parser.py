@@ -36,12 +36,12 @@ from pathlib import Path as FsPath
 
 import numpy as np
 
-from .errors import GCodeError, InputFileError
-from .gcode_lex import column_of, format_number, lex_line
+from ..errors import GCodeError, InputFileError
+from .lexer import column_of, format_number, lex_line
 
 __all__ = [
     "Program", "parse", "RAPID", "LINE", "CW", "CCW", "DWELL", "KIND_NAMES", "AXES",
-    "FEED_PER_MINUTE", "INVERSE_TIME", "PLANE_AXES",
+    "FEED_PER_MINUTE", "INVERSE_TIME", "PLANE_AXES", "PAUSE_CODES", "ROTARY",
 ]
 
 RAPID, LINE, CW, CCW, DWELL = 0, 1, 2, 3, 4
