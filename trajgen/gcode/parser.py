@@ -14,7 +14,8 @@ Conventions chosen where RS274 dialects differ (each is stated in the Program's 
 
 - the start position of an axis is its first absolute coordinate in the program (0 when the axis
   is first moved incrementally or never), so the first rapid does not travel from a made-up origin;
-- G61 and G61.1 both request an exact stop at the end of every move (Fanuc's G61);
+- G61 and G61.1 both request an exact stop at the end of every move (Fanuc's G61); G9 at the end
+  of the moves of its line only;
 - M2 and M30 end the program; lines after the end are ignored. M0 (program stop), M1 (optional
   stop) and M60 (pallet change stop) are pauses, as in LinuxCNC: the program goes on after them
   (cycle start); the move before each is an exact stop and the pause is recorded in
@@ -37,7 +38,9 @@ from pathlib import Path as FsPath
 import numpy as np
 
 from ..errors import GCodeError, InputFileError
+from .canon import lower, needs_canon
 from .lexer import column_of, format_number, lex_line
+from .setup import MachineSetup, read_tool_table, read_var_file
 
 __all__ = [
     "Program", "parse", "RAPID", "LINE", "CW", "CCW", "DWELL", "KIND_NAMES", "AXES",
@@ -77,7 +80,7 @@ _NONBLANK_RE = re.compile(rb"[^\n]")
 # 12 coordinate system, 13 path control, 14 spindle speed mode, 15 lathe diameter mode.
 _G: dict[int, tuple[int, str, str]] = {
     0: (1, "ok", "rapid"), 10: (1, "ok", "line"), 20: (1, "ok", "cw arc"), 30: (1, "ok", "ccw arc"),
-    40: (0, "ok", "dwell"),
+    40: (0, "ok", "dwell"), 90: (0, "ok", "exact stop for one block"),
     170: (2, "ok", "XY plane"), 180: (2, "ok", "XZ plane"), 190: (2, "ok", "YZ plane"),
     900: (3, "ok", "absolute"), 910: (3, "ok", "incremental"),
     901: (4, "ok", "absolute arc centre"), 911: (4, "ok", "incremental arc centre"),
@@ -282,7 +285,8 @@ def _decode(data: bytes) -> str:
     return data.decode("utf-8-sig", errors="replace")
 
 
-def parse(source, *, name: str | None = None) -> Program:
+def parse(source, *, name: str | None = None, var_file=None, tool_table=None,
+          setup: MachineSetup | None = None) -> Program:
     """Parse a G-code program into a :class:`Program`.
 
     Parameters
@@ -291,6 +295,14 @@ def parse(source, *, name: str | None = None) -> Program:
         A file path, or the program text itself.
     name : str, optional
         Name used in error messages and metadata (defaults to the path, or ``<program>``).
+    var_file : str or os.PathLike, optional
+        LinuxCNC parameter file (``.var``): work offsets G54-G59.3, the active system (#5220),
+        G28 / G30 home positions (#5161-, #5181-) and G92 offsets, in mm.
+    tool_table : str or os.PathLike, optional
+        LinuxCNC tool table (``.tbl``): tool length offsets (mm) for G43.
+    setup : MachineSetup, optional
+        The same as data (for example built from the machine file); ``var_file`` and
+        ``tool_table`` override its entries.
 
     Returns
     -------
@@ -302,6 +314,8 @@ def parse(source, *, name: str | None = None) -> Program:
     GCodeError
         ``file:line:col: message`` for anything the program gets wrong or uses that trajgen does
         not support. The first error in file order is reported.
+    InputFileError
+        ``var_file`` or ``tool_table`` unreadable or malformed.
 
     Examples
     --------
@@ -310,11 +324,86 @@ def parse(source, *, name: str | None = None) -> Program:
     (2, 10.0)
     """
     text, display, digest = _read(source, name)
+    given = setup is not None or var_file is not None or tool_table is not None
+    setup = _setup(setup, var_file, tool_table)
     try:
-        program = _Parser(text).parse()
+        program = _parse_text(text, display, setup, given)
     except GCodeError as err:
         raise err.with_file(display) from None
     return Program(**{**program, "source": display, "sha256": digest})
+
+
+def _setup(setup, var_file, tool_table) -> MachineSetup:
+    out = MachineSetup() if setup is None else MachineSetup(
+        dict(setup.params), dict(setup.tools), list(setup.sources))
+    if var_file is not None:
+        out.params.update(read_var_file(var_file))
+        out.sources.append(str(var_file))
+    if tool_table is not None:
+        out.tools.update(read_tool_table(tool_table))
+        out.sources.append(str(tool_table))
+    return out
+
+
+def _language_expansion(text: str, display: str):
+    """Hook for the NGC language layer (parameters, expressions, O-word control flow).
+
+    Returns ``(lines, source line of each)`` when ``trajgen.ngc`` is present and the program
+    needs it, else None (the program is read as it is).
+    """
+    try:
+        from .. import ngc
+    except ImportError:
+        return None
+    if not ngc.needs_interpreter(text):
+        return None
+    pairs = list(ngc.expand(text, display))
+    return [t for _, t in pairs], [int(n) for n, _ in pairs]
+
+
+def _parse_text(text: str, display: str, setup: MachineSetup, setup_given: bool) -> dict:
+    """The program dict of ``text``: vectorised passes, after the sequential ones it needs."""
+    parser = _Parser(text)
+    expanded = _language_expansion(parser.text, display)
+    if expanded is None:
+        lines, source_line = None, None
+        if not needs_canon(parser.clean(), setup_given):
+            return parser.parse()
+        lines = parser.text.split("\n")
+    else:
+        lines, source_line = expanded
+    source_raw = parser.text.split("\n")
+    notes: dict[str, None] = {}
+    try:
+        lowered, lmap = lower(lines, setup, notes)
+    except GCodeError as err:
+        raise _remap(err, source_line, None, source_raw) from None
+    lmap = np.asarray(lmap, dtype=np.int64)
+    if source_line is not None:
+        lmap = np.asarray(source_line, dtype=np.int64)[lmap - 1]
+    low = _Parser("\n".join(lowered))
+    try:
+        program = low.parse()
+    except GCodeError as err:
+        raise _remap(err, lmap, lowered, source_raw) from None
+    program["line"] = lmap[program["line"] - 1].astype(np.int32)
+    program["notes"] = tuple(sorted(set(program["notes"]) | set(notes)))
+    program["lines"] = len(source_raw)
+    return program
+
+
+def _remap(err: GCodeError, line_map, lowered, source_raw) -> GCodeError:
+    """``err`` of a lowered or expanded line, at its source line (and word, when found there)."""
+    if line_map is None:
+        return err
+    line = int(line_map[err.line - 1]) if 0 < err.line <= len(line_map) else err.line
+    col = err.col
+    if lowered is not None and 0 < err.line <= len(lowered):
+        raw = lowered[err.line - 1]
+        letter = raw[err.col - 1].upper() if 0 < err.col <= len(raw) else ""
+        src = source_raw[line - 1] if 0 < line <= len(source_raw) else ""
+        col = column_of(src, line, letter) if letter.isalpha() else 1
+    return GCodeError(line, col, err.msg)
 
 
 class _Parser:
@@ -327,6 +416,7 @@ class _Parser:
             text = text.replace("\r\n", "\n").replace("\r", "\n")
         self.text = text
         self._raw_lines: list[str] | None = None
+        self._clean: bytes | None = None
         self.notes: dict[str, None] = {}
         self.offset = 0  # first line (0-based) of the chunk being interpreted
 
@@ -340,6 +430,11 @@ class _Parser:
     # ------------------------------------------------------------------ lexical stage
     def clean(self) -> bytes:
         """The program as bytes: upper case, no comments, no blanks; one line per source line."""
+        if self._clean is None:
+            self._clean = self._cleaned()
+        return self._clean
+
+    def _cleaned(self) -> bytes:
         # one pass to upper case and drop blanks (comments are removed whole after it)
         data = b"\n" + self.text.encode("utf-8", errors="replace").translate(_UPPER, b" \t\f\v")
         for marker, note in _FRAMING:
@@ -734,7 +829,9 @@ class _Parser:
         duration[inv] = 60.0 / V["F"][mlines][inv]
         dw = kind == DWELL
         duration[dw] = V["P"][mlines][dw]
-        exact_stop = exact[mlines] | dw
+        g9 = np.zeros(n_lines, dtype=bool)
+        g9[gl[(g10 == 90) & ~bad_g]] = True
+        exact_stop = exact[mlines] | dw | g9[mlines]
         pause = self._pauses(ml, m_int, mlines, done)
         exact_stop |= pause >= 0
         center = np.full((n, 3), np.nan)

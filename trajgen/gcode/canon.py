@@ -1,0 +1,771 @@
+"""Sequential interpreter for the constructs whose state only a line-by-line reading carries.
+
+Work offsets (G54-G59.3, G10 L2 / L20 with the XY rotation R), G92 / G92.1 / G92.2 / G92.3,
+G52, machine-coordinate moves (G53), the returns G28 / G30 (and G28.1 / G30.1), tool length
+offsets (G43 / G43.1 / G43.2 / G49 with T, M6, M61 and G10 L1 / L10 / L11) and the canned
+cycles G73, G74, G81-G89 (G80, G98 / G99, L repeats, incremental mode, every plane) follow
+LinuxCNC's interpreter (``rs274ngc``: ``interp_convert.cc``, ``interp_cycles.cc``; LinuxCNC
+documentation "G Codes" and "Coordinate Systems").
+
+A program that uses any of them is *lowered* here to plain G-code: every move becomes an
+absolute ``G0``/``G1``/``G2``/``G3`` line in the program's units, every canned cycle its
+moves, and the offsets disappear into the coordinates. The vectorised passes of
+:mod:`trajgen.gcode.parser` then read the lowered lines (checks, feeds, arcs) exactly as they
+read any program; ``line_map`` keeps each lowered line's source line.
+
+The frame of the lowered coordinates (so of ``Program.start``/``end``): the tool tip in the work
+coordinate system in effect when the program starts (G54 unless the parameter file selects
+another). While no offset changes this is what LinuxCNC's canonical calls print; when a program
+changes offsets (G92, G10, G5x), rs274's canonical coordinates jump while the machine does not
+move, and the lowered coordinates stay continuous: they are the machine position expressed in the
+starting frame. Tool length offsets follow LinuxCNC (the canonical tool-tip coordinates).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+
+from ..errors import GCodeError
+from .lexer import format_number, lex_line
+from .setup import (
+    ACTIVE_SYSTEM, G28_HOME, G30_HOME, G5X_BASE, G92_BASE, MachineSetup, Tool,
+)
+
+__all__ = ["needs_canon", "lower"]
+
+AXES = "XYZABC"
+_ROTARY = (False, False, False, True, True, True)
+# plane code -> (first in-plane axis, second, normal axis) as indices into AXES; LinuxCNC's
+# canned cycles name them aa, bb, cc (G17: X Y Z, G18: Z X Y, G19: Y Z X)
+_PLANE = {170: (0, 1, 2), 180: (2, 0, 1), 190: (1, 2, 0)}
+_PLANE_OFFSET_LETTERS = {170: "IJ", 180: "IK", 190: "JK"}
+_PLANE_NAME = {170: "XY", 180: "XZ", 190: "YZ"}
+
+_CYCLES = {730, 740, 810, 820, 830, 840, 850, 860, 870, 880, 890}
+_MOTION = {0, 10, 20, 30, 800} | _CYCLES
+_AXIS_USERS = {100: "G10", 280: "G28", 300: "G30", 520: "G52", 920: "G92"}
+_PASS_G = {170, 180, 190, 200, 210, 930, 940, 610, 611, 640, 400, 960, 970, 90}
+_STOPS = {0, 1, 2, 30, 60}
+_LETTERS = "XYZABCFSTHDPQRLIJKN"
+
+# What makes a program need this interpreter (read on the cleaned, upper-case program text)
+_TRIGGER = re.compile(
+    rb"G0*(?:10|28|30|52|53|92|43\.[12]|5[5-9]|7[34]|8[1-9])(?:\.\d)?(?![0-9])")
+# with a parameter file or a tool table, tool selection and G54 matter too
+_TRIGGER_SETUP = re.compile(rb"G0*(?:43|54)(?![0-9])|M0*6(?![0-9.])|M0*61(?![0-9.])")
+
+
+def needs_canon(clean: bytes, setup_given: bool) -> bool:
+    """Whether the cleaned program text uses a construct of this module.
+
+    G54, G43 and tool changes alone (a CAM habit) keep the vectorised path unless a parameter
+    file or a tool table gives them offsets.
+    """
+    if _TRIGGER.search(clean):
+        return True
+    return setup_given and _TRIGGER_SETUP.search(clean) is not None
+
+
+def lower(lines: list[str], setup: MachineSetup, notes: dict) -> tuple[list[str], list[int]]:
+    """Lower the source ``lines`` to plain G-code; returns ``(lowered lines, source line of each)``.
+
+    Raises
+    ------
+    GCodeError
+        A construct used wrongly, with LinuxCNC's message (its line and the column of its word).
+    """
+    return _Canon(setup, notes).run(lines)
+
+
+def _rot(x: float, y: float, deg: float) -> tuple[float, float]:
+    if deg == 0.0:
+        return x, y
+    c, s = math.cos(math.radians(deg)), math.sin(math.radians(deg))
+    return c * x - s * y, s * x + c * y
+
+
+class _Block:
+    """The words of one line: G and M codes (x10 / int) and single letters (raw values)."""
+
+    def __init__(self, words, line):
+        self.line = line
+        self.g: list[tuple[int, int]] = []   # (code*10, column)
+        self.m: list[tuple[int, int]] = []
+        self.w: dict[str, float] = {}
+        self.col: dict[str, int] = {}
+        self.repeated = False
+        for letter, value, col in words:
+            if letter == "G":
+                self.g.append((int(round(value * 10)), col))
+            elif letter == "M":
+                self.m.append((int(round(value)), col))
+            else:
+                if letter in self.w:
+                    self.repeated = True
+                self.w[letter] = value
+                self.col[letter] = col
+
+    def codes(self):
+        return {c for c, _ in self.g}
+
+    def mcodes(self):
+        return {c for c, _ in self.m}
+
+    def fail(self, msg: str, letter: str | None = None, code: int | None = None) -> GCodeError:
+        col = 1
+        if letter is not None and letter in self.col:
+            col = self.col[letter]
+        elif code is not None:
+            col = next((c for g, c in self.g if g == code), 1)
+        elif self.g:
+            col = self.g[0][1]
+        return GCodeError(self.line, col, msg)
+
+
+class _Canon:
+    def __init__(self, setup: MachineSetup, notes: dict):
+        self.s = MachineSetup(dict(setup.params), dict(setup.tools), list(setup.sources))
+        self.notes = notes
+        p = setup.param
+        self.system = int(p(ACTIVE_SYSTEM)) if 1 <= p(ACTIVE_SYSTEM) <= 9 else 1
+        self.g5x = {n: setup.axes(G5X_BASE + 20 * (n - 1)) for n in range(1, 10)}
+        self.rotation = {n: p(G5X_BASE + 20 * (n - 1) + 9) for n in range(1, 10)}
+        self.g92 = setup.axes(G92_BASE)
+        self.g92_params = list(self.g92)
+        self.home = {280: setup.axes(G28_HOME), 300: setup.axes(G30_HOME)}
+        self.frame0 = (list(self.g5x[self.system]), self.rotation[self.system], list(self.g92))
+        self.pos = [0.0] * 6          # program coordinates, mm / deg
+        self.last_out: list[float | None] = [None] * 6
+        self.scale = 1.0
+        self.incremental = False
+        self.arc_absolute = False
+        self.plane = 170
+        self.motion: int | None = None
+        self.retract_r = True         # G99 (LinuxCNC starts in G99)
+        self.inverse_time = False
+        self.feed = 0.0
+        self.spindle = 0              # 1 cw, -1 ccw, 0 stopped
+        self.tool_offset = [0.0] * 6
+        self.prepared = 0
+        self.current_tool = 0
+        self.cycle_il: float | None = None
+        self.cycle = {"R": 0.0, "Z": 0.0, "P": -1.0, "Q": -1.0, "I": 0.0, "J": 0.0, "K": 0.0}
+        self.out: list[str] = []
+        self.map: list[int] = []
+        self.ended = False
+
+    # ------------------------------------------------------------------ frames
+    def machine(self, p) -> list[float]:
+        """Machine position (without the tool offset) of program point ``p``."""
+        off = self.g5x[self.system]
+        x, y = _rot(p[0] + self.g92[0], p[1] + self.g92[1], self.rotation[self.system])
+        return [x + off[0], y + off[1]] + [p[k] + self.g92[k] + off[k] for k in range(2, 6)]
+
+    def program(self, m) -> list[float]:
+        """Program coordinates (current system) of machine position ``m``."""
+        off = self.g5x[self.system]
+        x, y = _rot(m[0] - off[0], m[1] - off[1], -self.rotation[self.system])
+        return [x - self.g92[0], y - self.g92[1]] + [m[k] - off[k] - self.g92[k]
+                                                   for k in range(2, 6)]
+
+    def to_out(self, p) -> list[float]:
+        """Program point ``p`` in the frame of the program's start (see the module docstring)."""
+        m = self.machine(p)
+        off0, rot0, g920 = self.frame0
+        x, y = _rot(m[0] - off0[0], m[1] - off0[1], -rot0)
+        return [x - g920[0], y - g920[1]] + [m[k] - off0[k] - g920[k] for k in range(2, 6)]
+
+    def changing_frame(self, change):
+        """Apply ``change`` (a function) to the offsets keeping the machine position."""
+        m = self.machine(self.pos)
+        change()
+        self.pos = self.program(m)
+
+    # ------------------------------------------------------------------ output
+    def value(self, k: int, v: float) -> str:
+        return AXES[k] + format_number(v if _ROTARY[k] else v / self.scale)
+
+    def emit(self, text: str):
+        self.out.append(text)
+        self.map.append(self.line)
+
+    def move(self, code: int, target, words: str = "", given=(), arc: str = ""):
+        """Emit a move to program point ``target`` (G code ``code`` x10)."""
+        out = self.to_out(target)
+        here = self.pos_out()
+        axes = [k for k in range(6) if k in given or out[k] != (
+            here[k] if self.last_out[k] is None else self.last_out[k])]
+        self.pos = list(target)
+        if not axes and not arc:
+            if words:
+                self.emit(words)
+            return
+        text = "G" + format_number(code / 10) + "".join(self.value(k, out[k]) for k in axes)
+        self.emit(text + arc + words)
+        for k in axes:
+            self.last_out[k] = out[k]
+
+    def pos_out(self):
+        return self.to_out(self.pos)
+
+    # ------------------------------------------------------------------ main loop
+    def run(self, lines):
+        for n, raw in enumerate(lines):
+            self.line = n + 1
+            if self.ended:
+                self.emit(raw)
+                continue
+            words = lex_line(raw, n + 1)
+            if not words:
+                self.emit(raw)
+                continue
+            block = _Block(words, n + 1)
+            unsupported = [c for c in block.codes() if c not in _MOTION | _PASS_G | set(
+                _AXIS_USERS) | {40, 281, 301, 530, 430, 431, 432, 490, 900, 910, 901, 911, 980,
+                                990, 921, 922, 923} and not (540 <= c <= 593)]
+            foreign = set(block.w) - set(_LETTERS)
+            if block.repeated or unsupported or foreign:
+                self.emit(raw)  # the vectorised passes report it in their words
+                continue
+            self.block(block)
+        self.out.insert(0, "G90 G91.1")
+        self.map.insert(0, 1)
+        return self.out, self.map
+
+    def block(self, b: _Block):
+        codes = b.codes()
+        w = b.w
+        words = []   # words passed through to the lowered line
+        # order of execution as LinuxCNC ("Order of Execution" in its G code documentation)
+        for c in (930, 940):
+            if c in codes:
+                self.inverse_time = c == 930
+                words.append("G" + format_number(c / 10))
+                if c == 940:
+                    self.feed = 0.0
+        if "F" in w:
+            self.feed = w["F"]
+            words.append("F" + format_number(w["F"]))
+        if "S" in w:
+            words.append("S" + format_number(w["S"]))
+        if "T" in w:
+            self.prepared = int(w["T"])
+            words.append("T" + format_number(w["T"]))
+        mc = b.mcodes()
+        if 6 in mc:
+            self.current_tool = self.prepared
+        if 61 in mc:
+            if "Q" not in w:
+                raise b.fail("Q word missing with M61", code=None)
+            self.current_tool = int(w["Q"])
+        for m, _ in b.m:
+            if m == 3:
+                self.spindle = 1
+            elif m == 4:
+                self.spindle = -1
+            elif m == 5:
+                self.spindle = 0
+        words += [f"M{m}" for m, _ in b.m if m not in _STOPS and m != 61]
+        if 40 in codes:
+            if "P" not in w:
+                raise b.fail("Dwell time missing with G4", code=40)
+            if any(a in w for a in AXES):
+                raise b.fail("G4 dwell on a line with axis words: put the dwell on its own line",
+                             code=40)
+            self.emit("G4P" + format_number(w["P"]))
+        for c in (170, 180, 190):
+            if c in codes:
+                self.plane = c
+                words.append("G" + format_number(c / 10))
+        for c in (200, 210):
+            if c in codes:
+                self.scale = 25.4 if c == 200 else 1.0
+                words.append("G" + format_number(c / 10))
+        if 400 in codes:
+            words.append("G40")
+        for c in (960, 970):
+            if c in codes:
+                words.append("G" + format_number(c / 10))
+        self.tool_length(b, codes)
+        for c in sorted(codes):
+            if 540 <= c <= 593:
+                n = {540: 1, 550: 2, 560: 3, 570: 4, 580: 5, 590: 6, 591: 7, 592: 8, 593: 9}.get(c)
+                if n is None:
+                    raise b.fail(f"Unknown g code used: G{format_number(c / 10)}", code=c)
+                self.changing_frame(lambda n=n: setattr(self, "system", n))
+        for c in (610, 611, 640):
+            if c in codes:
+                words.append("G" + format_number(c / 10))
+                if c == 640:
+                    words += [ltr + format_number(w[ltr]) for ltr in "PQ" if ltr in w]
+        if 90 in codes:
+            words.append("G9")
+        if 900 in codes:
+            self.incremental = False
+        if 910 in codes:
+            self.incremental = True
+        if 901 in codes:
+            self.arc_absolute = True
+        if 911 in codes:
+            self.arc_absolute = False
+        if 980 in codes:
+            self.retract_r = False
+        if 990 in codes:
+            self.retract_r = True
+        motion_codes = [c for c in codes if c in _MOTION]
+        self.prev_motion = self.motion
+        if motion_codes:
+            self.motion = motion_codes[0]
+            if self.motion not in _CYCLES:
+                self.cycle_il = None
+        users = [c for c in codes if c in _AXIS_USERS]
+        has_axes = any(a in w for a in AXES)
+        if users and motion_codes and motion_codes[0] != 800 and has_axes:
+            raise b.fail("Cannot use two G codes that both use axis values", code=users[0])
+        self.check_words(b, codes, users)
+        text = "".join(words)
+        self.prefix = text
+        if 281 in codes or 301 in codes:
+            home = 280 if 281 in codes else 300
+            self.home[home] = self.machine_spindle()
+        for c in (921, 922):
+            if c in codes:
+                self.changing_frame(lambda: self.g92.__setitem__(slice(0, 6), [0.0] * 6))
+                if c == 921:
+                    self.g92_params = [0.0] * 6
+        if 923 in codes:
+            self.changing_frame(lambda: self.g92.__setitem__(slice(0, 6), list(self.g92_params)))
+        if users:
+            self.axis_user(b, users[0])
+        elif 530 in codes:
+            self.g53(b)
+        elif self.motion is not None and (has_axes or (self.motion in (20, 30) and any(
+                c in w for c in "IJKR"))):
+            if self.motion == 800:
+                raise b.fail("Cannot use axis values with G80", letter=next(a for a in AXES if a in w))
+            if self.motion in _CYCLES:
+                self.canned(b)
+            else:
+                self.plain_move(b)
+        elif has_axes:
+            raise b.fail("Cannot use axis values without a G code that uses them",
+                         letter=next(a for a in AXES if a in w))
+        if self.prefix:
+            self.emit(self.prefix)
+        stops = [m for m, _ in b.m if m in _STOPS]
+        if stops:
+            self.emit("".join(f"M{m}" for m in stops))
+            if stops[0] in (2, 30):
+                self.ended = True
+
+    def check_words(self, b: _Block, codes, users):
+        """LinuxCNC's refusals of words that no G or M code on the line uses."""
+        w = b.w
+        mc = b.mcodes()
+        motion = self.motion if not users else None
+        arc = motion in (20, 30)
+        cycle = motion in _CYCLES
+        g10 = 100 in codes
+        uses = {
+            "I": arc or motion == 870, "J": arc or motion == 870, "K": arc or motion == 870,
+            "R": arc or cycle or g10,
+            "P": arc or cycle or g10 or bool({40, 640} & codes) or any(62 <= m <= 68 for m in mc),
+            "Q": cycle or 640 in codes or bool({61, 66} & mc),
+            "L": cycle or g10,
+        }
+        for letter, used in uses.items():
+            if letter in w and not used:
+                if letter in "IJK":
+                    msg = f"{letter} word with no G2, G3 or G87 to use it"
+                elif letter == "L":
+                    msg = "L word with no G10 or canned cycle to use it"
+                else:
+                    msg = f"{letter} word with no G code that uses it"
+                raise b.fail(msg, letter=letter)
+
+    def take_prefix(self) -> str:
+        text, self.prefix = self.prefix, ""
+        return text
+
+    def note(self, text: str):
+        self.notes[text] = None
+
+    # ------------------------------------------------------------------ positions
+    def word(self, b: _Block, k: int) -> float:
+        v = b.w[AXES[k]]
+        return v if _ROTARY[k] else v * self.scale
+
+    def ends(self, b: _Block) -> list[float]:
+        """End point of a move (program coordinates), as LinuxCNC's ``find_ends``."""
+        end = list(self.pos)
+        for k in range(6):
+            if AXES[k] in b.w:
+                end[k] = self.pos[k] + self.word(b, k) if self.incremental else self.word(b, k)
+        return end
+
+    def machine_spindle(self) -> list[float]:
+        m = self.machine(self.pos)
+        return [m[k] + self.tool_offset[k] for k in range(6)]
+
+    def from_machine_spindle(self, m) -> list[float]:
+        return self.program([m[k] - self.tool_offset[k] for k in range(6)])
+
+    # ------------------------------------------------------------------ moves
+    def plain_move(self, b: _Block):
+        end = self.ends(b)
+        given = [k for k in range(6) if AXES[k] in b.w]
+        code = self.motion
+        if code in (20, 30):
+            self.arc(b, end, given)
+            return
+        self.move(code, end, self.take_prefix(), given)
+
+    def arc(self, b: _Block, end, given):
+        w = b.w
+        letters = _PLANE_OFFSET_LETTERS[self.plane]
+        wrong = [c for c in "IJK" if c in w and c not in letters]
+        if wrong or ("R" in w and any(c in w for c in "IJK")):
+            # the vectorised passes explain the mistake; keep the words as written
+            raise b.fail(f"{wrong[0]} word given for arc in {_PLANE_NAME[self.plane]} plane"
+                         if wrong else "Mixed radius-ijk format for arc",
+                         letter=wrong[0] if wrong else "R")
+        iu, iv, _ = _PLANE[self.plane]
+        extra = ""
+        if "P" in w:
+            extra += "P" + format_number(w["P"])
+        if "R" in w:
+            arc = "R" + format_number(w["R"])
+        else:
+            if not any(c in w for c in letters):
+                raise b.fail("R, I, J and K words all missing for arc", code=self.motion)
+            centre = list(self.pos)
+            for axis, letter in ((iu, "IJK"[iu]), (iv, "IJK"[iv])):
+                if letter in w:
+                    v = w[letter] * self.scale
+                    centre[axis] = v if self.arc_absolute else self.pos[axis] + v
+                elif self.arc_absolute:
+                    raise b.fail(f"{letter} word missing in absolute center arc",
+                                 code=self.motion)
+            c_out = self.to_out(centre)
+            s_out = self.pos_out()
+            arc = "".join("IJK"[a] + format_number((c_out[a] - s_out[a]) / self.scale)
+                          for a in sorted((iu, iv)))
+        self.move(self.motion, end, self.take_prefix() + extra, given, arc=arc)
+
+    def g53(self, b: _Block):
+        if self.motion not in (0, 10):
+            raise b.fail("Must use G0 or G1 with G53", code=530)
+        if self.incremental:
+            raise b.fail("Cannot use G53 incremental", code=530)
+        m = self.machine_spindle()
+        given = []
+        for k in range(6):
+            if AXES[k] in b.w:
+                m[k] = self.word(b, k)
+                given.append(k)
+        self.note("G53 moves: machine coordinates from the parameter file's offsets")
+        self.move(self.motion, self.from_machine_spindle(m), self.take_prefix(), given)
+
+    def axis_user(self, b: _Block, code: int):
+        if code in (280, 300):
+            self.home_return(b, code)
+        elif code == 920:
+            self.g92_set(b)
+        elif code == 520:
+            self.g52_set(b)
+        else:
+            self.g10(b)
+
+    def home_return(self, b: _Block, code: int):
+        """G28 / G30: through the intermediate point of the given axes to the stored position."""
+        name = _AXIS_USERS[code]
+        given = [k for k in range(6) if AXES[k] in b.w]
+        self.note(f"{name}: home position from the parameter file (#{5161 if code == 280 else 5181}"
+                  "-); 0 in machine coordinates where none is given")
+        if given:
+            self.move(0, self.ends(b), self.take_prefix(), given)
+            moving = given
+        else:
+            moving = list(range(6))
+        m = self.machine_spindle()
+        for k in moving:
+            m[k] = self.home[code][k]
+        self.move(0, self.from_machine_spindle(m), self.take_prefix(), moving)
+
+    def g92_set(self, b: _Block):
+        given = [k for k in range(6) if AXES[k] in b.w]
+        if not given:
+            raise b.fail("All axes missing with G52 or G92", code=920)
+        for k in given:
+            # LinuxCNC: the current point gets the given coordinates (G91 does not apply)
+            self.g92[k] = self.pos[k] + self.g92[k] - self.word(b, k)
+            self.pos[k] = self.word(b, k)
+        self.g92_params = list(self.g92)
+        self.note("G92 offsets applied: coordinates are in the frame the program starts in")
+
+    def g52_set(self, b: _Block):
+        given = [k for k in range(6) if AXES[k] in b.w]
+        if not given:
+            raise b.fail("All axes missing with G52 or G92", code=520)
+
+        def change():
+            for k in given:
+                self.g92[k] = self.word(b, k)
+        self.changing_frame(change)
+        self.g92_params = list(self.g92)
+        self.note("G52 local offsets applied: coordinates are in the frame the program starts in")
+
+    def g10(self, b: _Block):
+        w = b.w
+        if "L" not in w:
+            raise b.fail("Line number missing with G10", code=100)
+        lval = int(round(w["L"]))
+        given = [k for k in range(6) if AXES[k] in w]
+        if lval in (2, 20):
+            if "P" not in w:
+                raise b.fail(f"P word missing with G10 L{lval}", code=100)
+            n = int(round(w["P"]))
+            if not 0 <= n <= 9:
+                raise b.fail(f"P value out of range with G10 L{lval}", letter="P")
+            n = n or self.system
+
+            def change():
+                if lval == 2:
+                    for k in given:
+                        self.g5x[n][k] = self.word(b, k)
+                    if "R" in w:
+                        self.rotation[n] = w["R"]
+                else:  # L20: the current point gets the given coordinates in system n
+                    m = self.machine(self.pos)
+                    saved, self.system = self.system, n
+                    cur = self.program(m)
+                    self.system = saved
+                    for k in given:
+                        if k > 1:
+                            self.g5x[n][k] = m[k] - self.g92[k] - self.word(b, k)
+                    if 0 in given or 1 in given:
+                        want = [self.word(b, k) if AXES[k] in w else cur[k] for k in (0, 1)]
+                        x, y = _rot(want[0] + self.g92[0], want[1] + self.g92[1],
+                                    self.rotation[n])
+                        self.g5x[n][0], self.g5x[n][1] = m[0] - x, m[1] - y
+            self.changing_frame(change)
+            self.note("G10 work offsets applied: coordinates are in the frame the program "
+                      "starts in")
+        elif lval in (1, 10, 11):
+            if "P" not in w:
+                raise b.fail(f"P word missing with G10 L{lval}", code=100)
+            number = int(round(w["P"]))
+            old = self.s.tool(number)
+            offset = list(old.offset)
+            for k in given:
+                if lval == 1:
+                    offset[k] = self.word(b, k)
+                else:
+                    m = self.machine_spindle()
+                    if lval == 11:
+                        ref = self.g5x[9]
+                        base = m[k] - ref[k] - self.word(b, k)
+                    else:
+                        base = m[k] - self.g5x[self.system][k] - self.g92[k] - self.word(b, k)
+                    offset[k] = base
+            diameter = old.diameter if "R" not in w else 2 * w["R"] * self.scale
+            self.s.tools[number] = Tool(number, tuple(offset), diameter)
+            self.note("G10 L1/L10/L11 tool table changes applied (from the next G43)")
+        else:
+            raise b.fail(f"not supported: G10 L{lval}", letter="L")
+
+    def tool_length(self, b: _Block, codes):
+        w = b.w
+        new = None
+        if 430 in codes:
+            number = int(w["H"]) if "H" in w else self.current_tool
+            new = list(self.s.tool(number).offset)
+        elif 431 in codes:
+            new = [self.word(b, k) if AXES[k] in w else 0.0 for k in range(6)]
+        elif 432 in codes:
+            if "H" not in w:
+                raise b.fail("H word missing with G43.2", code=432)
+            add = self.s.tool(int(w["H"])).offset
+            new = [self.tool_offset[k] + add[k] for k in range(6)]
+        elif 490 in codes:
+            new = [0.0] * 6
+        if new is None:
+            return
+        if not self.s.tools and any(c in codes for c in (430, 432)):
+            self.note("G43 without a tool table: tool length offsets are 0")
+        # LinuxCNC: the current point keeps its machine position; its program coordinates move
+        for k in range(6):
+            self.pos[k] += self.tool_offset[k] - new[k]
+        self.tool_offset = new
+        if 431 in codes:
+            for k in range(6):
+                b.w.pop(AXES[k], None)
+
+    # ------------------------------------------------------------------ canned cycles
+    def canned(self, b: _Block):
+        """G73, G74, G81-G89 as LinuxCNC's ``convert_cycle_xy`` (and its YZ, XZ versions)."""
+        motion = self.motion
+        name = "G" + format_number(motion / 10)
+        w = b.w
+        if self.feed == 0.0:
+            raise b.fail("Cannot feed with zero feed rate", code=motion)
+        if self.inverse_time:
+            raise b.fail("Cannot use inverse time feed with canned cycles", code=motion)
+        for a in "ABC":
+            if a in w:
+                raise b.fail(f"Cannot put an {a} in canned cycle", letter=a)
+        aa_i, bb_i, cc_i = _PLANE[self.plane]
+        cc_letter = AXES[cc_i]
+        first = self.prev_motion != motion
+        if "R" in w:
+            r_word = w["R"] * self.scale
+        elif not first:
+            r_word = self.cycle["R"]
+        else:
+            raise b.fail("R clearance plane unspecified in cycle", code=motion)
+        if cc_letter in w:
+            z_word = w[cc_letter] * self.scale
+        elif not first:
+            z_word = self.cycle["Z"]
+        else:
+            raise b.fail(f"{cc_letter} value unspecified in {_PLANE_NAME[self.plane].lower()} "
+                         "plane canned cycle", code=motion)
+        repeats = 1
+        if "L" in w:
+            repeats = int(round(w["L"]))
+            if repeats == 0:
+                raise b.fail("Cannot do zero repeats of cycle", letter="L")
+        current_cc = self.pos[cc_i]
+        if self.cycle_il is None:
+            self.cycle_il = current_cc
+        old_cc = self.cycle_il
+        if self.incremental:
+            inc_a = w[AXES[aa_i]] * self.scale if AXES[aa_i] in w else 0.0
+            inc_b = w[AXES[bb_i]] * self.scale if AXES[bb_i] in w else 0.0
+            r = r_word + old_cc
+            cc = r + z_word
+            aa, bb = self.pos[aa_i], self.pos[bb_i]
+        else:
+            inc_a = inc_b = 0.0
+            r, cc = r_word, z_word
+            aa = w[AXES[aa_i]] * self.scale if AXES[aa_i] in w else self.pos[aa_i]
+            bb = w[AXES[bb_i]] * self.scale if AXES[bb_i] in w else self.pos[bb_i]
+        if r < cc:
+            raise b.fail(f"R less than {cc_letter.lower()} in cycle in "
+                         f"{_PLANE_NAME[self.plane].lower()} plane",
+                         letter="R" if "R" in w else None)
+        p = self.cycle["P"]
+        if "P" in w:
+            p = w["P"]
+        q = self.cycle["Q"]
+        if "Q" in w:
+            q = w["Q"] * self.scale
+        if motion in (820, 860, 880, 890) and first and "P" not in w:
+            raise b.fail(f"Dwell time P word missing with {name}", code=motion)
+        if motion in (730, 830) and first and "Q" not in w:
+            raise b.fail(f"Q word missing with {name}", code=motion)
+        if motion in (730, 830) and q <= 0:
+            raise b.fail("Negative or zero Q value used", letter="Q")
+        if motion == 870:
+            ijk = {}
+            for c in "IJK":
+                if c in w:
+                    ijk[c] = w[c] * self.scale
+                elif first:
+                    raise b.fail(f"{c} word missing with G87", code=motion)
+                else:
+                    ijk[c] = self.cycle[c]
+            self.cycle.update(ijk)
+        if motion in (740, 840, 860, 870, 880) or motion == 740:
+            need = {740: -1, 840: 1}.get(motion)
+            if self.spindle == 0:
+                raise b.fail(f"Spindle not turning in {name}", code=motion)
+            if need is not None and self.spindle != need:
+                raise b.fail(f"Spindle turning {'counterclockwise' if need > 0 else 'clockwise'}"
+                             f" in {name}", code=motion)
+        if old_cc < r:
+            self.cycle_move(0, {cc_i: r})
+            old_cc = r
+            current_cc = r
+        clear = r if self.retract_r else old_cc
+        # rs274 2.9 positions over the first hole at the higher of the current and the
+        # clearance levels (one traverse), then goes down to R
+        current_cc = max(current_cc, clear)
+        self.note("canned cycles expanded to their moves as LinuxCNC's interpreter does")
+        for _ in range(repeats):
+            aa += inc_a
+            bb += inc_b
+            self.cycle_move(0, {aa_i: aa, bb_i: bb, cc_i: current_cc})
+            if current_cc != r:
+                self.cycle_move(0, {cc_i: r})
+            self.cycle_body(motion, r, clear, cc, p, q, (aa_i, bb_i, cc_i), aa, bb)
+            current_cc = clear
+        self.cycle["R"], self.cycle["Z"], self.cycle["P"], self.cycle["Q"] = r_word, z_word, p, q
+
+    def cycle_move(self, code: int, axes: dict):
+        target = list(self.pos)
+        for k, v in axes.items():
+            target[k] = v
+        self.move(code, target, self.take_prefix() + " G9")
+
+    def cycle_body(self, motion, r, clear, bottom, p, q, idx, aa, bb):
+        aa_i, bb_i, cc_i = idx
+        feed, rapid = (lambda z: self.cycle_move(10, {cc_i: z})), \
+            (lambda z: self.cycle_move(0, {cc_i: z}))
+
+        def dwell(t):
+            if t > 0:
+                self.emit("G4P" + format_number(t))
+        if motion == 810:
+            feed(bottom)
+            rapid(clear)
+        elif motion == 820:
+            feed(bottom)
+            dwell(p)
+            rapid(clear)
+        elif motion in (730, 830):
+            # peck clearance: LinuxCNC's default (#<_ini[rs274ngc]...> absent) 0.010 in / 0.254 mm
+            delta = 0.254
+            depth = r - q
+            while depth > bottom:
+                feed(depth)
+                if motion == 830:
+                    rapid(r)
+                rapid(depth + delta)
+                depth -= q
+            feed(bottom)
+            rapid(clear)
+        elif motion in (740, 840):
+            feed(bottom)
+            dwell(p)
+            feed(clear)
+            self.note("G74/G84 tapping: the spindle reversal is not modelled, only the moves")
+        elif motion == 850:
+            feed(bottom)
+            feed(r)
+            rapid(clear)
+        elif motion == 860:
+            feed(bottom)
+            dwell(p)
+            rapid(clear)
+        elif motion == 870:
+            ox, oy = aa + self.cycle["I"], bb + self.cycle["J"]
+            middle = self.cycle["K"] + (bottom if self.incremental else 0.0)
+            self.cycle_move(0, {aa_i: ox, bb_i: oy, cc_i: r})
+            self.cycle_move(0, {cc_i: bottom})
+            self.cycle_move(0, {aa_i: aa, bb_i: bb})
+            feed(middle)
+            feed(bottom)
+            self.cycle_move(0, {aa_i: ox, bb_i: oy})
+            rapid(clear)
+            self.cycle_move(0, {aa_i: aa, bb_i: bb})
+        elif motion == 880:
+            feed(bottom)
+            dwell(p)
+            self.emit("M0")
+            self.note("G88: the program stops at the hole bottom for a manual retract")
+        elif motion == 890:
+            feed(bottom)
+            dwell(p)
+            feed(clear)
