@@ -86,6 +86,15 @@ def _progress(quiet: bool, total: int):
                     console=Console(stderr=True), transient=True)
 
 
+def _program(path: Path, var_file: Optional[Path], tool_table: Optional[Path]):
+    """The program to convert: its path, or parsed with LinuxCNC's parameter file / tool table."""
+    if var_file is None and tool_table is None:
+        return path
+    import trajgen
+
+    return trajgen.parse(path, var_file=var_file, tool_table=tool_table)
+
+
 @app.command()
 def convert(
     inputs: List[Path] = typer.Argument(..., help="G-code programs to convert."),
@@ -116,6 +125,10 @@ def convert(
     simulate_: bool = typer.Option(False, "--simulate",
                                    help="Also run each command file through the machine's "
                                         "digital twin: report in OUTDIR/<name>_report/."),
+    var_file: Optional[Path] = typer.Option(
+        None, "--var-file", help="LinuxCNC parameter file (.var, mm): work offsets, G28/G30."),
+    tool_table: Optional[Path] = typer.Option(
+        None, "--tool-table", help="LinuxCNC tool table (.tbl, mm): tool lengths for G43."),
     quiet: bool = typer.Option(False, "-q", "--quiet", help="No progress, no summary lines."),
 ):
     """Convert programs into command files (one per input, written atomically)."""
@@ -141,7 +154,8 @@ def convert(
             if bar:
                 bar.update(task, description=f"converting {path.name}")
             try:
-                result = trajgen.convert(path, mach, period=period, retime=retime,
+                program = _program(path, var_file, tool_table)
+                result = trajgen.convert(program, mach, period=period, retime=retime,
                                          compensate=compensate, max_samples=max_samples,
                                          allow_limit_scale=allow_limit_scale,
                                          run_log=run_log, learn_from=learn_from,
@@ -155,7 +169,7 @@ def convert(
                                f"{s['moves']} moves ({retime}, {compensate})")
                 if simulate_:
                     report = outdir / f"{path.stem}_report"
-                    sim = trajgen.simulate(result, mach, path, out_dir=report,
+                    sim = trajgen.simulate(result, mach, program, out_dir=report,
                                            **_blend(blend_tol, blend_tol_rot))
                     if not quiet:
                         _print_metrics(report, sim.metrics)
@@ -187,6 +201,10 @@ def check(
         None, "--blend-tol-rot", help="Rotary blending tolerance, deg (default 0.0057)."),
     max_samples: int = typer.Option(100_000_000, "--max-samples",
                                     help="Refuse programs longer than this many samples."),
+    var_file: Optional[Path] = typer.Option(
+        None, "--var-file", help="LinuxCNC parameter file (.var, mm): work offsets, G28/G30."),
+    tool_table: Optional[Path] = typer.Option(
+        None, "--tool-table", help="LinuxCNC tool table (.tbl, mm): tool lengths for G43."),
     as_json: bool = typer.Option(False, "--json", help="One JSON object per input."),
     quiet: bool = typer.Option(False, "-q", "--quiet", help="Only errors."),
 ):
@@ -202,8 +220,9 @@ def check(
             mach = mach.with_limits(limits)
     for path in inputs:
         try:
-            result = trajgen.convert(path, mach, period=period, retime=retime,
-                                     max_samples=max_samples, **_blend(blend_tol, blend_tol_rot))
+            result = trajgen.convert(_program(path, var_file, tool_table), mach, period=period,
+                                     retime=retime, max_samples=max_samples,
+                                     **_blend(blend_tol, blend_tol_rot))
         except _user_errors() as exc:
             failures += 1
             if as_json:

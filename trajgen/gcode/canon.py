@@ -32,7 +32,7 @@ from .setup import (
     ACTIVE_SYSTEM, G28_HOME, G30_HOME, G5X_BASE, G92_BASE, MachineSetup, Tool,
 )
 
-__all__ = ["needs_canon", "lower"]
+__all__ = ["lower", "CANON_G", "CANON_G_SETUP", "CANON_M_SETUP"]
 
 AXES = "XYZABC"
 _ROTARY = (False, False, False, True, True, True)
@@ -49,22 +49,12 @@ _PASS_G = {170, 180, 190, 200, 210, 930, 940, 610, 611, 640, 400, 960, 970, 90}
 _STOPS = {0, 1, 2, 30, 60}
 _LETTERS = "XYZABCFSTHDPQRLIJKN"
 
-# What makes a program need this interpreter (read on the cleaned, upper-case program text)
-_TRIGGER = re.compile(
-    rb"G0*(?:10|28|30|52|53|92|43\.[12]|5[5-9]|7[34]|8[1-9])(?:\.\d)?(?![0-9])")
-# with a parameter file or a tool table, tool selection and G54 matter too
-_TRIGGER_SETUP = re.compile(rb"G0*(?:43|54)(?![0-9])|M0*6(?![0-9.])|M0*61(?![0-9.])")
-
-
-def needs_canon(clean: bytes, setup_given: bool) -> bool:
-    """Whether the cleaned program text uses a construct of this module.
-
-    G54, G43 and tool changes alone (a CAM habit) keep the vectorised path unless a parameter
-    file or a tool table gives them offsets.
-    """
-    if _TRIGGER.search(clean):
-        return True
-    return setup_given and _TRIGGER_SETUP.search(clean) is not None
+# What makes a program need this interpreter: G codes (x10) always, and with a parameter file or
+# a tool table also G43, G54 and tool changes (without them these change nothing: a CAM habit)
+CANON_G = (100, 280, 281, 300, 301, 520, 530, 920, 921, 922, 923, 431, 432, 550, 560, 570, 580,
+           590, 591, 592, 593, 730, 740, 810, 820, 830, 840, 850, 860, 870, 880, 890)
+CANON_G_SETUP = (430, 540)
+CANON_M_SETUP = (6, 61)
 
 
 def lower(lines: list[str], setup: MachineSetup, notes: dict) -> tuple[list[str], list[int]]:

@@ -38,7 +38,7 @@ from pathlib import Path as FsPath
 import numpy as np
 
 from ..errors import GCodeError, InputFileError
-from .canon import lower, needs_canon
+from .canon import CANON_G, CANON_G_SETUP, CANON_M_SETUP, lower
 from .lexer import column_of, format_number, lex_line
 from .setup import MachineSetup, read_tool_table, read_var_file
 
@@ -363,13 +363,13 @@ def _language_expansion(text: str, display: str):
 
 def _parse_text(text: str, display: str, setup: MachineSetup, setup_given: bool) -> dict:
     """The program dict of ``text``: vectorised passes, after the sequential ones it needs."""
-    parser = _Parser(text)
+    parser = _Parser(text, detect=_DETECT_SETUP if setup_given else _DETECT)
     expanded = _language_expansion(parser.text, display)
     if expanded is None:
-        lines, source_line = None, None
-        if not needs_canon(parser.clean(), setup_given):
+        try:
             return parser.parse()
-        lines = parser.text.split("\n")
+        except _NeedsCanon:
+            lines, source_line = parser.text.split("\n"), None
     else:
         lines, source_line = expanded
     source_raw = parser.text.split("\n")
@@ -392,6 +392,20 @@ def _parse_text(text: str, display: str, setup: MachineSetup, setup_given: bool)
     return program
 
 
+class _NeedsCanon(Exception):
+    """The vectorised passes met a construct of :mod:`trajgen.gcode.canon`."""
+
+
+def _lookup(codes, size):
+    table = np.zeros(size, dtype=bool)
+    table[list(codes)] = True
+    return table
+
+
+_DETECT = (_lookup(CANON_G, 1000), _lookup((), 100))
+_DETECT_SETUP = (_lookup(CANON_G + CANON_G_SETUP, 1000), _lookup(CANON_M_SETUP, 100))
+
+
 def _remap(err: GCodeError, line_map, lowered, source_raw) -> GCodeError:
     """``err`` of a lowered or expanded line, at its source line (and word, when found there)."""
     if line_map is None:
@@ -409,7 +423,8 @@ def _remap(err: GCodeError, line_map, lowered, source_raw) -> GCodeError:
 class _Parser:
     """Whole-file passes; see the module docstring."""
 
-    def __init__(self, text: str):
+    def __init__(self, text: str, detect=None):
+        self.detect = detect  # (G x10, M) lookup tables of the codes that need canon, or None
         if text.startswith("\ufeff"):
             text = text[1:]
         if "\r" in text:
@@ -501,7 +516,7 @@ class _Parser:
 
     def _earliest(self, line0: int, make_error) -> GCodeError:
         """The error at ``line0``, unless the lines before it hold an earlier one."""
-        prefix = _Parser("\n".join(self.raw_lines[:line0]))
+        prefix = _Parser("\n".join(self.raw_lines[:line0]), detect=self.detect)
         try:
             prefix.parse()
         except GCodeError as err:
@@ -611,6 +626,12 @@ class _Parser:
         g10c = np.clip(g10, 0, 999)
         group = np.where(bad_g, -1, _G_GROUP[g10c])
         okc = np.where(bad_g, 0, _G_OK[g10c])
+        if self.detect is not None:
+            m_codes = values[is_m]
+            m_c = np.clip(np.rint(m_codes), 0, 99).astype(np.int64)
+            if np.any(self.detect[0][g10c] & ~bad_g) or np.any(self.detect[1][m_c] &
+                                                               (m_codes < 100)):
+                raise _NeedsCanon
         unknown = group < 0
         if np.any(unknown):
             k = int(np.flatnonzero(unknown)[0])
