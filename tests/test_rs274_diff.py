@@ -239,6 +239,15 @@ def test_canned_cycles(tmp_path, body):
     assert_same(tmp_path, HEAD + body + "M2\n")
 
 
+@pytest.mark.parametrize("body", [
+    "G0 X2 Y0\nG1 @3 ^30 F100\n^60\n@1\nG91 G1 @1\n^45\nG90 G1 X0 Y1\n",
+    "G20 G0 X2.5 Y0 Z0\nG81 R.1 Z-0.5 F60\n^120\n^240\nG90 @1 ^33\nG91 G81 @1 R.1 Z-0.5 L3\n"
+    "G90 G0 X2 Y0\nG91 G81 ^[360/7] R.1 Z-0.5 L7\nG90 G80\n",
+], ids=["moves", "cycles"])
+def test_polar_coordinates(tmp_path, body):
+    assert_same(tmp_path, HEAD + body + "M2\n")
+
+
 def test_pauses_keep_the_program_going(tmp_path):
     text = HEAD + "G1 X1 F100\nM0\nG1 X2\nM1\nG1 X3 M60\nG1 X4\nM2\n"
     prog = assert_same(tmp_path, text)

@@ -47,7 +47,8 @@ _MOTION = {0, 10, 20, 30, 800} | _CYCLES
 _AXIS_USERS = {100: "G10", 280: "G28", 300: "G30", 520: "G52", 920: "G92"}
 _PASS_G = {170, 180, 190, 200, 210, 930, 940, 610, 611, 640, 400, 960, 970, 90}
 _STOPS = {0, 1, 2, 30, 60}
-_LETTERS = "XYZABCFSTHDPQRLIJKN"
+_LETTERS = "XYZABCFSTHDPQRLIJKN@^"
+POLAR_WORDS = "@^"  # LinuxCNC's polar coordinates: @ radius, ^ angle in degrees (XY plane)
 
 # What makes a program need this interpreter: G codes (x10) always, and with a parameter file or
 # a tool table also G43, G54 and tool changes (without them these change nothing: a CAM habit)
@@ -310,7 +311,7 @@ class _Canon:
             if self.motion not in _CYCLES:
                 self.cycle_il = None
         users = [c for c in codes if c in _AXIS_USERS]
-        has_axes = any(a in w for a in AXES)
+        has_axes = any(a in w for a in AXES + POLAR_WORDS)
         if users and motion_codes and motion_codes[0] != 800 and has_axes:
             raise b.fail("Cannot use two G codes that both use axis values", code=users[0])
         self.check_words(b, codes, users)
@@ -333,14 +334,14 @@ class _Canon:
         elif self.motion is not None and (has_axes or (self.motion in (20, 30) and any(
                 c in w for c in "IJKR"))):
             if self.motion == 800:
-                raise b.fail("Cannot use axis values with G80", letter=next(a for a in AXES if a in w))
+                raise b.fail("Cannot use axis values with G80", letter=next(a for a in AXES + POLAR_WORDS if a in w))
             if self.motion in _CYCLES:
                 self.canned(b)
             else:
                 self.plain_move(b)
         elif has_axes:
             raise b.fail("Cannot use axis values without a G code that uses them",
-                         letter=next(a for a in AXES if a in w))
+                         letter=next(a for a in AXES + POLAR_WORDS if a in w))
         if self.prefix:
             self.emit(self.prefix)
         stops = [m for m, _ in b.m if m in _STOPS]
@@ -392,7 +393,29 @@ class _Canon:
         for k in range(6):
             if AXES[k] in b.w:
                 end[k] = self.pos[k] + self.word(b, k) if self.incremental else self.word(b, k)
+        if "@" in b.w or "^" in b.w:
+            end[0], end[1] = self.polar(b, self.pos[0], self.pos[1], self.incremental)
         return end
+
+    def polar(self, b: _Block, x: float, y: float, incremental: bool) -> tuple[float, float]:
+        """XY of the polar words ``@`` (radius) and ``^`` (angle, deg) from the point (x, y)."""
+        if "X" in b.w or "Y" in b.w:
+            raise b.fail("Cannot use polar coordinates with X or Y words",
+                         letter="@" if "@" in b.w else "^")
+        if self.plane != 170:
+            raise b.fail("Polar coordinates are only in the XY plane (G17)",
+                         letter="@" if "@" in b.w else "^")
+        radius, theta = math.hypot(x, y), math.atan2(y, x)
+        if incremental:
+            if x == 0.0 and y == 0.0:
+                raise b.fail("Incremental motion with polar coordinates is indeterminate when "
+                             "at the origin", letter="@" if "@" in b.w else "^")
+            radius += b.w.get("@", 0.0) * self.scale
+            theta += math.radians(b.w.get("^", 0.0))
+        else:
+            radius = b.w["@"] * self.scale if "@" in b.w else radius
+            theta = math.radians(b.w["^"]) if "^" in b.w else theta
+        return radius * math.cos(theta), radius * math.sin(theta)
 
     def machine_spindle(self) -> list[float]:
         m = self.machine(self.pos)
@@ -630,6 +653,7 @@ class _Canon:
         if self.cycle_il is None:
             self.cycle_il = current_cc
         old_cc = self.cycle_il
+        polar = "@" in w or "^" in w
         if self.incremental:
             inc_a = w[AXES[aa_i]] * self.scale if AXES[aa_i] in w else 0.0
             inc_b = w[AXES[bb_i]] * self.scale if AXES[bb_i] in w else 0.0
@@ -641,6 +665,8 @@ class _Canon:
             r, cc = r_word, z_word
             aa = w[AXES[aa_i]] * self.scale if AXES[aa_i] in w else self.pos[aa_i]
             bb = w[AXES[bb_i]] * self.scale if AXES[bb_i] in w else self.pos[bb_i]
+            if polar:
+                aa, bb = self.polar(b, self.pos[0], self.pos[1], False)
         if r < cc:
             raise b.fail(f"R less than {cc_letter.lower()} in cycle in "
                          f"{_PLANE_NAME[self.plane].lower()} plane",
@@ -686,6 +712,8 @@ class _Canon:
         for _ in range(repeats):
             aa += inc_a
             bb += inc_b
+            if polar and self.incremental:  # LinuxCNC's CYCLE_MACRO: about the origin
+                aa, bb = self.polar(b, aa, bb, True)
             self.cycle_move(0, {aa_i: aa, bb_i: bb, cc_i: current_cc})
             if current_cc != r:
                 self.cycle_move(0, {cc_i: r})

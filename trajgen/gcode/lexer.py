@@ -18,6 +18,8 @@ from ..errors import GCodeError
 
 __all__ = ["lex_line", "column_of", "format_number"]
 
+#: LinuxCNC's polar coordinate words: @ radius, ^ angle (deg), in the XY plane
+POLAR_LETTERS = "@^"
 _NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)\Z")
 _SPACES = " \t\f\v"
 
@@ -177,8 +179,6 @@ def _bad_char_message(ch: str) -> str:
         return "not supported: # parameters"
     if ch == "[":
         return "expression '[' without a word letter before it"
-    if ch in "@^":
-        return f"not supported: polar coordinate words ('{ch}')"
     if ch in "$?~!":
         return f"not G-code: controller command '{ch}' (grbl system or real-time command?)"
     if ch == ")":
@@ -223,7 +223,7 @@ def lex_line(raw: str, line: int) -> list[tuple[str, float, int]]:
             continue
         col = i + 1
         up = ch.upper()
-        if not ("A" <= up <= "Z"):
+        if not ("A" <= up <= "Z" or up in POLAR_LETTERS):
             raise GCodeError(line, col, _bad_char_message(ch))
         i += 1
         if up == "O":

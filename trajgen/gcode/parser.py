@@ -38,7 +38,7 @@ from pathlib import Path as FsPath
 import numpy as np
 
 from ..errors import GCodeError, InputFileError
-from .canon import CANON_G, CANON_G_SETUP, CANON_M_SETUP, lower
+from .canon import CANON_G, CANON_G_SETUP, CANON_M_SETUP, POLAR_WORDS, lower
 from .lexer import column_of, format_number, lex_line
 from .setup import MachineSetup, read_tool_table, read_var_file
 
@@ -509,9 +509,11 @@ class _Parser:
 
     def _lexical_error(self, line0: int) -> GCodeError:
         try:
-            lex_line(self.raw_lines[line0], line0 + 1)
+            words = lex_line(self.raw_lines[line0], line0 + 1)
         except GCodeError as err:
             return err
+        if self.detect is not None and any(w in POLAR_WORDS for w, _, _ in words):
+            raise _NeedsCanon
         return GCodeError(line0 + 1, 1, "cannot read this line")
 
     def _earliest(self, line0: int, make_error) -> GCodeError:
