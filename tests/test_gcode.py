@@ -282,7 +282,7 @@ def test_len_and_source(tmp_path):
     ("G2 X1 Y0 I1 P1.5 F1\n", 1, 13, "arc P (number of turns) must be an integer"),
     ("G41 D1 G1 X1 F1\n", 1, 1, "G41 cutter radius compensation is not supported"),
     ("G1 X1 F1\n$H\n", 2, 1, "controller command '$'"),
-    ("G1 X1 F1 @5\n", 1, 10, "polar coordinate words"),
+    ("G1 X1 F1 @5\n", 1, 10, "Cannot use polar coordinates with X or Y words"),
 ])
 def test_errors_name_line_column_and_problem(text, line, col, words):
     err = error_of(text)
