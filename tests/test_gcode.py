@@ -242,7 +242,6 @@ def test_len_and_source(tmp_path):
 
 
 @pytest.mark.parametrize("text,line,col,words", [
-    ("G1 X1 F1\nG5.2 X1\n", 2, 1, "G5.2 NURBS is not supported"),
     ("G1 X1 F1\nG7.5 X1\n", 2, 1, "unknown G code G7.5"),
     ("G0 G1 X1 F1\n", 1, 4, "two G codes of one modal group"),
     ("G17 G18 G1 X1 F1\n", 1, 5, "two G codes of one modal group"),

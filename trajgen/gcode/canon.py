@@ -24,7 +24,9 @@ starting frame. Tool length offsets follow LinuxCNC (the canonical tool-tip coor
 from __future__ import annotations
 
 import math
-import re
+
+import numpy as np
+from scipy.interpolate import BSpline
 
 from ..errors import GCodeError
 from .lexer import format_number, lex_line
@@ -43,7 +45,10 @@ _PLANE_OFFSET_LETTERS = {170: "IJ", 180: "IK", 190: "JK"}
 _PLANE_NAME = {170: "XY", 180: "XZ", 190: "YZ"}
 
 _CYCLES = {730, 740, 810, 820, 830, 840, 850, 860, 870, 880, 890}
-_MOTION = {0, 10, 20, 30, 800} | _CYCLES
+_SPLINES = {50, 51, 52, 53}
+#: largest distance between a spline (G5, G5.1, G5.2) and the chords that replace it, mm
+SPLINE_TOL_MM = 1e-3
+_MOTION = {0, 10, 20, 30, 800} | _CYCLES | _SPLINES
 _AXIS_USERS = {100: "G10", 280: "G28", 300: "G30", 520: "G52", 920: "G92"}
 _PASS_G = {170, 180, 190, 200, 210, 930, 940, 610, 611, 640, 400, 960, 970, 90}
 _STOPS = {0, 1, 2, 30, 60}
@@ -52,7 +57,7 @@ POLAR_WORDS = "@^"  # LinuxCNC's polar coordinates: @ radius, ^ angle in degrees
 
 # What makes a program need this interpreter: G codes (x10) always, and with a parameter file or
 # a tool table also G43, G54 and tool changes (without them these change nothing: a CAM habit)
-CANON_G = (100, 280, 281, 300, 301, 520, 530, 920, 921, 922, 923, 431, 432, 550, 560, 570, 580,
+CANON_G = (50, 51, 52, 53, 100, 280, 281, 300, 301, 520, 530, 920, 921, 922, 923, 431, 432, 550, 560, 570, 580,
            590, 591, 592, 593, 730, 740, 810, 820, 830, 840, 850, 860, 870, 880, 890)
 CANON_G_SETUP = (430, 540)
 CANON_M_SETUP = (6, 61)
@@ -145,6 +150,9 @@ class _Canon:
         self.out: list[str] = []
         self.map: list[int] = []
         self.ended = False
+        self.nurbs: list | None = None
+        self.last_spline_pq: tuple[float, float] | None = None
+        self.prev_motion: int | None = None
 
     # ------------------------------------------------------------------ frames
     def machine(self, p) -> list[float]:
@@ -310,6 +318,8 @@ class _Canon:
             self.motion = motion_codes[0]
             if self.motion not in _CYCLES:
                 self.cycle_il = None
+            if self.motion == 53:
+                self.nurbs_end(b)
         users = [c for c in codes if c in _AXIS_USERS]
         has_axes = any(a in w for a in AXES + POLAR_WORDS)
         if users and motion_codes and motion_codes[0] != 800 and has_axes:
@@ -356,13 +366,15 @@ class _Canon:
         mc = b.mcodes()
         motion = self.motion if not users else None
         arc = motion in (20, 30)
-        cycle = motion in _CYCLES
+        spline = motion in (50, 51)
+        cycle = motion in _CYCLES or motion == 52
         g10 = 100 in codes
         uses = {
-            "I": arc or motion == 870, "J": arc or motion == 870, "K": arc or motion == 870,
+            "I": arc or spline or motion == 870, "J": arc or spline or motion == 870,
+            "K": arc or motion == 870,
             "R": arc or cycle or g10,
-            "P": arc or cycle or g10 or bool({40, 640} & codes) or any(62 <= m <= 68 for m in mc),
-            "Q": cycle or 640 in codes or bool({61, 66} & mc),
+            "P": arc or spline or cycle or g10 or bool({40, 640} & codes) or any(62 <= m <= 68 for m in mc),
+            "Q": cycle or motion == 50 or 640 in codes or bool({61, 66} & mc),
             "L": cycle or g10,
         }
         for letter, used in uses.items():
@@ -431,6 +443,12 @@ class _Canon:
         code = self.motion
         if code in (20, 30):
             self.arc(b, end, given)
+            return
+        if code == 53:
+            raise b.fail("Cannot use axis values with G5.3", letter=next(
+                a for a in AXES + POLAR_WORDS if a in b.w))
+        if code in _SPLINES:
+            self.spline(b, end)
             return
         self.move(code, end, self.take_prefix(), given)
 
@@ -787,3 +805,91 @@ class _Canon:
             feed(bottom)
             dwell(p)
             feed(clear)
+
+    # ------------------------------------------------------------------ splines
+    def spline(self, b: _Block, end):
+        """G5 (cubic), G5.1 (quadratic) and the control points of G5.2 (NURBS): XY plane only.
+
+        LinuxCNC documentation, "G5 Cubic spline": I J the offset of the first control point from
+        the start (after a G5, the negative of its P Q by default), P Q that of the second from
+        the end; "G5.1": I J the offset of the control point from the start; "G5.2 / G5.3": one
+        control point (X Y, weight P) a block, order L (default 3), from the current point.
+        """
+        w = b.w
+        code = self.motion
+        name = "G" + format_number(code / 10)
+        if self.plane != 170:
+            raise b.fail(f"{name} is only allowed in the XY plane (G17)", code=code)
+        if self.inverse_time and code != 52:
+            raise b.fail(f"not supported: {name} with inverse time feed (G93)", code=code)
+        if code == 52:
+            if self.nurbs is None:
+                self.nurbs = [(self.pos[0], self.pos[1], 1.0)]
+                self.nurbs_order = int(round(w.get("L", 3)))
+                self.nurbs_start = list(self.pos)
+            self.nurbs.append((end[0], end[1], w.get("P", 1.0)))
+            self.pos = list(end)   # the control point; no move until G5.3
+            return
+        s = self.pos
+        if code == 50:
+            if "I" in w or "J" in w:
+                i, j = w.get("I", 0.0) * self.scale, w.get("J", 0.0) * self.scale
+            elif self.last_spline_pq is not None and self.prev_motion == 50:
+                i, j = -self.last_spline_pq[0], -self.last_spline_pq[1]
+            else:
+                raise b.fail("G5 requires I and J unless the previous move was a G5", code=code)
+            if "P" not in w or "Q" not in w:
+                raise b.fail("G5 requires both P and Q", code=code)
+            p, q = w["P"] * self.scale, w["Q"] * self.scale
+            self.last_spline_pq = (p, q)
+            ctrl = np.array([[s[0], s[1]], [s[0] + i, s[1] + j], [end[0] + p, end[1] + q],
+                             [end[0], end[1]]])
+        else:
+            i, j = w.get("I", 0.0) * self.scale, w.get("J", 0.0) * self.scale
+            ctrl = np.array([[s[0], s[1]], [s[0] + i, s[1] + j], [end[0], end[1]]])
+        degree = len(ctrl) - 1
+        knots = np.r_[np.zeros(degree + 1), np.ones(degree + 1)]
+        self.emit_curve(BSpline(knots, ctrl, degree), None, end, b)
+
+    def nurbs_end(self, b: _Block):
+        if self.nurbs is None:
+            raise b.fail("G5.3 without a G5.2 NURBS block before it", code=53)
+        pts = np.array(self.nurbs)
+        order = self.nurbs_order
+        n = len(pts)
+        if order < 2 or n < order:
+            raise b.fail(f"G5.2 NURBS of order {order} needs at least {order} control points "
+                         f"(has {n})", code=53)
+        k = order - 1
+        knots = np.r_[np.zeros(k), np.linspace(0.0, 1.0, n - k + 1), np.ones(k)]
+        num = BSpline(knots, pts[:, :2] * pts[:, 2:], k)
+        den = BSpline(knots, pts[:, 2], k)
+        self.pos = list(self.nurbs_start)
+        end = list(self.nurbs_start)
+        end[0], end[1] = pts[-1, 0], pts[-1, 1]
+        self.nurbs = None
+        self.emit_curve(num, den, end, b)
+
+    def emit_curve(self, num, den, end, b: _Block):
+        """Feed moves along the curve, chords within ``SPLINE_TOL_MM`` of it."""
+        def at(u):
+            xy = num(u)
+            return xy / den(u)[:, None] if den is not None else xy
+        n = 4
+        while True:
+            u = np.linspace(0.0, 1.0, n + 1)
+            pts = at(u)
+            mid = at((u[:-1] + u[1:]) / 2)
+            err = np.linalg.norm(mid - (pts[:-1] + pts[1:]) / 2, axis=1)
+            if err.max() <= SPLINE_TOL_MM or n >= 1 << 16:
+                break
+            n *= 2
+        self.note(f"G5 / G5.1 / G5.2 splines as feed moves within {SPLINE_TOL_MM * 1000:g} um "
+                  "of the curve")
+        start_z = self.pos[2:]
+        for k in range(1, n + 1):
+            target = [pts[k, 0], pts[k, 1]] + [start_z[m] + (end[2 + m] - start_z[m]) * k / n
+                                               for m in range(4)]
+            if k == n:
+                target = list(end)
+            self.move(10, target, self.take_prefix() if k == 1 else "", (0, 1))
