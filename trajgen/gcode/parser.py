@@ -32,28 +32,30 @@ from __future__ import annotations
 import hashlib
 import os
 import re
-from dataclasses import dataclass, field
 from pathlib import Path as FsPath
 
 import numpy as np
 
 from ..errors import GCodeError, InputFileError
 from .canon import CANON_G, CANON_G_SETUP, CANON_M_SETUP, POLAR_WORDS, lower
+from .codes import (
+    _G, _G_GROUP, _G_OK, _IGNORED_LETTERS, _KNOWN_LETTER, _LETTER_INDEX, _LETTER_LUT,
+    _M_GROUP_LUT, _UNKNOWN_LETTERS, _USED,
+)
 from .lexer import column_of, format_number, lex_line
+from .modal import _chunks, _ffill, _last_index, _ModalState
+from .program import (
+    AXES, CCW, CW, DWELL, FEED_PER_MINUTE, INVERSE_TIME, LINE, PAUSE_CODES, RAPID, ROTARY,
+    Program,
+)
+from .scan import (
+    _END_RE, _FRAMING, _NONBLANK_RE, _NUMBERS_ONLY, _PROGRAM_NUMBER_RE, _SKELETON, _UPPER,
+    _byte_classes, _drop_lines_starting, _first_bad_line, _strip_comments,
+)
 from .setup import MachineSetup, read_tool_table, read_var_file
 
-__all__ = [
-    "Program", "parse", "RAPID", "LINE", "CW", "CCW", "DWELL", "KIND_NAMES", "AXES",
-    "FEED_PER_MINUTE", "INVERSE_TIME", "PLANE_AXES", "PAUSE_CODES", "ROTARY",
-]
+__all__ = ["parse"]
 
-RAPID, LINE, CW, CCW, DWELL = 0, 1, 2, 3, 4
-KIND_NAMES = ("rapid", "line", "cw", "ccw", "dwell")
-AXES = ("X", "Y", "Z", "A", "B", "C")
-ROTARY = np.array([False, False, False, True, True, True])
-FEED_PER_MINUTE, INVERSE_TIME = 0, 1
-#: plane index -> (first in-plane axis, second in-plane axis, normal axis); G17, G18, G19
-PLANE_AXES = ((0, 1, 2), (2, 0, 1), (1, 2, 0))
 _PLANE_NAMES = ("XY (G17)", "XZ (G18)", "YZ (G19)")
 _PLANE_OFFSETS = ("IJ", "KI", "JK")  # offset letters of the first and second in-plane axes
 
@@ -63,199 +65,6 @@ _ARC_ABS_TOL_IN = 2 * 0.001 * np.sqrt(2.0)     # 0.002828 in
 _ARC_REL_TOL = 0.001
 _RADIUS_TOL_MM = 0.00127
 _RADIUS_TOL_IN = 0.00005
-
-_SEMICOLON_COMMENT = re.compile(rb";[^\n]*")
-_UPPER = bytes.maketrans(b"abcdefghijklmnopqrstuvwxyz", b"ABCDEFGHIJKLMNOPQRSTUVWXYZ")
-# lines that start with '%' (tape framing) or '/' (block delete), found after a newline
-_FRAMING = ((b"\n%", "'%' framing lines ignored"), (b"\n/", "block-deleted lines ('/') skipped"))
-_PROGRAM_NUMBER_RE = re.compile(rb"^O\d+$", re.M)
-_END_RE = re.compile(rb"M0*(?:30|2)(?![0-9.])")
-#: M codes that pause the program (LinuxCNC: M0 program stop, M1 optional stop, M60 pallet stop)
-PAUSE_CODES = (0, 1, 60)
-_NONBLANK_RE = re.compile(rb"[^\n]")
-
-# G codes: code*10 -> (modal group, status, name). status: "ok", "ignore" (accepted, noted) or
-# the message of the refusal. Groups as RS274NGC: 0 non-modal, 1 motion, 2 plane, 3 distance,
-# 4 arc distance, 5 feed mode, 6 units, 7 cutter comp, 8 tool length, 10 canned return,
-# 12 coordinate system, 13 path control, 14 spindle speed mode, 15 lathe diameter mode.
-_G: dict[int, tuple[int, str, str]] = {
-    0: (1, "ok", "rapid"), 10: (1, "ok", "line"), 20: (1, "ok", "cw arc"), 30: (1, "ok", "ccw arc"),
-    40: (0, "ok", "dwell"), 90: (0, "ok", "exact stop for one block"),
-    170: (2, "ok", "XY plane"), 180: (2, "ok", "XZ plane"), 190: (2, "ok", "YZ plane"),
-    900: (3, "ok", "absolute"), 910: (3, "ok", "incremental"),
-    901: (4, "ok", "absolute arc centre"), 911: (4, "ok", "incremental arc centre"),
-    930: (5, "ok", "inverse time feed"), 940: (5, "ok", "units per minute feed"),
-    200: (6, "ok", "inch"), 210: (6, "ok", "mm"),
-    610: (13, "ok", "exact stop"), 611: (13, "ok", "exact stop"), 640: (13, "ok", "blending"),
-    800: (1, "ok", "motion off"),
-    400: (7, "ignore", "G40 cutter compensation off"),
-    490: (8, "ignore", "G49 tool length offset off"),
-    430: (8, "ignore", "G43 tool length offset: the tool length comes from the machine file"),
-    970: (14, "ignore", "G97 spindle speed mode"),
-    960: (14, "ignore", "G96 constant surface speed (spindle only)"),
-    980: (10, "ignore", "G98 canned cycle return level"),
-    990: (10, "ignore", "G99 canned cycle return level"),
-    50: (1, "G5 cubic spline is not supported", ""),
-    51: (1, "G5.1 quadratic spline is not supported", ""),
-    52: (1, "G5.2 NURBS is not supported", ""),
-    53: (1, "G5.3 NURBS is not supported", ""),
-    70: (15, "G7 lathe diameter mode is not supported", ""),
-    80: (15, "G8 lathe radius mode is not supported", ""),
-    100: (0, "G10 setting offsets and tool data is not supported", ""),
-    121: (0, "G12.1 polar coordinate interpolation is not supported", ""),
-    131: (0, "G13.1 polar coordinate interpolation is not supported", ""),
-    150: (0, "G15 polar coordinates are not supported", ""),
-    160: (0, "G16 polar coordinates are not supported", ""),
-    171: (2, "G17.1 UV plane is not supported", ""),
-    181: (2, "G18.1 WU plane is not supported", ""),
-    191: (2, "G19.1 VW plane is not supported", ""),
-    280: (0, "G28 return to the reference position is not supported (remove it: trajgen works "
-             "in workpiece coordinates)", ""),
-    281: (0, "G28.1 setting the reference position is not supported", ""),
-    300: (0, "G30 return to the reference position is not supported (remove it: trajgen works "
-             "in workpiece coordinates)", ""),
-    301: (0, "G30.1 setting the reference position is not supported", ""),
-    330: (1, "G33 spindle-synchronised motion is not supported", ""),
-    331: (1, "G33.1 rigid tapping is not supported", ""),
-    382: (1, "G38.2 probing is not supported", ""),
-    383: (1, "G38.3 probing is not supported", ""),
-    384: (1, "G38.4 probing is not supported", ""),
-    385: (1, "G38.5 probing is not supported", ""),
-    410: (7, "G41 cutter radius compensation is not supported (post-process with compensation "
-             "in the CAM system)", ""),
-    411: (7, "G41.1 cutter radius compensation is not supported", ""),
-    420: (7, "G42 cutter radius compensation is not supported (post-process with compensation "
-             "in the CAM system)", ""),
-    421: (7, "G42.1 cutter radius compensation is not supported", ""),
-    431: (8, "G43.1 dynamic tool length offset is not supported", ""),
-    432: (8, "G43.2 additional tool length offset is not supported", ""),
-    500: (0, "G50 scaling is not supported", ""),
-    510: (0, "G51 scaling is not supported", ""),
-    520: (0, "G52 local coordinate offset is not supported", ""),
-    530: (0, "G53 machine coordinates are not supported", ""),
-    680: (0, "G68 coordinate rotation is not supported", ""),
-    690: (0, "G69 coordinate rotation is not supported", ""),
-    730: (1, "G73 canned drilling cycle is not supported", ""),
-    760: (1, "G76 threading cycle is not supported", ""),
-    920: (0, "G92 coordinate offsets are not supported", ""),
-    921: (0, "G92.1 coordinate offsets are not supported", ""),
-    922: (0, "G92.2 coordinate offsets are not supported", ""),
-    923: (0, "G92.3 coordinate offsets are not supported", ""),
-    950: (5, "G95 feed per revolution is not supported", ""),
-}
-for _code in range(540, 600, 10):
-    _G[_code] = (12, "wcs", f"G{_code // 10} work offset")
-for _code in (591, 592, 593):
-    _G[_code] = (12, "wcs", f"G59.{_code % 10} work offset")
-for _code in range(810, 900, 10):
-    _G[_code] = (1, f"G{_code // 10} canned cycles are not supported", "")
-
-_G_GROUP = np.full(1000, -1, dtype=np.int16)
-_G_OK = np.zeros(1000, dtype=np.int8)  # 1 supported, 2 ignored with a note, 3 work offset, 0 refused
-for _code, (_grp, _status, _name) in _G.items():
-    _G_GROUP[_code] = _grp
-    _G_OK[_code] = {"ok": 1, "ignore": 2, "wcs": 3}.get(_status, 0)
-
-_M_GROUPS = {3: 7, 4: 7, 5: 7, 7: 8, 8: 8, 9: 8, 0: 4, 1: 4, 2: 4, 30: 4, 60: 4}
-_M_GROUP_LUT = np.full(100, -1, dtype=np.int64)
-for _code, _grp in _M_GROUPS.items():
-    _M_GROUP_LUT[_code] = _grp
-_IGNORED_LETTERS = {"S": "S (spindle speed)", "T": "T (tool select)", "D": "D (tool radius index)",
-                    "H": "H (tool length index)"}
-_UNKNOWN_LETTERS = {
-    "E": "unknown word E: extruder axes (3-D printer G-code) are not supported",
-    "U": "axis U is not supported (only X Y Z A B C)",
-    "V": "axis V is not supported (only X Y Z A B C)",
-    "W": "axis W is not supported (only X Y Z A B C)",
-    "L": "L word is not supported (it belongs to G10 and canned cycles)",
-    "O": "not supported: O-word subroutines and control flow",
-    "G": "", "M": "",
-}
-_USED = "XYZABCIJKRPQFNSTDHGM"
-_LETTER_INDEX = {c: i for i, c in enumerate(_USED)}
-_LETTER_LUT = np.zeros(256, dtype=np.int16)
-_KNOWN_LETTER = np.zeros(256, dtype=bool)
-for _c, _i in _LETTER_INDEX.items():
-    _LETTER_LUT[ord(_c)] = _i
-    _KNOWN_LETTER[ord(_c)] = True
-
-
-@dataclass(frozen=True, eq=False)
-class Program:
-    """A parsed program: one row a move, in internal units (mm, rad, s).
-
-    Attributes
-    ----------
-    kind : ndarray of int8, shape (n,)
-        ``RAPID`` (G0), ``LINE`` (G1), ``CW`` (G2), ``CCW`` (G3) or ``DWELL`` (G4).
-    start, end : ndarray, shape (n, 6)
-        X Y Z in mm and A B C in rad at the start and end of the move, in the program
-        (workpiece) frame.
-    feed : ndarray, shape (n,)
-        Programmed speed under G94: tool-tip speed in mm/s for moves with X, Y or Z motion, and
-        the rotary speed in rad/s (F in deg/min) for moves where only A, B, C turn. NaN for
-        rapids, dwells and G93 moves.
-    duration : ndarray, shape (n,)
-        Move time in s: 60/F for G93 (inverse-time) moves, the P time for dwells, NaN otherwise.
-    feed_mode : ndarray of int8
-        ``FEED_PER_MINUTE`` (G94) or ``INVERSE_TIME`` (G93).
-    center : ndarray, shape (n, 3)
-        Absolute arc centre (XYZ, mm; the normal coordinate is the start's), NaN if not an arc.
-    turns : ndarray of int16
-        Number of turns of an arc (P, default 1); 0 for other moves.
-    plane : ndarray of int8
-        0 XY (G17), 1 XZ (G18), 2 YZ (G19): see ``PLANE_AXES``.
-    line : ndarray of int32
-        1-based source line of the move.
-    exact_stop : ndarray of bool
-        True where the program asks to stop at the end of the move (G61, G61.1, dwell).
-    blend_tol, blend_q : ndarray
-        G64 P and Q of the move in mm, NaN where no tolerance is set.
-    pause : ndarray of int16
-        The M code of a pause after the move (0: M0 program stop, 1: M1 optional stop, 60: M60
-        pallet change stop), -1 where the program goes straight on. A move followed by a pause
-        is also an ``exact_stop``; the machine waits there for cycle start, and the time law
-        restarts from rest. A pause before the first move has no move to attach to and is only
-        noted.
-    notes : tuple of str
-        Ignored words and conventions applied, each listed once.
-    source : str or None
-        File name (None for program text); ``sha256`` the digest of its bytes.
-    """
-
-    kind: np.ndarray
-    start: np.ndarray
-    end: np.ndarray
-    feed: np.ndarray
-    duration: np.ndarray
-    feed_mode: np.ndarray
-    center: np.ndarray
-    turns: np.ndarray
-    plane: np.ndarray
-    line: np.ndarray
-    exact_stop: np.ndarray
-    blend_tol: np.ndarray
-    blend_q: np.ndarray
-    pause: np.ndarray
-    notes: tuple[str, ...] = ()
-    source: str | None = None
-    sha256: str = ""
-    lines: int = 0
-    metadata: dict = field(default_factory=dict)
-
-    def __len__(self) -> int:
-        return int(self.kind.shape[0])
-
-    def __repr__(self) -> str:
-        counts = ", ".join(f"{np.count_nonzero(self.kind == k)} {n}"
-                           for k, n in enumerate(KIND_NAMES) if np.any(self.kind == k))
-        return f"Program({self.source or '<text>'}: {len(self)} moves: {counts})"
-
-    @property
-    def uses_axes(self) -> tuple[str, ...]:
-        """Program axes that move somewhere in the program."""
-        moved = np.any(self.start != self.end, axis=0) if len(self) else np.zeros(6, bool)
-        return tuple(a for a, m in zip(AXES, moved) if m)
 
 
 def _read(source, name):
@@ -1039,155 +848,4 @@ class _Parser:
             errors.append((line0, order, lambda: self.error_at(line0, letter, msg)))
 
 
-# byte classes of the cleaned program text, and which class may follow which
-_BAD, _LETTER, _DIGIT, _DOT, _SIGN, _NEWLINE = range(6)
-_CLASS = bytearray(256)
-_CLASS[ord("A"):ord("Z") + 1] = bytes([_LETTER]) * 26
-_CLASS[ord("0"):ord("9") + 1] = bytes([_DIGIT]) * 10
-_CLASS[ord(".")] = _DOT
-_CLASS[ord("+")] = _CLASS[ord("-")] = _SIGN
-_CLASS[ord("\n")] = _NEWLINE
-_CLASS = bytes(_CLASS)
-_PAIR_OK = bytearray(256)
-for _a, _b in [(_LETTER, _DIGIT), (_LETTER, _DOT), (_LETTER, _SIGN),
-               (_SIGN, _DIGIT), (_SIGN, _DOT),
-               (_DIGIT, _DIGIT), (_DIGIT, _DOT), (_DIGIT, _LETTER), (_DIGIT, _NEWLINE),
-               (_DOT, _DIGIT), (_DOT, _LETTER), (_DOT, _NEWLINE),
-               (_NEWLINE, _LETTER), (_NEWLINE, _NEWLINE)]:
-    _PAIR_OK[_a * 8 + _b] = 1
-_PAIR_OK = bytes(_PAIR_OK)
-_DIGITS = b"0123456789"
-_SKELETON = bytes.maketrans(b"\n", b"\0")  # newline -> 0, letters stay (> 0)
-_NUMBERS_ONLY = bytes.maketrans(b"ABCDEFGHIJKLMNOPQRSTUVWXYZ\n", b" " * 27)
-
-
-def _drop_lines_starting(data: bytes, marker: bytes) -> bytes:
-    """``data`` without the text of the lines that start with ``marker`` (newline + char)."""
-    out = []
-    i = 0
-    while True:
-        j = data.find(marker, i)
-        if j < 0:
-            out.append(data[i:])
-            return b"".join(out)
-        out.append(data[i:j + 1])
-        k = data.find(b"\n", j + 1)
-        i = len(data) if k < 0 else k
-
-
-def _strip_comments(data: bytes) -> bytes:
-    """Remove ``( )`` and ``;`` comments; leave a malformed one for the word check to report.
-
-    Parenthesised comments go first, so a ``;`` inside one is part of it. A comment with no ``)``
-    before the end of its line, or with a ``(`` inside, is put back untouched: the byte check then
-    finds its ``(`` and the exact lexer explains it (unclosed or nested comment).
-    """
-    if b"(" in data:
-        parts = data.split(b"(")
-        out = [parts[0]]
-        for piece in parts[1:]:
-            close = piece.find(b")")
-            newline = piece.find(b"\n")
-            if close < 0 or 0 <= newline < close:
-                out.append(b"(")
-                out.append(piece)
-            else:
-                out.append(piece[close + 1:])
-        data = b"".join(out)
-    if b";" in data:
-        data = _SEMICOLON_COMMENT.sub(b"", data)
-    return data
-
-
-def _byte_classes(data: bytes) -> np.ndarray:
-    """Class of every byte of ``data`` (``bytes.translate`` is far faster than a numpy lookup)."""
-    return np.frombuffer(data.translate(_CLASS), dtype=np.uint8)
-
-
-def _first_bad_line(data: bytes, cls: np.ndarray) -> int | None:
-    """0-based line of the first line that is not ``(letter [+-] number)*``, or None.
-
-    ``data`` is the cleaned program (upper case, no blanks or comments) and ``cls`` its byte
-    classes. A number is ``digits[.digits]`` or ``.digits``, a sign only directly after the
-    letter. Each pair of neighbouring bytes is checked (with a newline before the start and after
-    the end), then the two things pairs cannot see: a dot with no digit beside it, and two dots in
-    one number.
-    """
-    if not data:
-        return None
-    c = np.empty(cls.size + 2, dtype=np.uint8)
-    c[0] = c[-1] = _NEWLINE
-    c[1:-1] = cls
-    pair = (c[:-1] << 3) | c[1:]
-    ok = np.frombuffer(pair.tobytes().translate(_PAIR_OK), dtype=np.uint8)
-    bad = ok[:-1] == 0          # pair (byte i-1, byte i) is blamed on byte i,
-    bad[-1] |= ok[-1] == 0      # the pair (last byte, end) on the last byte
-    first = int(np.argmax(bad)) if bad.any() else None
-    if b"." in data:
-        dot = cls == _DOT
-        lone = dot & (c[:-2] != _DIGIT) & (c[2:] != _DIGIT)
-        if lone.any():
-            k = int(np.argmax(lone))
-            first = k if first is None else min(first, k)
-        no_digits = data.translate(None, _DIGITS)   # two dots with only digits between
-        k2 = no_digits.find(b"..")
-        if k2 >= 0:
-            line2 = no_digits.count(b"\n", 0, k2)
-            line1 = None if first is None else data.count(b"\n", 0, first)
-            return line2 if line1 is None else min(line1, line2)
-    return None if first is None else data.count(b"\n", 0, first)
-
-
 _CHUNK_BYTES = 1 << 20  # lines are interpreted in chunks of about 1 MiB: memory stays flat
-
-
-@dataclass
-class _ModalState:
-    """What one chunk of lines hands to the next: the modal state at its last line."""
-
-    motion: int = -1        # code*10 of each modal group; -1 no motion mode
-    plane: int = 170
-    dist: int = 900
-    arcdist: int = 911
-    fmode: int = 940
-    units: int = 210
-    path_control: int = 640
-    tol: float = np.nan
-    tq: float = np.nan
-    f_lin: float = 0.0
-    f_raw: float = 0.0
-    wcs: int | None = None
-    units_given: bool = False
-    xyz_given: bool = False
-    position: np.ndarray = field(default_factory=lambda: np.zeros(6))
-    first_position: np.ndarray = field(default_factory=lambda: np.zeros(6))
-    seen: np.ndarray = field(default_factory=lambda: np.zeros(6, dtype=bool))
-
-
-def _chunks(data: bytes, size: int):
-    """``(first line, bytes)`` pieces of about ``size`` bytes that end at line ends."""
-    start, line = 0, 0
-    n = len(data)
-    while True:
-        stop = n if n - start <= size else data.find(b"\n", start + size)
-        if stop < 0:
-            stop = n
-        piece = data[start:stop]
-        yield line, piece
-        if stop >= n:
-            return
-        line += piece.count(b"\n") + 1
-        start = stop + 1
-
-
-def _ffill(values: np.ndarray, mask: np.ndarray, initial):
-    """Carry ``values`` forward from the positions where ``mask`` is True."""
-    j = _last_index(mask)
-    out = values[np.maximum(j, 0)]
-    return np.where(j >= 0, out, initial)
-
-
-def _last_index(mask: np.ndarray) -> np.ndarray:
-    """For each position, the index of the last True at or before it (-1 if none)."""
-    idx = np.where(mask, np.arange(len(mask)), -1)
-    return np.maximum.accumulate(idx) if len(idx) else idx

@@ -1,0 +1,60 @@
+"""Modal state carried between chunks of lines, and the forward fills that carry it in a chunk."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass
+class _ModalState:
+    """What one chunk of lines hands to the next: the modal state at its last line."""
+
+    motion: int = -1        # code*10 of each modal group; -1 no motion mode
+    plane: int = 170
+    dist: int = 900
+    arcdist: int = 911
+    fmode: int = 940
+    units: int = 210
+    path_control: int = 640
+    tol: float = np.nan
+    tq: float = np.nan
+    f_lin: float = 0.0
+    f_raw: float = 0.0
+    wcs: int | None = None
+    units_given: bool = False
+    xyz_given: bool = False
+    position: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    first_position: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    seen: np.ndarray = field(default_factory=lambda: np.zeros(6, dtype=bool))
+
+
+def _chunks(data: bytes, size: int):
+    """``(first line, bytes)`` pieces of about ``size`` bytes that end at line ends."""
+    start, line = 0, 0
+    n = len(data)
+    while True:
+        stop = n if n - start <= size else data.find(b"\n", start + size)
+        if stop < 0:
+            stop = n
+        piece = data[start:stop]
+        yield line, piece
+        if stop >= n:
+            return
+        line += piece.count(b"\n") + 1
+        start = stop + 1
+
+
+def _ffill(values: np.ndarray, mask: np.ndarray, initial):
+    """Carry ``values`` forward from the positions where ``mask`` is True."""
+    j = _last_index(mask)
+    out = values[np.maximum(j, 0)]
+    return np.where(j >= 0, out, initial)
+
+
+def _last_index(mask: np.ndarray) -> np.ndarray:
+    """For each position, the index of the last True at or before it (-1 if none)."""
+    idx = np.where(mask, np.arange(len(mask)), -1)
+    return np.maximum.accumulate(idx) if len(idx) else idx
+
