@@ -37,11 +37,13 @@ from pathlib import Path as FsPath
 import numpy as np
 
 from ..errors import GCodeError, InputFileError
+from .arcs import ArcBlock, arc_centres
 from .canon import CANON_G, CANON_G_SETUP, CANON_M_SETUP, POLAR_WORDS, lower
 from .codes import (
     _G, _G_GROUP, _G_OK, _IGNORED_LETTERS, _KNOWN_LETTER, _LETTER_INDEX, _LETTER_LUT,
     _M_GROUP_LUT, _UNKNOWN_LETTERS, _USED,
 )
+from .collect import ErrorCollector, Priority
 from .lexer import column_of, format_number, lex_line
 from .modal import _chunks, _ffill, _last_index, _ModalState
 from .program import (
@@ -56,15 +58,8 @@ from .setup import MachineSetup, read_tool_table, read_var_file
 
 __all__ = ["parse"]
 
-_PLANE_NAMES = ("XY (G17)", "XZ (G18)", "YZ (G19)")
-_PLANE_OFFSETS = ("IJ", "KI", "JK")  # offset letters of the first and second in-plane axes
 
-# Tolerances of the centre-format radius check and of R arcs (LinuxCNC's, in mm; x25.4 in inch).
-_ARC_ABS_TOL_MM = 2 * 0.01 * np.sqrt(2.0)      # 0.02828 mm
-_ARC_ABS_TOL_IN = 2 * 0.001 * np.sqrt(2.0)     # 0.002828 in
-_ARC_REL_TOL = 0.001
-_RADIUS_TOL_MM = 0.00127
-_RADIUS_TOL_IN = 0.00005
+
 
 
 def _read(source, name):
@@ -355,17 +350,18 @@ class _Parser:
         raw = self.raw_lines[line0] if line0 < len(self.raw_lines) else ""
         return GCodeError(line0 + 1, column_of(raw, line0 + 1, letter, nth), msg)
 
-    def raise_first(self, errors: list[tuple[int, int, object]]):
-        """Raise the earliest of ``(line0, order, make_error)``, checking the prefix first."""
-        if errors:
-            line0, _, make = min(errors, key=lambda e: (e[0], e[1]))
+    def raise_first(self, errors: ErrorCollector):
+        """Raise the earliest error collected, checking the prefix of the program first."""
+        first = errors.first()
+        if first is not None:
+            line0, _, make = first
             raise self._earliest(line0 + self.offset, make)
 
     # ------------------------------------------------------------------ interpretation
     def interpret(self, data: bytes, state: "_ModalState", done: list[dict]) -> dict:
         """Moves of one chunk of lines, continuing the modal ``state`` of the chunks ``done``."""
         letters, values, wline, n_lines = self.words(data)
-        errors: list = []
+        errors = ErrorCollector()
 
         def char(k: int) -> str:
             return chr(int(letters[k]))
@@ -376,12 +372,12 @@ class _Parser:
             k = int(np.argmin(known))
             ch = char(k)
             msg = _UNKNOWN_LETTERS.get(ch) or f"unknown word letter {ch}"
-            errors.append((int(wline[k]), 4, lambda k=k, ch=ch, msg=msg:
+            errors.append((int(wline[k]), Priority.LETTER, lambda k=k, ch=ch, msg=msg:
                            self.error_at(int(wline[k]), ch, msg)))
         finite = np.isfinite(values)
         if not np.all(finite):
             k = int(np.argmin(finite))
-            errors.append((int(wline[k]), 0, lambda k=k: self.error_at(
+            errors.append((int(wline[k]), Priority.VALUE, lambda k=k: self.error_at(
                 int(wline[k]), char(k), f"{char(k)} word: value is not finite")))
 
         lidx = _LETTER_LUT[letters]
@@ -402,7 +398,7 @@ class _Parser:
                 seg = lidx[single][starts[j]:(starts[j + 1] if j + 1 < len(starts) else None)]
                 counts = np.bincount(seg, minlength=len(_USED))
                 ch = _USED[int(np.argmax(counts > 1))]
-                errors.append((first, 1, lambda first=first, ch=ch: self.error_at(
+                errors.append((first, Priority.REPEATED_WORD, lambda first=first, ch=ch: self.error_at(
                     first, ch, f"repeated word: {ch} appears twice on the line", nth=1)))
 
         # per-line values of the single letters (only the letters the program uses)
@@ -450,14 +446,14 @@ class _Parser:
             txt = format_number(float(gv[k]))
             msg = f"negative G code G{txt}" if gv[k] < 0 else f"unknown G code G{txt}"
             nth = int(np.count_nonzero(gl[:k] == ln))
-            errors.append((ln, 2, lambda ln=ln, msg=msg, nth=nth: self.error_at(ln, "G", msg, nth)))
+            errors.append((ln, Priority.CODE, lambda ln=ln, msg=msg, nth=nth: self.error_at(ln, "G", msg, nth)))
         refused = (okc == 0) & ~unknown
         if np.any(refused):
             k = int(np.flatnonzero(refused)[0])
             ln = int(gl[k])
             msg = _G[int(g10[k])][1]
             nth = int(np.count_nonzero(gl[:k] == ln))
-            errors.append((ln, 2, lambda ln=ln, msg=msg, nth=nth: self.error_at(ln, "G", msg, nth)))
+            errors.append((ln, Priority.CODE, lambda ln=ln, msg=msg, nth=nth: self.error_at(ln, "G", msg, nth)))
         # G80 beside another motion code on its line (a common CAM habit) is redundant: drop it
         motion_g = (group == 1) & ~bad_g
         with_other = np.isin(gl, gl[motion_g & (g10 != 800)])
@@ -472,14 +468,14 @@ class _Parser:
             ln = int(gks[j] // 16)
             codes = g10[modal][order][j:j + 2]
             names = " and ".join("G" + format_number(c / 10) for c in codes)
-            errors.append((ln, 3, lambda ln=ln, names=names: self.error_at(
+            errors.append((ln, Priority.MODAL_GROUP, lambda ln=ln, names=names: self.error_at(
                 ln, "G", f"two G codes of one modal group on a line: {names}", 1)))
         # group 0 (non-modal): only G4 is supported; two of them is a repeat
         g4_lines = gl[(g10 == 40) & ~bad_g]
         if len(g4_lines) != len(np.unique(g4_lines)):
             u, c = np.unique(g4_lines, return_counts=True)
             ln = int(u[c > 1][0])
-            errors.append((ln, 3, lambda ln=ln: self.error_at(ln, "G", "G4 twice on a line", 1)))
+            errors.append((ln, Priority.MODAL_GROUP, lambda ln=ln: self.error_at(ln, "G", "G4 twice on a line", 1)))
         for c in np.unique(g10[okc == 2]):
             self.notes[f"ignored: {_G[int(c)][2]}"] = None
         wcs_codes = g10[okc == 3]
@@ -491,7 +487,7 @@ class _Parser:
             other = np.flatnonzero((okc == 3) & (g10 != state.wcs))
             if other.size:
                 ln = int(gl[other[0]])
-                errors.append((ln, 2, lambda ln=ln: self.error_at(
+                errors.append((ln, Priority.CODE, lambda ln=ln: self.error_at(
                     ln, "G", "switching work offsets (G54-G59) within a program is not supported")))
 
         # M codes
@@ -502,7 +498,7 @@ class _Parser:
         if np.any(bad_m):
             k = int(np.flatnonzero(bad_m)[0])
             ln = int(ml[k])
-            errors.append((ln, 2, lambda ln=ln, v=mv[k]: self.error_at(
+            errors.append((ln, Priority.CODE, lambda ln=ln, v=mv[k]: self.error_at(
                 ln, "M", f"bad M code M{format_number(float(v))}")))
         if len(mv):
             mg = _M_GROUP_LUT[np.clip(m_int, 0, len(_M_GROUP_LUT) - 1)]
@@ -512,7 +508,7 @@ class _Parser:
             mdup = np.flatnonzero(mks[1:] == mks[:-1])
             if len(mdup):
                 ln = int(mks[mdup[0]] // 16)
-                errors.append((ln, 3, lambda ln=ln: self.error_at(
+                errors.append((ln, Priority.MODAL_GROUP, lambda ln=ln: self.error_at(
                     ln, "M", "two M codes of one modal group on a line", 1)))
             for c in np.unique(m_int):
                 if 100 <= int(c) <= 199:
@@ -566,23 +562,23 @@ class _Parser:
         arc_line = arc_mode & (has_axis | has_ijk | P["R"]) & ~has_g4
         move_line = (has_axis & (motion >= 0) & (motion != 800) & ~has_g4) | arc_line
         bad = has_axis & ((motion < 0) | (motion == 800)) & ~has_g4
-        self._first(errors, bad, 10, None,
+        self._first(errors, bad, Priority.WORDS, None,
                     "axis words with no motion mode in effect (G0, G1, G2 or G3)")
-        self._first(errors, has_g4 & has_axis, 10, "G",
+        self._first(errors, has_g4 & has_axis, Priority.WORDS, "G",
                     "G4 dwell on a line with axis words: put the dwell on its own line")
-        self._first(errors, has_g4 & ~P["P"], 10, "G", "G4 dwell without its time P (seconds)")
-        self._first(errors, has_g4 & P["P"] & (V["P"] < 0), 10, "P", "negative dwell time P")
+        self._first(errors, has_g4 & ~P["P"], Priority.WORDS, "G", "G4 dwell without its time P (seconds)")
+        self._first(errors, has_g4 & P["P"] & (V["P"] < 0), Priority.WORDS, "P", "negative dwell time P")
         for c in "IJK":
-            self._first(errors, P[c] & ~arc_line, 11, c, f"{c} word with no arc (G2/G3) to use it")
-        self._first(errors, P["R"] & ~arc_line, 11, "R", "R word with no arc (G2/G3) to use it")
+            self._first(errors, P[c] & ~arc_line, Priority.WORD_USE, c, f"{c} word with no arc (G2/G3) to use it")
+        self._first(errors, P["R"] & ~arc_line, Priority.WORD_USE, "R", "R word with no arc (G2/G3) to use it")
         m_with_p = np.zeros(n_lines, dtype=bool)  # M62-M68 (digital/analog I/O) take P and Q
         m_with_p[ml[(m_int >= 62) & (m_int <= 68)]] = True
         p_user = has_g4 | arc_line | (path_set == 640) | m_with_p
-        self._first(errors, P["P"] & ~p_user, 11, "P",
+        self._first(errors, P["P"] & ~p_user, Priority.WORD_USE, "P",
                     "P word with no G code that uses it (G4, G2/G3 or G64)")
-        self._first(errors, P["Q"] & (path_set != 640) & ~m_with_p, 11, "Q", "Q word without G64")
-        self._first(errors, P["F"] & (V["F"] < 0), 11, "F", "negative feed rate F")
-        self._first(errors, P["P"] & (path_set == 640) & (V["P"] < 0), 11, "P",
+        self._first(errors, P["Q"] & (path_set != 640) & ~m_with_p, Priority.WORD_USE, "Q", "Q word without G64")
+        self._first(errors, P["F"] & (V["F"] < 0), Priority.WORD_USE, "F", "negative feed rate F")
+        self._first(errors, P["P"] & (path_set == 640) & (V["P"] < 0), Priority.WORD_USE, "P",
                     "negative G64 blending tolerance P")
 
         # ---- feed: carried forward, cleared when switching from G93 to G94
@@ -594,11 +590,11 @@ class _Parser:
             state.f_lin, state.f_raw = float(f_lin[-1]), float(f_raw[-1])
         feed_move = move_line & (motion != 0)
         g93 = fmode == 930
-        self._first(errors, feed_move & g93 & ~P["F"], 12, None,
+        self._first(errors, feed_move & g93 & ~P["F"], Priority.FEED, None,
                     "G93 inverse-time move without F on its line")
-        self._first(errors, feed_move & g93 & P["F"] & (V["F"] == 0), 12, "F",
+        self._first(errors, feed_move & g93 & P["F"] & (V["F"] == 0), Priority.FEED, "F",
                     "G93 inverse-time move with F0")
-        self._first(errors, feed_move & ~g93 & (f_raw <= 0), 12, None,
+        self._first(errors, feed_move & ~g93 & (f_raw <= 0), Priority.FEED, None,
                     "feed move with no feed rate set (F)")
 
         # ---- path control (exact stop, G64 P Q)
@@ -666,12 +662,9 @@ class _Parser:
         exact_stop = exact[mlines] | dw | g9[mlines]
         pause = self._pauses(ml, m_int, mlines, done)
         exact_stop |= pause >= 0
-        center = np.full((n, 3), np.nan)
-        turns = np.zeros(n, dtype=np.int16)
         arcs = np.flatnonzero((kind == CW) | (kind == CCW))
-        if len(arcs):
-            self._arcs(errors, arcs, mlines, start, end, center, turns, plane, arcdist, scale,
-                       inch, kind, P, V)
+        center, turns = arc_centres(ArcBlock(arcs, mlines, start, end, kind, plane, arcdist,
+                                             scale, inch, P, V), errors, self.error_at)
         self.raise_first(errors)
         return dict(
             kind=kind, start=start, end=end, feed=feed, duration=duration, feed_mode=feed_mode,
@@ -711,141 +704,4 @@ class _Parser:
             errors.append((ln, order, lambda: self.error_at(ln, letter, msg)))
 
     # ------------------------------------------------------------------ arcs
-    def _arcs(self, errors, arcs, mlines, start, end, center, turns, plane, arcdist, scale,
-              inch, kind, P, V):
-        ln = mlines[arcs]
-        pl = plane[ln]
-        iu = np.choose(pl, [0, 2, 1])
-        iv = np.choose(pl, [1, 0, 2])
-        rows = np.arange(len(arcs))
-        s = start[arcs]
-        e = end[arcs]
-        u0, v0 = s[rows, iu], s[rows, iv]
-        u1, v1 = e[rows, iu], e[rows, iv]
-        sc = scale[ln]
-        off = {c: V[c][ln] * sc for c in "IJK"}
-        has = {c: P[c][ln] for c in "IJK"}
-        # wrong-plane offset words (e.g. K on a G17 arc)
-        for p, letters_ok in enumerate(_PLANE_OFFSETS):
-            for c in "IJK":
-                if c in letters_ok:
-                    continue
-                hit = np.flatnonzero((pl == p) & has[c])
-                if len(hit):
-                    line0 = int(ln[hit[0]])
-                    pair = " and ".join(sorted(letters_ok))
-                    msg = (f"{c} word given for an arc in the {_PLANE_NAMES[p]} plane: that plane "
-                           f"takes {pair} (select another plane with G17, G18 or G19)")
-                    errors.append((line0, 20, lambda line0=line0, c=c, msg=msg:
-                                   self.error_at(line0, c, msg)))
-        has_r = P["R"][ln]
-        any_ijk = has["I"] | has["J"] | has["K"]
-        self._first_rows(errors, ln, has_r & any_ijk, 20, "R",
-                         "mixed R and I/J/K on one arc: use one format")
-        self._first_rows(errors, ln, ~has_r & ~any_ijk, 20, "G",
-                         "arc with neither I/J/K nor R")
-        # turns
-        p_arc = P["P"][ln]
-        pv = V["P"][ln]
-        bad_p = p_arc & ((pv < 1) | (np.abs(pv - np.rint(pv)) > 1e-9))
-        self._first_rows(errors, ln, bad_p, 20, "P",
-                         "arc P (number of turns) must be an integer of 1 or more")
-        turns[arcs] = np.where(p_arc & ~bad_p, np.rint(np.nan_to_num(pv, nan=1)), 1)
-        # endpoint words in the plane
-        letters = np.array(AXES)
-        end_u = P["X"][ln] * (iu == 0) | P["Y"][ln] * (iu == 1) | P["Z"][ln] * (iu == 2)
-        end_v = P["X"][ln] * (iv == 0) | P["Y"][ln] * (iv == 1) | P["Z"][ln] * (iv == 2)
-        missing = has_r & ~end_u & ~end_v
-        hit = np.flatnonzero(missing)
-        if len(hit):
-            r0 = hit[0]
-            msg = (f"arc endpoint words missing: an R arc in the {_PLANE_NAMES[pl[r0]]} plane needs "
-                   f"{letters[iu[r0]]} or {letters[iv[r0]]}")
-            errors.append((int(ln[r0]), 20, lambda: self.error_at(int(ln[r0]), "R", msg)))
-        # absolute centre (G90.1): in-plane offsets required
-        absc = arcdist[ln] == 901
-        ou_letter = np.array([_PLANE_OFFSETS[p][0] for p in range(3)])[pl]
-        ov_letter = np.array([_PLANE_OFFSETS[p][1] for p in range(3)])[pl]
-        ou = np.select([ou_letter == c for c in "IJK"], [off[c] for c in "IJK"])
-        ov = np.select([ov_letter == c for c in "IJK"], [off[c] for c in "IJK"])
-        hu = np.select([ou_letter == c for c in "IJK"], [has[c] for c in "IJK"])
-        hv = np.select([ov_letter == c for c in "IJK"], [has[c] for c in "IJK"])
-        for miss, lett in ((absc & any_ijk & ~hu, ou_letter), (absc & any_ijk & ~hv, ov_letter)):
-            hit = np.flatnonzero(miss)
-            if len(hit):
-                r0 = hit[0]
-                msg = f"{lett[r0]} word missing in an absolute-centre (G90.1) arc"
-                errors.append((int(ln[r0]), 21, lambda r0=r0, msg=msg:
-                               self.error_at(int(ln[r0]), "G", msg)))
-        ou = np.nan_to_num(ou)
-        ov = np.nan_to_num(ov)
-        cu = np.where(absc, ou, u0 + ou)
-        cv = np.where(absc, ov, v0 + ov)
-        in_mm = ~inch[ln]
-        unit_name = np.where(in_mm, "mm", "in")
-        div = np.where(in_mm, 1.0, 25.4)
-        # R format: centre from the radius (negative R: the long way round)
-        r_word = V["R"][ln] * sc
-        ccw = kind[arcs] == CCW
-        du, dv = u1 - u0, v1 - v0
-        d = np.hypot(du, dv)
-        rtol = np.where(in_mm, _RADIUS_TOL_MM, _RADIUS_TOL_IN * 25.4)
-        rf = has_r & ~any_ijk
-        same = rf & (d <= rtol)
-        self._first_rows(errors, ln, same, 22, "R",
-                         "R arc whose end point equals its start: use I/J/K for a full circle")
-        half = np.abs(np.nan_to_num(r_word))
-        short = rf & ~same & (half < d / 2 - rtol)
-        hit = np.flatnonzero(short)
-        if len(hit):
-            r0 = hit[0]
-            msg = (f"arc radius too small to reach the end point: R {abs(r_word[r0]) / div[r0]:.4f} "
-                   f"{unit_name[r0]}, half the chord {d[r0] / 2 / div[r0]:.4f} {unit_name[r0]}")
-            errors.append((int(ln[r0]), 22, lambda: self.error_at(int(ln[r0]), "R", msg)))
-        with np.errstate(invalid="ignore", divide="ignore"):
-            h = np.sqrt(np.maximum(half ** 2 - (d / 2) ** 2, 0.0))
-            nu, nv = -dv / d, du / d  # left normal of the chord
-        side = np.where(ccw, 1.0, -1.0) * np.where(np.nan_to_num(r_word) < 0, -1.0, 1.0)
-        rcu = (u0 + u1) / 2 + side * h * nu
-        rcv = (v0 + v1) / 2 + side * h * nv
-        cu = np.where(rf, rcu, cu)
-        cv = np.where(rf, rcv, cv)
-        # centre format: radius check (LinuxCNC's tolerance)
-        r1 = np.hypot(u0 - cu, v0 - cv)
-        r2 = np.hypot(u1 - cu, v1 - cv)
-        cf = any_ijk & ~has_r
-        zero = cf & ((r1 < rtol) | (r2 < rtol))
-        hit = np.flatnonzero(zero)
-        if len(hit):
-            r0 = hit[0]
-            msg = (f"zero-radius arc: start radius {r1[r0] / div[r0]:.4f} {unit_name[r0]}, "
-                   f"end radius {r2[r0] / div[r0]:.4f} {unit_name[r0]}")
-            errors.append((int(ln[r0]), 22, lambda: self.error_at(int(ln[r0]), "G", msg)))
-        abs_err = np.abs(r1 - r2)
-        rel_err = abs_err / np.maximum(np.maximum(r1, r2), 1e-300)
-        atol = np.where(in_mm, _ARC_ABS_TOL_MM, _ARC_ABS_TOL_IN * 25.4)
-        mismatch = cf & ~zero & ((abs_err > 100 * atol) | ((abs_err > atol) &
-                                                           (rel_err > _ARC_REL_TOL)))
-        hit = np.flatnonzero(mismatch)
-        if len(hit):
-            r0 = hit[0]
-            f = div[r0]
-            un = unit_name[r0]
-            msg = (f"arc radius mismatch: radius to the start {r1[r0] / f:.4f} {un}, to the end "
-                   f"{r2[r0] / f:.4f} {un} (difference {abs_err[r0] / f:.5g} {un}, "
-                   f"{100 * rel_err[r0]:.4g} %; allowed {atol[r0] / f:.5g} {un} or "
-                   f"{100 * _ARC_REL_TOL:g} %)")
-            errors.append((int(ln[r0]), 22, lambda: self.error_at(int(ln[r0]), "G", msg)))
-        c3 = s[:, :3].copy()
-        c3[rows, iu] = cu
-        c3[rows, iv] = cv
-        center[arcs] = c3
-
-    def _first_rows(self, errors, ln, mask, order, letter, msg):
-        hit = np.flatnonzero(mask)
-        if len(hit):
-            line0 = int(ln[hit[0]])
-            errors.append((line0, order, lambda: self.error_at(line0, letter, msg)))
-
-
 _CHUNK_BYTES = 1 << 20  # lines are interpreted in chunks of about 1 MiB: memory stays flat
