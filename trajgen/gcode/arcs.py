@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .codes import G
 from .collect import ErrorCollector, Priority
 from .program import AXES, CCW
 
@@ -122,7 +123,7 @@ def arc_centres(a: ArcBlock, errors: ErrorCollector, error_at) -> tuple[np.ndarr
                f"{letters[iu[r0]]} or {letters[iv[r0]]}")
         errors.append((int(ln[r0]), Priority.ARC_FORMAT, lambda: error_at(int(ln[r0]), "R", msg)))
     # absolute centre (G90.1): in-plane offsets required
-    absc = arcdist[ln] == 901
+    absc = arcdist[ln] == G.ARC_ABSOLUTE
     ou_letter = np.array([_PLANE_OFFSETS[p][0] for p in range(3)])[pl]
     ov_letter = np.array([_PLANE_OFFSETS[p][1] for p in range(3)])[pl]
     ou = np.select([ou_letter == c for c in "IJK"], [off[c] for c in "IJK"])

@@ -29,6 +29,7 @@ import numpy as np
 from scipy.interpolate import BSpline
 
 from ..errors import GCodeError
+from .codes import SEQUENTIAL, G, g_name
 from .lexer import format_number, lex_line
 from .setup import (
     ACTIVE_SYSTEM, G28_HOME, G30_HOME, G5X_BASE, G92_BASE, MachineSetup, Tool,
@@ -40,26 +41,36 @@ AXES = "XYZABC"
 _ROTARY = (False, False, False, True, True, True)
 # plane code -> (first in-plane axis, second, normal axis) as indices into AXES; LinuxCNC's
 # canned cycles name them aa, bb, cc (G17: X Y Z, G18: Z X Y, G19: Y Z X)
-_PLANE = {170: (0, 1, 2), 180: (2, 0, 1), 190: (1, 2, 0)}
-_PLANE_OFFSET_LETTERS = {170: "IJ", 180: "IK", 190: "JK"}
-_PLANE_NAME = {170: "XY", 180: "XZ", 190: "YZ"}
+_PLANE = {G.PLANE_XY: (0, 1, 2), G.PLANE_XZ: (2, 0, 1), G.PLANE_YZ: (1, 2, 0)}
+_PLANE_OFFSET_LETTERS = {G.PLANE_XY: "IJ", G.PLANE_XZ: "IK", G.PLANE_YZ: "JK"}
+_PLANE_NAME = {G.PLANE_XY: "XY", G.PLANE_XZ: "XZ", G.PLANE_YZ: "YZ"}
 
-_CYCLES = {730, 740, 810, 820, 830, 840, 850, 860, 870, 880, 890}
-_SPLINES = {50, 51, 52, 53}
+_CYCLES = {G.PECK_CHIP_BREAK, G.TAP_LEFT, G.DRILL, G.DRILL_DWELL, G.PECK, G.TAP, G.BORE,
+           G.BORE_SPINDLE_STOP, G.BACK_BORE, G.BORE_MANUAL, G.BORE_DWELL}
+_SPLINES = {G.CUBIC_SPLINE, G.QUADRATIC_SPLINE, G.NURBS, G.NURBS_END}
 #: largest distance between a spline (G5, G5.1, G5.2) and the chords that replace it, mm
 SPLINE_TOL_MM = 1e-3
-_MOTION = {0, 10, 20, 30, 800} | _CYCLES | _SPLINES
-_AXIS_USERS = {100: "G10", 280: "G28", 300: "G30", 520: "G52", 920: "G92"}
-_PASS_G = {170, 180, 190, 200, 210, 930, 940, 610, 611, 640, 400, 960, 970, 90}
-_STOPS = {0, 1, 2, 30, 60}
+_MOTION = {G.RAPID, G.LINE, G.ARC_CW, G.ARC_CCW, G.CYCLE_OFF} | _CYCLES | _SPLINES
+_AXIS_USERS = {G.SET_OFFSETS: "G10", G.HOME: "G28", G.HOME_2: "G30", G.LOCAL_OFFSET: "G52",
+               G.AXIS_OFFSET: "G92"}
+_PASS_G = {G.PLANE_XY, G.PLANE_XZ, G.PLANE_YZ, G.INCH, G.MM, G.INVERSE_TIME, G.UNITS_PER_MINUTE,
+           G.EXACT_STOP, G.EXACT_PATH, G.BLEND, G.CUTTER_COMP_OFF, G.SURFACE_SPEED,
+           G.SPINDLE_RPM, G.EXACT_STOP_BLOCK}
+_STOPS = {0, 1, 2, 30, 60}  # M codes
+_WORK_SYSTEMS = {G.G54: 1, G.G55: 2, G.G56: 3, G.G57: 4, G.G58: 5, G.G59: 6, G.G59_1: 7,
+                 G.G59_2: 8, G.G59_3: 9}
+# codes the interpreter reads besides motion, the passed-through ones and the axis users
+_OTHER_G = {G.DWELL, G.SET_HOME, G.SET_HOME_2, G.MACHINE_COORDINATES, G.TOOL_LENGTH,
+            G.TOOL_LENGTH_DYNAMIC, G.TOOL_LENGTH_ADD, G.TOOL_LENGTH_OFF, G.ABSOLUTE,
+            G.INCREMENTAL, G.ARC_ABSOLUTE, G.ARC_INCREMENTAL, G.RETRACT_INITIAL, G.RETRACT_R,
+            G.AXIS_OFFSET_RESET, G.AXIS_OFFSET_CLEAR, G.AXIS_OFFSET_RESTORE}
 _LETTERS = "XYZABCFSTHDPQRLIJKN@^"
 POLAR_WORDS = "@^"  # LinuxCNC's polar coordinates: @ radius, ^ angle in degrees (XY plane)
 
 # What makes a program need this interpreter: G codes (x10) always, and with a parameter file or
 # a tool table also G43, G54 and tool changes (without them these change nothing: a CAM habit)
-CANON_G = (50, 51, 52, 53, 100, 280, 281, 300, 301, 520, 530, 920, 921, 922, 923, 431, 432, 550, 560, 570, 580,
-           590, 591, 592, 593, 730, 740, 810, 820, 830, 840, 850, 860, 870, 880, 890)
-CANON_G_SETUP = (430, 540)
+CANON_G = SEQUENTIAL
+CANON_G_SETUP = (G.TOOL_LENGTH, G.G54)
 CANON_M_SETUP = (6, 61)
 
 
@@ -129,14 +140,14 @@ class _Canon:
         self.rotation = {n: p(G5X_BASE + 20 * (n - 1) + 9) for n in range(1, 10)}
         self.g92 = setup.axes(G92_BASE)
         self.g92_params = list(self.g92)
-        self.home = {280: setup.axes(G28_HOME), 300: setup.axes(G30_HOME)}
+        self.home = {G.HOME: setup.axes(G28_HOME), G.HOME_2: setup.axes(G30_HOME)}
         self.frame0 = (list(self.g5x[self.system]), self.rotation[self.system], list(self.g92))
         self.pos = [0.0] * 6          # program coordinates, mm / deg
         self.last_out: list[float | None] = [None] * 6
         self.scale = 1.0
         self.incremental = False
         self.arc_absolute = False
-        self.plane = 170
+        self.plane = G.PLANE_XY
         self.motion: int | None = None
         self.retract_r = True         # G99 (LinuxCNC starts in G99)
         self.inverse_time = False
@@ -200,7 +211,7 @@ class _Canon:
             if words:
                 self.emit(words)
             return
-        text = "G" + format_number(code / 10) + "".join(self.value(k, out[k]) for k in axes)
+        text = g_name(code) + "".join(self.value(k, out[k]) for k in axes)
         self.emit(text + arc + words)
         for k in axes:
             self.last_out[k] = out[k]
@@ -221,8 +232,7 @@ class _Canon:
                 continue
             block = _Block(words, n + 1)
             unsupported = [c for c in block.codes() if c not in _MOTION | _PASS_G | set(
-                _AXIS_USERS) | {40, 281, 301, 530, 430, 431, 432, 490, 900, 910, 901, 911, 980,
-                                990, 921, 922, 923} and not (540 <= c <= 593)]
+                _AXIS_USERS) | _OTHER_G and c not in _WORK_SYSTEMS]
             foreign = set(block.w) - set(_LETTERS)
             if block.repeated or unsupported or foreign:
                 self.emit(raw)  # the vectorised passes report it in their words
@@ -237,11 +247,11 @@ class _Canon:
         w = b.w
         words = []   # words passed through to the lowered line
         # order of execution as LinuxCNC ("Order of Execution" in its G code documentation)
-        for c in (930, 940):
+        for c in (G.INVERSE_TIME, G.UNITS_PER_MINUTE):
             if c in codes:
-                self.inverse_time = c == 930
-                words.append("G" + format_number(c / 10))
-                if c == 940:
+                self.inverse_time = c == G.INVERSE_TIME
+                words.append(g_name(c))
+                if c == G.UNITS_PER_MINUTE:
                     self.feed = 0.0
         if "F" in w:
             self.feed = w["F"]
@@ -266,51 +276,49 @@ class _Canon:
             elif m == 5:
                 self.spindle = 0
         words += [f"M{m}" for m, _ in b.m if m not in _STOPS and m != 61]
-        if 40 in codes:
+        if G.DWELL in codes:
             if "P" not in w:
-                raise b.fail("Dwell time missing with G4", code=40)
+                raise b.fail("Dwell time missing with G4", code=G.DWELL)
             if any(a in w for a in AXES):
                 raise b.fail("G4 dwell on a line with axis words: put the dwell on its own line",
-                             code=40)
+                             code=G.DWELL)
             self.emit("G4P" + format_number(w["P"]))
-        for c in (170, 180, 190):
+        for c in (G.PLANE_XY, G.PLANE_XZ, G.PLANE_YZ):
             if c in codes:
                 self.plane = c
-                words.append("G" + format_number(c / 10))
-        for c in (200, 210):
+                words.append(g_name(c))
+        for c in (G.INCH, G.MM):
             if c in codes:
-                self.scale = 25.4 if c == 200 else 1.0
-                words.append("G" + format_number(c / 10))
-        if 400 in codes:
+                self.scale = 25.4 if c == G.INCH else 1.0
+                words.append(g_name(c))
+        if G.CUTTER_COMP_OFF in codes:
             words.append("G40")
-        for c in (960, 970):
+        for c in (G.SURFACE_SPEED, G.SPINDLE_RPM):
             if c in codes:
-                words.append("G" + format_number(c / 10))
+                words.append(g_name(c))
         self.tool_length(b, codes)
         for c in sorted(codes):
-            if 540 <= c <= 593:
-                n = {540: 1, 550: 2, 560: 3, 570: 4, 580: 5, 590: 6, 591: 7, 592: 8, 593: 9}.get(c)
-                if n is None:
-                    raise b.fail(f"Unknown g code used: G{format_number(c / 10)}", code=c)
+            if c in _WORK_SYSTEMS:
+                n = _WORK_SYSTEMS[c]
                 self.changing_frame(lambda n=n: setattr(self, "system", n))
-        for c in (610, 611, 640):
+        for c in (G.EXACT_STOP, G.EXACT_PATH, G.BLEND):
             if c in codes:
-                words.append("G" + format_number(c / 10))
-                if c == 640:
+                words.append(g_name(c))
+                if c == G.BLEND:
                     words += [ltr + format_number(w[ltr]) for ltr in "PQ" if ltr in w]
-        if 90 in codes:
+        if G.EXACT_STOP_BLOCK in codes:
             words.append("G9")
-        if 900 in codes:
+        if G.ABSOLUTE in codes:
             self.incremental = False
-        if 910 in codes:
+        if G.INCREMENTAL in codes:
             self.incremental = True
-        if 901 in codes:
+        if G.ARC_ABSOLUTE in codes:
             self.arc_absolute = True
-        if 911 in codes:
+        if G.ARC_INCREMENTAL in codes:
             self.arc_absolute = False
-        if 980 in codes:
+        if G.RETRACT_INITIAL in codes:
             self.retract_r = False
-        if 990 in codes:
+        if G.RETRACT_R in codes:
             self.retract_r = True
         motion_codes = [c for c in codes if c in _MOTION]
         self.prev_motion = self.motion
@@ -318,33 +326,34 @@ class _Canon:
             self.motion = motion_codes[0]
             if self.motion not in _CYCLES:
                 self.cycle_il = None
-            if self.motion == 53:
+            if self.motion == G.NURBS_END:
                 self.nurbs_end(b)
         users = [c for c in codes if c in _AXIS_USERS]
         has_axes = any(a in w for a in AXES + POLAR_WORDS)
-        if users and motion_codes and motion_codes[0] != 800 and has_axes:
+        if users and motion_codes and motion_codes[0] != G.CYCLE_OFF and has_axes:
             raise b.fail("Cannot use two G codes that both use axis values", code=users[0])
         self.check_words(b, codes, users)
         text = "".join(words)
         self.prefix = text
-        if 281 in codes or 301 in codes:
-            home = 280 if 281 in codes else 300
+        if G.SET_HOME in codes or G.SET_HOME_2 in codes:
+            home = G.HOME if G.SET_HOME in codes else G.HOME_2
             self.home[home] = self.machine_spindle()
-        for c in (921, 922):
+        for c in (G.AXIS_OFFSET_RESET, G.AXIS_OFFSET_CLEAR):
             if c in codes:
                 self.changing_frame(lambda: self.g92.__setitem__(slice(0, 6), [0.0] * 6))
-                if c == 921:
+                if c == G.AXIS_OFFSET_RESET:
                     self.g92_params = [0.0] * 6
-        if 923 in codes:
+        if G.AXIS_OFFSET_RESTORE in codes:
             self.changing_frame(lambda: self.g92.__setitem__(slice(0, 6), list(self.g92_params)))
         if users:
             self.axis_user(b, users[0])
-        elif 530 in codes:
+        elif G.MACHINE_COORDINATES in codes:
             self.g53(b)
-        elif self.motion is not None and (has_axes or (self.motion in (20, 30) and any(
+        elif self.motion is not None and (has_axes or (self.motion in (G.ARC_CW, G.ARC_CCW) and any(
                 c in w for c in "IJKR"))):
-            if self.motion == 800:
-                raise b.fail("Cannot use axis values with G80", letter=next(a for a in AXES + POLAR_WORDS if a in w))
+            if self.motion == G.CYCLE_OFF:
+                raise b.fail("Cannot use axis values with G80",
+                             letter=next(a for a in AXES + POLAR_WORDS if a in w))
             if self.motion in _CYCLES:
                 self.canned(b)
             else:
@@ -365,16 +374,18 @@ class _Canon:
         w = b.w
         mc = b.mcodes()
         motion = self.motion if not users else None
-        arc = motion in (20, 30)
-        spline = motion in (50, 51)
-        cycle = motion in _CYCLES or motion == 52
-        g10 = 100 in codes
+        arc = motion in (G.ARC_CW, G.ARC_CCW)
+        spline = motion in (G.CUBIC_SPLINE, G.QUADRATIC_SPLINE)
+        cycle = motion in _CYCLES or motion == G.NURBS
+        g10 = G.SET_OFFSETS in codes
         uses = {
-            "I": arc or spline or motion == 870, "J": arc or spline or motion == 870,
-            "K": arc or motion == 870,
+            "I": arc or spline or motion == G.BACK_BORE,
+            "J": arc or spline or motion == G.BACK_BORE,
+            "K": arc or motion == G.BACK_BORE,
             "R": arc or cycle or g10,
-            "P": arc or spline or cycle or g10 or bool({40, 640} & codes) or any(62 <= m <= 68 for m in mc),
-            "Q": cycle or motion == 50 or 640 in codes or bool({61, 66} & mc),
+            "P": arc or spline or cycle or g10 or bool({G.DWELL, G.BLEND} & codes)
+            or any(62 <= m <= 68 for m in mc),
+            "Q": cycle or motion == G.CUBIC_SPLINE or G.BLEND in codes or bool({61, 66} & mc),
             "L": cycle or g10,
         }
         for letter, used in uses.items():
@@ -414,7 +425,7 @@ class _Canon:
         if "X" in b.w or "Y" in b.w:
             raise b.fail("Cannot use polar coordinates with X or Y words",
                          letter="@" if "@" in b.w else "^")
-        if self.plane != 170:
+        if self.plane != G.PLANE_XY:
             raise b.fail("Polar coordinates are only in the XY plane (G17)",
                          letter="@" if "@" in b.w else "^")
         radius, theta = math.hypot(x, y), math.atan2(y, x)
@@ -441,10 +452,10 @@ class _Canon:
         end = self.ends(b)
         given = [k for k in range(6) if AXES[k] in b.w]
         code = self.motion
-        if code in (20, 30):
+        if code in (G.ARC_CW, G.ARC_CCW):
             self.arc(b, end, given)
             return
-        if code == 53:
+        if code == G.NURBS_END:
             raise b.fail("Cannot use axis values with G5.3", letter=next(
                 a for a in AXES + POLAR_WORDS if a in b.w))
         if code in _SPLINES:
@@ -486,9 +497,9 @@ class _Canon:
 
     def g53(self, b: _Block):
         if self.motion not in (0, 10):
-            raise b.fail("Must use G0 or G1 with G53", code=530)
+            raise b.fail("Must use G0 or G1 with G53", code=G.MACHINE_COORDINATES)
         if self.incremental:
-            raise b.fail("Cannot use G53 incremental", code=530)
+            raise b.fail("Cannot use G53 incremental", code=G.MACHINE_COORDINATES)
         m = self.machine_spindle()
         given = []
         for k in range(6):
@@ -499,11 +510,11 @@ class _Canon:
         self.move(self.motion, self.from_machine_spindle(m), self.take_prefix(), given)
 
     def axis_user(self, b: _Block, code: int):
-        if code in (280, 300):
+        if code in (G.HOME, G.HOME_2):
             self.home_return(b, code)
-        elif code == 920:
+        elif code == G.AXIS_OFFSET:
             self.g92_set(b)
-        elif code == 520:
+        elif code == G.LOCAL_OFFSET:
             self.g52_set(b)
         else:
             self.g10(b)
@@ -512,8 +523,9 @@ class _Canon:
         """G28 / G30: through the intermediate point of the given axes to the stored position."""
         name = _AXIS_USERS[code]
         given = [k for k in range(6) if AXES[k] in b.w]
-        self.note(f"{name}: home position from the parameter file (#{5161 if code == 280 else 5181}"
-                  "-); 0 in machine coordinates where none is given")
+        first = G28_HOME if code == G.HOME else G30_HOME
+        self.note(f"{name}: home position from the parameter file (#{first}-); 0 in machine "
+                  "coordinates where none is given")
         if given:
             self.move(0, self.ends(b), self.take_prefix(), given)
             moving = given
@@ -527,7 +539,7 @@ class _Canon:
     def g92_set(self, b: _Block):
         given = [k for k in range(6) if AXES[k] in b.w]
         if not given:
-            raise b.fail("All axes missing with G52 or G92", code=920)
+            raise b.fail("All axes missing with G52 or G92", code=G.AXIS_OFFSET)
         for k in given:
             # LinuxCNC: the current point gets the given coordinates (G91 does not apply)
             self.g92[k] = self.pos[k] + self.g92[k] - self.word(b, k)
@@ -538,7 +550,7 @@ class _Canon:
     def g52_set(self, b: _Block):
         given = [k for k in range(6) if AXES[k] in b.w]
         if not given:
-            raise b.fail("All axes missing with G52 or G92", code=520)
+            raise b.fail("All axes missing with G52 or G92", code=G.LOCAL_OFFSET)
 
         def change():
             for k in given:
@@ -550,12 +562,12 @@ class _Canon:
     def g10(self, b: _Block):
         w = b.w
         if "L" not in w:
-            raise b.fail("Line number missing with G10", code=100)
+            raise b.fail("Line number missing with G10", code=G.SET_OFFSETS)
         lval = int(round(w["L"]))
         given = [k for k in range(6) if AXES[k] in w]
         if lval in (2, 20):
             if "P" not in w:
-                raise b.fail(f"P word missing with G10 L{lval}", code=100)
+                raise b.fail(f"P word missing with G10 L{lval}", code=G.SET_OFFSETS)
             n = int(round(w["P"]))
             if not 0 <= n <= 9:
                 raise b.fail(f"P value out of range with G10 L{lval}", letter="P")
@@ -585,7 +597,7 @@ class _Canon:
                       "starts in")
         elif lval in (1, 10, 11):
             if "P" not in w:
-                raise b.fail(f"P word missing with G10 L{lval}", code=100)
+                raise b.fail(f"P word missing with G10 L{lval}", code=G.SET_OFFSETS)
             number = int(round(w["P"]))
             old = self.s.tool(number)
             offset = list(old.offset)
@@ -609,27 +621,27 @@ class _Canon:
     def tool_length(self, b: _Block, codes):
         w = b.w
         new = None
-        if 430 in codes:
+        if G.TOOL_LENGTH in codes:
             number = int(w["H"]) if "H" in w else self.current_tool
             new = list(self.s.tool(number).offset)
-        elif 431 in codes:
+        elif G.TOOL_LENGTH_DYNAMIC in codes:
             new = [self.word(b, k) if AXES[k] in w else 0.0 for k in range(6)]
-        elif 432 in codes:
+        elif G.TOOL_LENGTH_ADD in codes:
             if "H" not in w:
-                raise b.fail("H word missing with G43.2", code=432)
+                raise b.fail("H word missing with G43.2", code=G.TOOL_LENGTH_ADD)
             add = self.s.tool(int(w["H"])).offset
             new = [self.tool_offset[k] + add[k] for k in range(6)]
-        elif 490 in codes:
+        elif G.TOOL_LENGTH_OFF in codes:
             new = [0.0] * 6
         if new is None:
             return
-        if not self.s.tools and any(c in codes for c in (430, 432)):
+        if not self.s.tools and any(c in codes for c in (G.TOOL_LENGTH, G.TOOL_LENGTH_ADD)):
             self.note("G43 without a tool table: tool length offsets are 0")
         # LinuxCNC: the current point keeps its machine position; its program coordinates move
         for k in range(6):
             self.pos[k] += self.tool_offset[k] - new[k]
         self.tool_offset = new
-        if 431 in codes:
+        if G.TOOL_LENGTH_DYNAMIC in codes:
             for k in range(6):
                 b.w.pop(AXES[k], None)
 
@@ -637,7 +649,7 @@ class _Canon:
     def canned(self, b: _Block):
         """G73, G74, G81-G89 as LinuxCNC's ``convert_cycle_xy`` (and its YZ, XZ versions)."""
         motion = self.motion
-        name = "G" + format_number(motion / 10)
+        name = g_name(motion)
         w = b.w
         if self.feed == 0.0:
             raise b.fail("Cannot feed with zero feed rate", code=motion)
@@ -695,13 +707,14 @@ class _Canon:
         q = self.cycle["Q"]
         if "Q" in w:
             q = w["Q"] * self.scale
-        if motion in (820, 860, 880, 890) and first and "P" not in w:
+        if first and "P" not in w and motion in (G.DRILL_DWELL, G.BORE_SPINDLE_STOP,
+                                                 G.BORE_MANUAL, G.BORE_DWELL):
             raise b.fail(f"Dwell time P word missing with {name}", code=motion)
-        if motion in (730, 830) and first and "Q" not in w:
+        if motion in (G.PECK_CHIP_BREAK, G.PECK) and first and "Q" not in w:
             raise b.fail(f"Q word missing with {name}", code=motion)
-        if motion in (730, 830) and q <= 0:
+        if motion in (G.PECK_CHIP_BREAK, G.PECK) and q <= 0:
             raise b.fail("Negative or zero Q value used", letter="Q")
-        if motion == 870:
+        if motion == G.BACK_BORE:
             ijk = {}
             for c in "IJK":
                 if c in w:
@@ -711,8 +724,8 @@ class _Canon:
                 else:
                     ijk[c] = self.cycle[c]
             self.cycle.update(ijk)
-        if motion in (740, 840, 860, 870, 880) or motion == 740:
-            need = {740: -1, 840: 1}.get(motion)
+        if motion in (G.TAP_LEFT, G.TAP, G.BORE_SPINDLE_STOP, G.BACK_BORE, G.BORE_MANUAL):
+            need = {G.TAP_LEFT: -1, G.TAP: 1}.get(motion)
             if self.spindle == 0:
                 raise b.fail(f"Spindle not turning in {name}", code=motion)
             if need is not None and self.spindle != need:
@@ -753,39 +766,39 @@ class _Canon:
         def dwell(t):
             if t > 0:
                 self.emit("G4P" + format_number(t))
-        if motion == 810:
+        if motion == G.DRILL:
             feed(bottom)
             rapid(clear)
-        elif motion == 820:
+        elif motion == G.DRILL_DWELL:
             feed(bottom)
             dwell(p)
             rapid(clear)
-        elif motion in (730, 830):
+        elif motion in (G.PECK_CHIP_BREAK, G.PECK):
             # peck clearance: LinuxCNC's default (#<_ini[rs274ngc]...> absent) 0.010 in / 0.254 mm
             delta = 0.254
             depth = r - q
             while depth > bottom:
                 feed(depth)
-                if motion == 830:
+                if motion == G.PECK:
                     rapid(r)
                 rapid(depth + delta)
                 depth -= q
             feed(bottom)
             rapid(clear)
-        elif motion in (740, 840):
+        elif motion in (G.TAP_LEFT, G.TAP):
             feed(bottom)
             dwell(p)
             feed(clear)
             self.note("G74/G84 tapping: the spindle reversal is not modelled, only the moves")
-        elif motion == 850:
+        elif motion == G.BORE:
             feed(bottom)
             feed(r)
             rapid(clear)
-        elif motion == 860:
+        elif motion == G.BORE_SPINDLE_STOP:
             feed(bottom)
             dwell(p)
             rapid(clear)
-        elif motion == 870:
+        elif motion == G.BACK_BORE:
             ox, oy = aa + self.cycle["I"], bb + self.cycle["J"]
             middle = self.cycle["K"] + (bottom if self.incremental else 0.0)
             self.cycle_move(0, {aa_i: ox, bb_i: oy, cc_i: r})
@@ -796,12 +809,12 @@ class _Canon:
             self.cycle_move(0, {aa_i: ox, bb_i: oy})
             rapid(clear)
             self.cycle_move(0, {aa_i: aa, bb_i: bb})
-        elif motion == 880:
+        elif motion == G.BORE_MANUAL:
             feed(bottom)
             dwell(p)
             self.emit("M0")
             self.note("G88: the program stops at the hole bottom for a manual retract")
-        elif motion == 890:
+        elif motion == G.BORE_DWELL:
             feed(bottom)
             dwell(p)
             feed(clear)
@@ -817,12 +830,12 @@ class _Canon:
         """
         w = b.w
         code = self.motion
-        name = "G" + format_number(code / 10)
-        if self.plane != 170:
+        name = g_name(code)
+        if self.plane != G.PLANE_XY:
             raise b.fail(f"{name} is only allowed in the XY plane (G17)", code=code)
-        if self.inverse_time and code != 52:
+        if self.inverse_time and code != G.NURBS:
             raise b.fail(f"not supported: {name} with inverse time feed (G93)", code=code)
-        if code == 52:
+        if code == G.NURBS:
             if self.nurbs is None:
                 self.nurbs = [(self.pos[0], self.pos[1], 1.0)]
                 self.nurbs_order = int(round(w.get("L", 3)))
@@ -831,10 +844,10 @@ class _Canon:
             self.pos = list(end)   # the control point; no move until G5.3
             return
         s = self.pos
-        if code == 50:
+        if code == G.CUBIC_SPLINE:
             if "I" in w or "J" in w:
                 i, j = w.get("I", 0.0) * self.scale, w.get("J", 0.0) * self.scale
-            elif self.last_spline_pq is not None and self.prev_motion == 50:
+            elif self.last_spline_pq is not None and self.prev_motion == G.CUBIC_SPLINE:
                 i, j = -self.last_spline_pq[0], -self.last_spline_pq[1]
             else:
                 raise b.fail("G5 requires I and J unless the previous move was a G5", code=code)
@@ -853,13 +866,13 @@ class _Canon:
 
     def nurbs_end(self, b: _Block):
         if self.nurbs is None:
-            raise b.fail("G5.3 without a G5.2 NURBS block before it", code=53)
+            raise b.fail("G5.3 without a G5.2 NURBS block before it", code=G.NURBS_END)
         pts = np.array(self.nurbs)
         order = self.nurbs_order
         n = len(pts)
         if order < 2 or n < order:
             raise b.fail(f"G5.2 NURBS of order {order} needs at least {order} control points "
-                         f"(has {n})", code=53)
+                         f"(has {n})", code=G.NURBS_END)
         k = order - 1
         knots = np.r_[np.zeros(k), np.linspace(0.0, 1.0, n - k + 1), np.ones(k)]
         num = BSpline(knots, pts[:, :2] * pts[:, 2:], k)

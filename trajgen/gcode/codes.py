@@ -1,88 +1,212 @@
-"""Code tables of the vectorised passes: G codes (x10) with their modal group and status, M code
-groups, word letters."""
+"""Code tables: G codes as named enums (value = code x 10) with their modal groups and status in
+the vectorised passes, M code groups, word letters."""
 
 from __future__ import annotations
 
+from enum import IntEnum
+
 import numpy as np
 
-# G codes: code*10 -> (modal group, status, name). status: "ok", "ignore" (accepted, noted) or
-# the message of the refusal. Groups as RS274NGC: 0 non-modal, 1 motion, 2 plane, 3 distance,
-# 4 arc distance, 5 feed mode, 6 units, 7 cutter comp, 8 tool length, 10 canned return,
-# 12 coordinate system, 13 path control, 14 spindle speed mode, 15 lathe diameter mode.
+class Group(IntEnum):
+    """RS274NGC modal groups of G codes (LinuxCNC documentation, "Modal Groups")."""
+
+    NON_MODAL = 0
+    MOTION = 1
+    PLANE = 2
+    DISTANCE = 3
+    ARC_DISTANCE = 4
+    FEED_MODE = 5
+    UNITS = 6
+    CUTTER_COMP = 7
+    TOOL_LENGTH = 8
+    RETRACT = 10
+    COORDINATE_SYSTEM = 12
+    PATH_CONTROL = 13
+    SPINDLE_MODE = 14
+    LATHE_MODE = 15
+
+
+class G(IntEnum):
+    """G codes by name; the value is the code times 10 (G64 is 640, G59.3 is 593)."""
+
+    RAPID = 0
+    LINE = 10
+    ARC_CW = 20
+    ARC_CCW = 30
+    DWELL = 40
+    CUBIC_SPLINE = 50
+    QUADRATIC_SPLINE = 51
+    NURBS = 52
+    NURBS_END = 53
+    LATHE_DIAMETER = 70
+    LATHE_RADIUS = 80
+    EXACT_STOP_BLOCK = 90
+    SET_OFFSETS = 100
+    POLAR_INTERPOLATION = 121
+    POLAR_INTERPOLATION_OFF = 131
+    POLAR_OFF = 150
+    POLAR_ON = 160
+    PLANE_XY = 170
+    PLANE_UV = 171
+    PLANE_XZ = 180
+    PLANE_WU = 181
+    PLANE_YZ = 190
+    PLANE_VW = 191
+    INCH = 200
+    MM = 210
+    HOME = 280
+    SET_HOME = 281
+    HOME_2 = 300
+    SET_HOME_2 = 301
+    SPINDLE_SYNC = 330
+    RIGID_TAP = 331
+    PROBE = 382
+    PROBE_NO_ERROR = 383
+    PROBE_AWAY = 384
+    PROBE_AWAY_NO_ERROR = 385
+    CUTTER_COMP_OFF = 400
+    CUTTER_COMP_LEFT = 410
+    CUTTER_COMP_LEFT_DYNAMIC = 411
+    CUTTER_COMP_RIGHT = 420
+    CUTTER_COMP_RIGHT_DYNAMIC = 421
+    TOOL_LENGTH = 430
+    TOOL_LENGTH_DYNAMIC = 431
+    TOOL_LENGTH_ADD = 432
+    TOOL_LENGTH_OFF = 490
+    SCALING_OFF = 500
+    SCALING = 510
+    LOCAL_OFFSET = 520
+    MACHINE_COORDINATES = 530
+    G54 = 540
+    G55 = 550
+    G56 = 560
+    G57 = 570
+    G58 = 580
+    G59 = 590
+    G59_1 = 591
+    G59_2 = 592
+    G59_3 = 593
+    EXACT_STOP = 610
+    EXACT_PATH = 611
+    BLEND = 640
+    ROTATION = 680
+    ROTATION_OFF = 690
+    PECK_CHIP_BREAK = 730
+    TAP_LEFT = 740
+    THREADING = 760
+    CYCLE_OFF = 800
+    DRILL = 810
+    DRILL_DWELL = 820
+    PECK = 830
+    TAP = 840
+    BORE = 850
+    BORE_SPINDLE_STOP = 860
+    BACK_BORE = 870
+    BORE_MANUAL = 880
+    BORE_DWELL = 890
+    ABSOLUTE = 900
+    ARC_ABSOLUTE = 901
+    INCREMENTAL = 910
+    ARC_INCREMENTAL = 911
+    AXIS_OFFSET = 920
+    AXIS_OFFSET_RESET = 921
+    AXIS_OFFSET_CLEAR = 922
+    AXIS_OFFSET_RESTORE = 923
+    INVERSE_TIME = 930
+    UNITS_PER_MINUTE = 940
+    UNITS_PER_REV = 950
+    SURFACE_SPEED = 960
+    SPINDLE_RPM = 970
+    RETRACT_INITIAL = 980
+    RETRACT_R = 990
+
+
+def g_name(code: int) -> str:
+    """``G64``, ``G59.3``: the text of a code*10."""
+    return f"G{code // 10}" + (f".{code % 10}" if code % 10 else "")
+
+
+#: G codes of trajgen.gcode.canon (the vectorised passes hand a program that has one to it)
+SEQUENTIAL = (
+    G.CUBIC_SPLINE, G.QUADRATIC_SPLINE, G.NURBS, G.NURBS_END, G.SET_OFFSETS, G.HOME, G.SET_HOME,
+    G.HOME_2, G.SET_HOME_2, G.LOCAL_OFFSET, G.MACHINE_COORDINATES, G.AXIS_OFFSET,
+    G.AXIS_OFFSET_RESET, G.AXIS_OFFSET_CLEAR, G.AXIS_OFFSET_RESTORE, G.TOOL_LENGTH_DYNAMIC,
+    G.TOOL_LENGTH_ADD, G.G55, G.G56, G.G57, G.G58, G.G59, G.G59_1, G.G59_2, G.G59_3,
+    G.PECK_CHIP_BREAK, G.TAP_LEFT, G.DRILL, G.DRILL_DWELL, G.PECK, G.TAP, G.BORE,
+    G.BORE_SPINDLE_STOP, G.BACK_BORE, G.BORE_MANUAL, G.BORE_DWELL,
+)
+
+# G codes of the vectorised passes: code -> (modal group, status, name). status: "ok", "ignore"
+# (accepted, noted), "wcs" (work offset) or the message of the refusal.
 _G: dict[int, tuple[int, str, str]] = {
-    0: (1, "ok", "rapid"), 10: (1, "ok", "line"), 20: (1, "ok", "cw arc"), 30: (1, "ok", "ccw arc"),
-    40: (0, "ok", "dwell"), 90: (0, "ok", "exact stop for one block"),
-    170: (2, "ok", "XY plane"), 180: (2, "ok", "XZ plane"), 190: (2, "ok", "YZ plane"),
-    900: (3, "ok", "absolute"), 910: (3, "ok", "incremental"),
-    901: (4, "ok", "absolute arc centre"), 911: (4, "ok", "incremental arc centre"),
-    930: (5, "ok", "inverse time feed"), 940: (5, "ok", "units per minute feed"),
-    200: (6, "ok", "inch"), 210: (6, "ok", "mm"),
-    610: (13, "ok", "exact stop"), 611: (13, "ok", "exact stop"), 640: (13, "ok", "blending"),
-    800: (1, "ok", "motion off"),
-    400: (7, "ignore", "G40 cutter compensation off"),
-    490: (8, "ignore", "G49 tool length offset off"),
-    430: (8, "ignore", "G43 tool length offset: the tool length comes from the machine file"),
-    970: (14, "ignore", "G97 spindle speed mode"),
-    960: (14, "ignore", "G96 constant surface speed (spindle only)"),
-    980: (10, "ignore", "G98 canned cycle return level"),
-    990: (10, "ignore", "G99 canned cycle return level"),
-    50: (1, "G5 cubic spline is not supported", ""),
-    51: (1, "G5.1 quadratic spline is not supported", ""),
-    52: (1, "G5.2 NURBS is not supported", ""),
-    53: (1, "G5.3 NURBS is not supported", ""),
-    70: (15, "G7 lathe diameter mode is not supported", ""),
-    80: (15, "G8 lathe radius mode is not supported", ""),
-    100: (0, "G10 setting offsets and tool data is not supported", ""),
-    121: (0, "G12.1 polar coordinate interpolation is not supported", ""),
-    131: (0, "G13.1 polar coordinate interpolation is not supported", ""),
-    150: (0, "G15 polar coordinates are not supported", ""),
-    160: (0, "G16 polar coordinates are not supported", ""),
-    171: (2, "G17.1 UV plane is not supported", ""),
-    181: (2, "G18.1 WU plane is not supported", ""),
-    191: (2, "G19.1 VW plane is not supported", ""),
-    280: (0, "G28 return to the reference position is not supported (remove it: trajgen works "
-             "in workpiece coordinates)", ""),
-    281: (0, "G28.1 setting the reference position is not supported", ""),
-    300: (0, "G30 return to the reference position is not supported (remove it: trajgen works "
-             "in workpiece coordinates)", ""),
-    301: (0, "G30.1 setting the reference position is not supported", ""),
-    330: (1, "G33 spindle-synchronised motion is not supported", ""),
-    331: (1, "G33.1 rigid tapping is not supported", ""),
-    382: (1, "G38.2 probing is not supported", ""),
-    383: (1, "G38.3 probing is not supported", ""),
-    384: (1, "G38.4 probing is not supported", ""),
-    385: (1, "G38.5 probing is not supported", ""),
-    410: (7, "G41 cutter radius compensation is not supported (post-process with compensation "
-             "in the CAM system)", ""),
-    411: (7, "G41.1 cutter radius compensation is not supported", ""),
-    420: (7, "G42 cutter radius compensation is not supported (post-process with compensation "
-             "in the CAM system)", ""),
-    421: (7, "G42.1 cutter radius compensation is not supported", ""),
-    431: (8, "G43.1 dynamic tool length offset is not supported", ""),
-    432: (8, "G43.2 additional tool length offset is not supported", ""),
-    500: (0, "G50 scaling is not supported", ""),
-    510: (0, "G51 scaling is not supported", ""),
-    520: (0, "G52 local coordinate offset is not supported", ""),
-    530: (0, "G53 machine coordinates are not supported", ""),
-    680: (0, "G68 coordinate rotation is not supported", ""),
-    690: (0, "G69 coordinate rotation is not supported", ""),
-    730: (1, "G73 canned drilling cycle is not supported", ""),
-    760: (1, "G76 threading cycle is not supported", ""),
-    920: (0, "G92 coordinate offsets are not supported", ""),
-    921: (0, "G92.1 coordinate offsets are not supported", ""),
-    922: (0, "G92.2 coordinate offsets are not supported", ""),
-    923: (0, "G92.3 coordinate offsets are not supported", ""),
-    950: (5, "G95 feed per revolution is not supported", ""),
+    G.RAPID: (Group.MOTION, "ok", "rapid"), G.LINE: (Group.MOTION, "ok", "line"),
+    G.ARC_CW: (Group.MOTION, "ok", "cw arc"), G.ARC_CCW: (Group.MOTION, "ok", "ccw arc"),
+    G.DWELL: (Group.NON_MODAL, "ok", "dwell"),
+    G.EXACT_STOP_BLOCK: (Group.NON_MODAL, "ok", "exact stop for one block"),
+    G.PLANE_XY: (Group.PLANE, "ok", "XY plane"), G.PLANE_XZ: (Group.PLANE, "ok", "XZ plane"),
+    G.PLANE_YZ: (Group.PLANE, "ok", "YZ plane"),
+    G.ABSOLUTE: (Group.DISTANCE, "ok", "absolute"),
+    G.INCREMENTAL: (Group.DISTANCE, "ok", "incremental"),
+    G.ARC_ABSOLUTE: (Group.ARC_DISTANCE, "ok", "absolute arc centre"),
+    G.ARC_INCREMENTAL: (Group.ARC_DISTANCE, "ok", "incremental arc centre"),
+    G.INVERSE_TIME: (Group.FEED_MODE, "ok", "inverse time feed"),
+    G.UNITS_PER_MINUTE: (Group.FEED_MODE, "ok", "units per minute feed"),
+    G.INCH: (Group.UNITS, "ok", "inch"), G.MM: (Group.UNITS, "ok", "mm"),
+    G.EXACT_STOP: (Group.PATH_CONTROL, "ok", "exact stop"),
+    G.EXACT_PATH: (Group.PATH_CONTROL, "ok", "exact stop"),
+    G.BLEND: (Group.PATH_CONTROL, "ok", "blending"),
+    G.CYCLE_OFF: (Group.MOTION, "ok", "motion off"),
+    G.CUTTER_COMP_OFF: (Group.CUTTER_COMP, "ignore", "G40 cutter compensation off"),
+    G.TOOL_LENGTH_OFF: (Group.TOOL_LENGTH, "ignore", "G49 tool length offset off"),
+    G.TOOL_LENGTH: (Group.TOOL_LENGTH, "ignore", "G43 tool length offset: no tool table given, "
+                    "tool lengths 0"),
+    G.SPINDLE_RPM: (Group.SPINDLE_MODE, "ignore", "G97 spindle speed mode"),
+    G.SURFACE_SPEED: (Group.SPINDLE_MODE, "ignore", "G96 constant surface speed (spindle only)"),
+    G.RETRACT_INITIAL: (Group.RETRACT, "ignore", "G98 canned cycle return level"),
+    G.RETRACT_R: (Group.RETRACT, "ignore", "G99 canned cycle return level"),
+    G.LATHE_DIAMETER: (Group.LATHE_MODE, "G7 lathe diameter mode is not supported", ""),
+    G.LATHE_RADIUS: (Group.LATHE_MODE, "G8 lathe radius mode is not supported", ""),
+    G.POLAR_INTERPOLATION: (Group.NON_MODAL,
+                            "G12.1 polar coordinate interpolation is not supported", ""),
+    G.POLAR_INTERPOLATION_OFF: (Group.NON_MODAL,
+                                "G13.1 polar coordinate interpolation is not supported", ""),
+    G.POLAR_OFF: (Group.NON_MODAL, "G15 polar coordinates are not supported (LinuxCNC's polar "
+                  "words are @ and ^)", ""),
+    G.POLAR_ON: (Group.NON_MODAL, "G16 polar coordinates are not supported (LinuxCNC's polar "
+                 "words are @ and ^)", ""),
+    G.PLANE_UV: (Group.PLANE, "G17.1 UV plane is not supported", ""),
+    G.PLANE_WU: (Group.PLANE, "G18.1 WU plane is not supported", ""),
+    G.PLANE_VW: (Group.PLANE, "G19.1 VW plane is not supported", ""),
+    G.SPINDLE_SYNC: (Group.MOTION, "G33 spindle-synchronised motion is not supported", ""),
+    G.RIGID_TAP: (Group.MOTION, "G33.1 rigid tapping is not supported", ""),
+    G.PROBE: (Group.MOTION, "G38.2 probing is not supported", ""),
+    G.PROBE_NO_ERROR: (Group.MOTION, "G38.3 probing is not supported", ""),
+    G.PROBE_AWAY: (Group.MOTION, "G38.4 probing is not supported", ""),
+    G.PROBE_AWAY_NO_ERROR: (Group.MOTION, "G38.5 probing is not supported", ""),
+    G.CUTTER_COMP_LEFT: (Group.CUTTER_COMP, "G41 cutter radius compensation is not supported "
+                         "(post-process with compensation in the CAM system)", ""),
+    G.CUTTER_COMP_LEFT_DYNAMIC: (Group.CUTTER_COMP,
+                                 "G41.1 cutter radius compensation is not supported", ""),
+    G.CUTTER_COMP_RIGHT: (Group.CUTTER_COMP, "G42 cutter radius compensation is not supported "
+                          "(post-process with compensation in the CAM system)", ""),
+    G.CUTTER_COMP_RIGHT_DYNAMIC: (Group.CUTTER_COMP,
+                                  "G42.1 cutter radius compensation is not supported", ""),
+    G.SCALING_OFF: (Group.NON_MODAL, "G50 scaling is not supported", ""),
+    G.SCALING: (Group.NON_MODAL, "G51 scaling is not supported", ""),
+    G.ROTATION: (Group.NON_MODAL, "G68 coordinate rotation is not supported (LinuxCNC rotates "
+                 "with G10 L2 R)", ""),
+    G.ROTATION_OFF: (Group.NON_MODAL, "G69 coordinate rotation is not supported", ""),
+    G.THREADING: (Group.MOTION, "G76 threading cycle is not supported (lathe)", ""),
+    G.UNITS_PER_REV: (Group.FEED_MODE, "G95 feed per revolution is not supported", ""),
+    G.G54: (Group.COORDINATE_SYSTEM, "wcs", "G54 work offset"),
 }
-for _code in range(540, 600, 10):
-    _G[_code] = (12, "wcs", f"G{_code // 10} work offset")
-for _code in (591, 592, 593):
-    _G[_code] = (12, "wcs", f"G59.{_code % 10} work offset")
-for _code in range(810, 900, 10):
-    _G[_code] = (1, f"G{_code // 10} canned cycles are not supported", "")
+for _code in SEQUENTIAL:  # never reached: the vectorised pass hands these programs on
+    _G[_code] = (Group.MOTION if _code >= G.PECK_CHIP_BREAK or _code < G.SET_OFFSETS
+                 else Group.NON_MODAL, f"internal: {g_name(_code)} in the vectorised pass", "")
 
 _G_GROUP = np.full(1000, -1, dtype=np.int16)
-_G_OK = np.zeros(1000, dtype=np.int8)  # 1 supported, 2 ignored with a note, 3 work offset, 0 refused
+# 1 supported, 2 ignored with a note, 3 work offset, 0 refused
+_G_OK = np.zeros(1000, dtype=np.int8)
 for _code, (_grp, _status, _name) in _G.items():
     _G_GROUP[_code] = _grp
     _G_OK[_code] = {"ok": 1, "ignore": 2, "wcs": 3}.get(_status, 0)

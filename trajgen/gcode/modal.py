@@ -6,18 +6,20 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .codes import G
+
 
 @dataclass
 class _ModalState:
     """What one chunk of lines hands to the next: the modal state at its last line."""
 
-    motion: int = -1        # code*10 of each modal group; -1 no motion mode
-    plane: int = 170
-    dist: int = 900
-    arcdist: int = 911
-    fmode: int = 940
-    units: int = 210
-    path_control: int = 640
+    motion: int = -1        # the G code (x10) of each modal group; -1 no motion mode
+    plane: int = G.PLANE_XY
+    dist: int = G.ABSOLUTE
+    arcdist: int = G.ARC_INCREMENTAL
+    fmode: int = G.UNITS_PER_MINUTE
+    units: int = G.MM
+    path_control: int = G.BLEND
     tol: float = np.nan
     tq: float = np.nan
     f_lin: float = 0.0

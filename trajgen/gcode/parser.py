@@ -40,7 +40,7 @@ from ..errors import GCodeError, InputFileError
 from .arcs import ArcBlock, arc_centres
 from .canon import CANON_G, CANON_G_SETUP, CANON_M_SETUP, POLAR_WORDS, lower
 from .codes import (
-    _G, _G_GROUP, _G_OK, _IGNORED_LETTERS, _KNOWN_LETTER, _LETTER_INDEX, _LETTER_LUT,
+    _G, G, Group, _G_GROUP, _G_OK, _IGNORED_LETTERS, _KNOWN_LETTER, _LETTER_INDEX, _LETTER_LUT,
     _M_GROUP_LUT, _UNKNOWN_LETTERS, _USED,
 )
 from .collect import ErrorCollector, Priority
@@ -398,7 +398,8 @@ class _Parser:
                 seg = lidx[single][starts[j]:(starts[j + 1] if j + 1 < len(starts) else None)]
                 counts = np.bincount(seg, minlength=len(_USED))
                 ch = _USED[int(np.argmax(counts > 1))]
-                errors.append((first, Priority.REPEATED_WORD, lambda first=first, ch=ch: self.error_at(
+                errors.append((first, Priority.REPEATED_WORD,
+                               lambda first=first, ch=ch: self.error_at(
                     first, ch, f"repeated word: {ch} appears twice on the line", nth=1)))
 
         # per-line values of the single letters (only the letters the program uses)
@@ -446,18 +447,20 @@ class _Parser:
             txt = format_number(float(gv[k]))
             msg = f"negative G code G{txt}" if gv[k] < 0 else f"unknown G code G{txt}"
             nth = int(np.count_nonzero(gl[:k] == ln))
-            errors.append((ln, Priority.CODE, lambda ln=ln, msg=msg, nth=nth: self.error_at(ln, "G", msg, nth)))
+            errors.append((ln, Priority.CODE,
+                           lambda ln=ln, msg=msg, nth=nth: self.error_at(ln, "G", msg, nth)))
         refused = (okc == 0) & ~unknown
         if np.any(refused):
             k = int(np.flatnonzero(refused)[0])
             ln = int(gl[k])
             msg = _G[int(g10[k])][1]
             nth = int(np.count_nonzero(gl[:k] == ln))
-            errors.append((ln, Priority.CODE, lambda ln=ln, msg=msg, nth=nth: self.error_at(ln, "G", msg, nth)))
+            errors.append((ln, Priority.CODE,
+                           lambda ln=ln, msg=msg, nth=nth: self.error_at(ln, "G", msg, nth)))
         # G80 beside another motion code on its line (a common CAM habit) is redundant: drop it
-        motion_g = (group == 1) & ~bad_g
-        with_other = np.isin(gl, gl[motion_g & (g10 != 800)])
-        group = np.where(motion_g & (g10 == 800) & with_other, -2, group)
+        motion_g = (group == Group.MOTION) & ~bad_g
+        with_other = np.isin(gl, gl[motion_g & (g10 != G.CYCLE_OFF)])
+        group = np.where(motion_g & (g10 == G.CYCLE_OFF) & with_other, -2, group)
         modal = (group > 0)
         gkey = gl[modal] * 16 + group[modal]
         order = np.argsort(gkey, kind="stable")
@@ -471,11 +474,12 @@ class _Parser:
             errors.append((ln, Priority.MODAL_GROUP, lambda ln=ln, names=names: self.error_at(
                 ln, "G", f"two G codes of one modal group on a line: {names}", 1)))
         # group 0 (non-modal): only G4 is supported; two of them is a repeat
-        g4_lines = gl[(g10 == 40) & ~bad_g]
+        g4_lines = gl[(g10 == G.DWELL) & ~bad_g]
         if len(g4_lines) != len(np.unique(g4_lines)):
             u, c = np.unique(g4_lines, return_counts=True)
             ln = int(u[c > 1][0])
-            errors.append((ln, Priority.MODAL_GROUP, lambda ln=ln: self.error_at(ln, "G", "G4 twice on a line", 1)))
+            errors.append((ln, Priority.MODAL_GROUP,
+                           lambda ln=ln: self.error_at(ln, "G", "G4 twice on a line", 1)))
         for c in np.unique(g10[okc == 2]):
             self.notes[f"ignored: {_G[int(c)][2]}"] = None
         wcs_codes = g10[okc == 3]
@@ -536,60 +540,66 @@ class _Parser:
                 setattr(state, name, int(value[-1]))
             return value
 
-        motion = modal(1, "motion")
-        plane_c = modal(2, "plane")
-        dist = modal(3, "dist")
-        arcdist = modal(4, "arcdist")
+        motion = modal(Group.MOTION, "motion")
+        plane_c = modal(Group.PLANE, "plane")
+        dist = modal(Group.DISTANCE, "dist")
+        arcdist = modal(Group.ARC_DISTANCE, "arcdist")
         fmode_before = state.fmode
-        fmode = modal(5, "fmode")
-        units_set = line_code(6)
-        units = modal(6, "units")
-        path_set = line_code(13)
+        fmode = modal(Group.FEED_MODE, "fmode")
+        units_set = line_code(Group.UNITS)
+        units = modal(Group.UNITS, "units")
+        path_set = line_code(Group.PATH_CONTROL)
         has_g4 = np.zeros(n_lines, dtype=bool)
         has_g4[g4_lines] = True
         state.units_given |= bool(np.any(units_set >= 0))
         state.xyz_given |= bool(np.any(P["X"] | P["Y"] | P["Z"]))
 
-        scale = np.where(units == 200, 25.4, 1.0)
-        inch = units == 200
-        plane = np.select([plane_c == 180, plane_c == 190], [1, 2], 0)
-        incremental = dist == 910
+        scale = np.where(units == G.INCH, 25.4, 1.0)
+        inch = units == G.INCH
+        plane = np.select([plane_c == G.PLANE_XZ, plane_c == G.PLANE_YZ], [1, 2], 0)
+        incremental = dist == G.INCREMENTAL
 
         # ---- which lines move
         has_axis = P["X"] | P["Y"] | P["Z"] | P["A"] | P["B"] | P["C"]
-        arc_mode = (motion == 20) | (motion == 30)
+        arc_mode = (motion == G.ARC_CW) | (motion == G.ARC_CCW)
         has_ijk = P["I"] | P["J"] | P["K"]
         arc_line = arc_mode & (has_axis | has_ijk | P["R"]) & ~has_g4
-        move_line = (has_axis & (motion >= 0) & (motion != 800) & ~has_g4) | arc_line
-        bad = has_axis & ((motion < 0) | (motion == 800)) & ~has_g4
+        move_line = (has_axis & (motion >= 0) & (motion != G.CYCLE_OFF) & ~has_g4) | arc_line
+        bad = has_axis & ((motion < 0) | (motion == G.CYCLE_OFF)) & ~has_g4
         self._first(errors, bad, Priority.WORDS, None,
                     "axis words with no motion mode in effect (G0, G1, G2 or G3)")
         self._first(errors, has_g4 & has_axis, Priority.WORDS, "G",
                     "G4 dwell on a line with axis words: put the dwell on its own line")
-        self._first(errors, has_g4 & ~P["P"], Priority.WORDS, "G", "G4 dwell without its time P (seconds)")
-        self._first(errors, has_g4 & P["P"] & (V["P"] < 0), Priority.WORDS, "P", "negative dwell time P")
+        self._first(errors, has_g4 & ~P["P"], Priority.WORDS, "G",
+                    "G4 dwell without its time P (seconds)")
+        self._first(errors, has_g4 & P["P"] & (V["P"] < 0), Priority.WORDS, "P",
+                    "negative dwell time P")
         for c in "IJK":
-            self._first(errors, P[c] & ~arc_line, Priority.WORD_USE, c, f"{c} word with no arc (G2/G3) to use it")
-        self._first(errors, P["R"] & ~arc_line, Priority.WORD_USE, "R", "R word with no arc (G2/G3) to use it")
+            self._first(errors, P[c] & ~arc_line, Priority.WORD_USE, c,
+                        f"{c} word with no arc (G2/G3) to use it")
+        self._first(errors, P["R"] & ~arc_line, Priority.WORD_USE, "R",
+                    "R word with no arc (G2/G3) to use it")
         m_with_p = np.zeros(n_lines, dtype=bool)  # M62-M68 (digital/analog I/O) take P and Q
         m_with_p[ml[(m_int >= 62) & (m_int <= 68)]] = True
-        p_user = has_g4 | arc_line | (path_set == 640) | m_with_p
+        p_user = has_g4 | arc_line | (path_set == G.BLEND) | m_with_p
         self._first(errors, P["P"] & ~p_user, Priority.WORD_USE, "P",
                     "P word with no G code that uses it (G4, G2/G3 or G64)")
-        self._first(errors, P["Q"] & (path_set != 640) & ~m_with_p, Priority.WORD_USE, "Q", "Q word without G64")
+        self._first(errors, P["Q"] & (path_set != G.BLEND) & ~m_with_p, Priority.WORD_USE, "Q",
+                    "Q word without G64")
         self._first(errors, P["F"] & (V["F"] < 0), Priority.WORD_USE, "F", "negative feed rate F")
-        self._first(errors, P["P"] & (path_set == 640) & (V["P"] < 0), Priority.WORD_USE, "P",
+        self._first(errors, P["P"] & (path_set == G.BLEND) & (V["P"] < 0), Priority.WORD_USE, "P",
                     "negative G64 blending tolerance P")
 
         # ---- feed: carried forward, cleared when switching from G93 to G94
-        switch_to_94 = (fmode == 940) & (np.concatenate(([fmode_before], fmode[:-1])) == 930)
+        previous = np.concatenate(([fmode_before], fmode[:-1]))
+        switch_to_94 = (fmode == G.UNITS_PER_MINUTE) & (previous == G.INVERSE_TIME)
         f_event = P["F"] | switch_to_94
         f_lin = _ffill(np.where(P["F"], V["F"] * scale, 0.0), f_event, state.f_lin)  # mm/min
         f_raw = _ffill(np.where(P["F"], V["F"], 0.0), f_event, state.f_raw)  # deg/min (rotary)
         if n_lines:
             state.f_lin, state.f_raw = float(f_lin[-1]), float(f_raw[-1])
         feed_move = move_line & (motion != 0)
-        g93 = fmode == 930
+        g93 = fmode == G.INVERSE_TIME
         self._first(errors, feed_move & g93 & ~P["F"], Priority.FEED, None,
                     "G93 inverse-time move without F on its line")
         self._first(errors, feed_move & g93 & P["F"] & (V["F"] == 0), Priority.FEED, "F",
@@ -598,9 +608,9 @@ class _Parser:
                     "feed move with no feed rate set (F)")
 
         # ---- path control (exact stop, G64 P Q)
-        pc = modal(13, "path_control")
-        exact = (pc == 610) | (pc == 611)
-        g64p = (path_set == 640)
+        pc = modal(Group.PATH_CONTROL, "path_control")
+        exact = (pc == G.EXACT_STOP) | (pc == G.EXACT_PATH)
+        g64p = (path_set == G.BLEND)
         tol = _ffill(np.where(g64p & P["P"], V["P"] * scale, np.nan), g64p, state.tol)
         tq = _ffill(np.where(g64p & P["Q"], V["Q"] * scale, np.nan), g64p, state.tq)
         if n_lines:
@@ -614,7 +624,8 @@ class _Parser:
         mlines = np.flatnonzero(move_line | has_g4)
         n = len(mlines)
         mot = motion[mlines]
-        kind = np.select([has_g4[mlines], mot == 0, mot == 10, mot == 20, mot == 30],
+        kind = np.select([has_g4[mlines], mot == G.RAPID, mot == G.LINE, mot == G.ARC_CW,
+                          mot == G.ARC_CCW],
                          [DWELL, RAPID, LINE, CW, CCW], -1).astype(np.int8)
         end = np.empty((n, 6))
         start_pos = state.position
@@ -658,7 +669,7 @@ class _Parser:
         dw = kind == DWELL
         duration[dw] = V["P"][mlines][dw]
         g9 = np.zeros(n_lines, dtype=bool)
-        g9[gl[(g10 == 90) & ~bad_g]] = True
+        g9[gl[(g10 == G.EXACT_STOP_BLOCK) & ~bad_g]] = True
         exact_stop = exact[mlines] | dw | g9[mlines]
         pause = self._pauses(ml, m_int, mlines, done)
         exact_stop |= pause >= 0
