@@ -86,13 +86,15 @@ def _progress(quiet: bool, total: int):
                     console=Console(stderr=True), transient=True)
 
 
-def _program(path: Path, var_file: Optional[Path], tool_table: Optional[Path]):
-    """The program to convert: its path, or parsed with LinuxCNC's parameter file / tool table."""
-    if var_file is None and tool_table is None:
+def _program(path: Path, var_file: Optional[Path], tool_table: Optional[Path],
+             interpreter: str = "trajgen"):
+    """The program to convert: its path, or parsed with LinuxCNC's parameter file / tool table
+    or through LinuxCNC's interpreter."""
+    if var_file is None and tool_table is None and interpreter == "trajgen":
         return path
     import trajgen
 
-    return trajgen.parse(path, var_file=var_file, tool_table=tool_table)
+    return trajgen.parse(path, var_file=var_file, tool_table=tool_table, interpreter=interpreter)
 
 
 @app.command()
@@ -129,9 +131,13 @@ def convert(
         None, "--var-file", help="LinuxCNC parameter file (.var, mm): work offsets, G28/G30."),
     tool_table: Optional[Path] = typer.Option(
         None, "--tool-table", help="LinuxCNC tool table (.tbl, mm): tool lengths for G43."),
+    interpreter: str = typer.Option(
+        "trajgen", "--interpreter",
+        help="G-code interpreter: trajgen, or linuxcnc (LinuxCNC's rs274, when installed)."),
     quiet: bool = typer.Option(False, "-q", "--quiet", help="No progress, no summary lines."),
 ):
     """Convert programs into command files (one per input, written atomically)."""
+    _check_choice("--interpreter", interpreter, ("trajgen", "linuxcnc"))
     _check_choice("--format", fmt, FORMAT_CHOICES)
     _check_choice("--retime", retime, RETIME_CHOICES)
     _check_choice("--compensate", compensate, COMPENSATE_CHOICES)
@@ -154,7 +160,7 @@ def convert(
             if bar:
                 bar.update(task, description=f"converting {path.name}")
             try:
-                program = _program(path, var_file, tool_table)
+                program = _program(path, var_file, tool_table, interpreter)
                 result = trajgen.convert(program, mach, period=period, retime=retime,
                                          compensate=compensate, max_samples=max_samples,
                                          allow_limit_scale=allow_limit_scale,
@@ -205,10 +211,14 @@ def check(
         None, "--var-file", help="LinuxCNC parameter file (.var, mm): work offsets, G28/G30."),
     tool_table: Optional[Path] = typer.Option(
         None, "--tool-table", help="LinuxCNC tool table (.tbl, mm): tool lengths for G43."),
+    interpreter: str = typer.Option(
+        "trajgen", "--interpreter",
+        help="G-code interpreter: trajgen, or linuxcnc (LinuxCNC's rs274, when installed)."),
     as_json: bool = typer.Option(False, "--json", help="One JSON object per input."),
     quiet: bool = typer.Option(False, "-q", "--quiet", help="Only errors."),
 ):
     """Parse and validate programs against a machine and print their summary."""
+    _check_choice("--interpreter", interpreter, ("trajgen", "linuxcnc"))
     _check_choice("--retime", retime, RETIME_CHOICES)
     limits = _parse_limits(limit)
     failures = 0
@@ -220,7 +230,7 @@ def check(
             mach = mach.with_limits(limits)
     for path in inputs:
         try:
-            result = trajgen.convert(_program(path, var_file, tool_table), mach, period=period,
+            result = trajgen.convert(_program(path, var_file, tool_table, interpreter), mach, period=period,
                                      retime=retime, max_samples=max_samples,
                                      **_blend(blend_tol, blend_tol_rot))
         except _user_errors() as exc:

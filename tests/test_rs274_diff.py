@@ -279,3 +279,29 @@ def test_refusals_match_linuxcnc(tmp_path, text, message):
         trajgen.parse(prog)
     assert message.lower() in info.value.msg.lower()
     assert info.value.line == 2
+
+
+def test_linuxcnc_back_end_reads_what_the_native_front_end_reads(tmp_path):
+    text = (HEAD + "G1 X10 Y5 F600\nG2 X20 Y5 I5 J0 P2\nG4 P0.5\nM0\nG61 G1 X0\nG64 P0.05\n"
+            "G18 G3 X10 Z0 I5 K0\nG19 G2 Y10 Z0 J2.5 K0\nG0 Z5\nM2\n")
+    path = tmp_path / "p.ngc"
+    path.write_text(text)
+    a, b = trajgen.parse(path, interpreter="linuxcnc"), trajgen.parse(path)
+    assert a.kind.tolist() == b.kind.tolist()
+    for field in ("end", "start", "feed", "center", "turns", "plane", "exact_stop", "pause",
+                  "blend_tol"):
+        np.testing.assert_allclose(getattr(a, field).astype(float),
+                                   getattr(b, field).astype(float), atol=1e-4, err_msg=field)
+
+
+def test_linuxcnc_back_end_runs_the_whole_language_and_reports_refusals(tmp_path):
+    path = tmp_path / "o.ngc"
+    path.write_text("G21 G0 X0 Y0 Z1\no100 sub\nG1 X#1 F100\no100 endsub\n"
+                    "o100 call [5]\no100 call [7]\nM2\n")
+    p = trajgen.parse(path, interpreter="linuxcnc")
+    assert p.end[:, 0].tolist() == [0.0, 5.0, 7.0]
+    bad = tmp_path / "bad.ngc"
+    bad.write_text("G21\nG1 X1\nM2\n")
+    with pytest.raises(trajgen.GCodeError) as info:
+        trajgen.parse(bad, interpreter="linuxcnc")
+    assert info.value.line == 2 and "zero feed rate" in info.value.msg.lower()

@@ -90,7 +90,7 @@ def _decode(data: bytes) -> str:
 
 
 def parse(source, *, name: str | None = None, var_file=None, tool_table=None,
-          setup: MachineSetup | None = None) -> Program:
+          setup: MachineSetup | None = None, interpreter: str = "trajgen") -> Program:
     """Parse a G-code program into a :class:`Program`.
 
     Parameters
@@ -107,6 +107,9 @@ def parse(source, *, name: str | None = None, var_file=None, tool_table=None,
     setup : MachineSetup, optional
         The same as data (for example built from the machine file); ``var_file`` and
         ``tool_table`` override its entries.
+    interpreter : {"trajgen", "linuxcnc"}
+        ``"linuxcnc"`` reads the program through LinuxCNC's ``rs274`` (when installed: the whole
+        LinuxCNC language, O-words and remaps included; see :mod:`trajgen.gcode.linuxcnc`).
 
     Returns
     -------
@@ -128,6 +131,15 @@ def parse(source, *, name: str | None = None, var_file=None, tool_table=None,
     (2, 10.0)
     """
     text, display, digest = _read(source, name)
+    if interpreter == "linuxcnc":
+        from .linuxcnc import parse_linuxcnc
+
+        path = source if isinstance(source, os.PathLike) or (
+            isinstance(source, str) and os.path.isfile(source)) else None
+        return parse_linuxcnc(path, text=text, display=display, digest=digest,
+                              var_file=var_file, tool_table=tool_table)
+    if interpreter != "trajgen":
+        raise ValueError(f"interpreter must be 'trajgen' or 'linuxcnc', not {interpreter!r}")
     given = setup is not None or var_file is not None or tool_table is not None
     setup = _setup(setup, var_file, tool_table)
     try:
