@@ -24,6 +24,7 @@ starting frame. Tool length offsets follow LinuxCNC (the canonical tool-tip coor
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 from scipy.interpolate import BSpline
@@ -83,6 +84,25 @@ def lower(lines: list[str], setup: MachineSetup, notes: dict) -> tuple[list[str]
         A construct used wrongly, with LinuxCNC's message (its line and the column of its word).
     """
     return _Canon(setup, notes).run(lines)
+
+
+def _number(v: float) -> str:
+    """``v`` as the shortest text that reads back to it, never with an exponent."""
+    text = repr(v)
+    return text if "e" not in text and "n" not in text else format_number(v)
+
+
+# a line of plain words only (no comment, expression, framing or block delete): read by regex
+_PLAIN_LINE = re.compile(r"(?:[ \t]*[A-Za-z@^][ \t]*[+-]?(?:\d+\.?\d*|\.\d+))*[ \t]*")
+_PLAIN_WORD = re.compile(r"([A-Za-z@^])[ \t]*([+-]?(?:\d+\.?\d*|\.\d+))")
+
+
+def _words(raw: str, line: int) -> list[tuple[str, float, int]]:
+    """The words of a source line: by regex when it is plain, else by the exact lexer."""
+    if _PLAIN_LINE.fullmatch(raw) and raw[:1] not in ("O", "o"):
+        return [(m.group(1).upper(), float(m.group(2)), m.start() + 1)
+                for m in _PLAIN_WORD.finditer(raw)]
+    return lex_line(raw, line)
 
 
 def _rot(x: float, y: float, deg: float) -> tuple[float, float]:
@@ -181,8 +201,11 @@ class _Canon:
 
     def to_out(self, p) -> list[float]:
         """Program point ``p`` in the frame of the program's start (see the module docstring)."""
-        m = self.machine(p)
         off0, rot0, g920 = self.frame0
+        if self.g92 == g920 and self.g5x[self.system] == off0 and \
+                self.rotation[self.system] == rot0:
+            return list(p)  # the frame of the start (the common case): nothing to transform
+        m = self.machine(p)
         x, y = _rot(m[0] - off0[0], m[1] - off0[1], -rot0)
         return [x - g920[0], y - g920[1]] + [m[k] - off0[k] - g920[k] for k in range(2, 6)]
 
@@ -194,7 +217,7 @@ class _Canon:
 
     # ------------------------------------------------------------------ output
     def value(self, k: int, v: float) -> str:
-        return AXES[k] + format_number(v if _ROTARY[k] else v / self.scale)
+        return AXES[k] + _number(v if _ROTARY[k] else v / self.scale)
 
     def emit(self, text: str):
         self.out.append(text)
@@ -226,7 +249,7 @@ class _Canon:
             if self.ended:
                 self.emit(raw)
                 continue
-            words = lex_line(raw, n + 1)
+            words = _words(raw, n + 1)
             if not words:
                 self.emit(raw)
                 continue
