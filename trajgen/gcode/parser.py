@@ -1,11 +1,18 @@
-"""G-code front end: RS274-style programs into a :class:`Program` of numpy arrays.
+"""G-code front end: RS274NGC programs (LinuxCNC's dialect) into a :class:`Program` of arrays.
 
 The whole file is read with vectorised passes: regular expressions remove comments and
 whitespace and check that every line is a sequence of words, numpy extracts the words and carries
 the modal state (motion, plane, units, distance modes, feed) from line to line by forward fills
 and cumulative sums. No Python loop runs per word or per line; the only per-line code is the exact
-lexer of :mod:`trajgen.gcode_lex`, run on a line that has an error (to explain it with a column)
+lexer of :mod:`trajgen.gcode.lexer`, run on a line that has an error (to explain it with a column)
 or on the rare line with a bracket expression.
+
+A program that uses a construct whose state only a line-by-line reading carries (work offsets,
+G10, G92, G52, G53, G28 / G30, tool length offsets with a tool table, canned cycles, polar
+coordinates, splines) is first lowered by :mod:`trajgen.gcode.canon` to plain absolute moves,
+which these passes then read; a program with NGC control flow or parameters is first expanded by
+``trajgen.ngc`` when that module is present (:func:`_language_expansion` is the one hook).
+Either way ``Program.line`` keeps the source line of every move and errors name the source line.
 
 Internal units: mm, rad, s. G20 scales the linear words (X Y Z I J K R), F and the G64 tolerance
 by 25.4, never A, B or C, which are always degrees.
@@ -14,19 +21,20 @@ Conventions chosen where RS274 dialects differ (each is stated in the Program's 
 
 - the start position of an axis is its first absolute coordinate in the program (0 when the axis
   is first moved incrementally or never), so the first rapid does not travel from a made-up origin;
+- coordinates are the tool tip in the work coordinate system in effect when the program starts;
+  offsets changed by the program (G92, G10, G54-G59.3, G52) are applied so that the path stays
+  continuous (see :mod:`trajgen.gcode.canon`);
 - G61 and G61.1 both request an exact stop at the end of every move (Fanuc's G61); G9 at the end
-  of the moves of its line only;
+  of the moves of its line only (an extension: LinuxCNC 2.9 has no G9);
 - M2 and M30 end the program; lines after the end are ignored. M0 (program stop), M1 (optional
   stop) and M60 (pallet change stop) are pauses, as in LinuxCNC: the program goes on after them
   (cycle start); the move before each is an exact stop and the pause is recorded in
   ``Program.pause``. User M codes M100-M199 are ignored with a note;
-- G40, G49, G80, G43 (tool length from the machine file), G54 (one work offset, taken as the
-  workpiece frame), G17-G19, G96/G97 and G98/G99 are accepted; every other G code is refused with
-  its name;
+- G40, G49, G80, G43 (tool lengths 0 without a tool table), G54, G17-G19, G96/G97 and G98/G99
+  are accepted; a G code still unsupported (cutter radius compensation G41 / G42, G33, G38.x,
+  G76, G7 / G8, ...) is refused with its name;
 - a feed set in one unit mode keeps its physical value when the units change; switching from G93
   to G94 clears the feed, so the next feed move needs an F.
-"""
-
 from __future__ import annotations
 
 import hashlib
