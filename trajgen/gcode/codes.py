@@ -158,8 +158,8 @@ _G: dict[int, tuple[int, str, str]] = {
     G.CYCLE_OFF: (Group.MOTION, "ok", "motion off"),
     G.CUTTER_COMP_OFF: (Group.CUTTER_COMP, "ignore", "G40 cutter compensation off"),
     G.TOOL_LENGTH_OFF: (Group.TOOL_LENGTH, "ignore", "G49 tool length offset off"),
-    G.TOOL_LENGTH: (Group.TOOL_LENGTH, "ignore", "G43 tool length offset: no tool table given, "
-                    "tool lengths 0"),
+    G.TOOL_LENGTH: (Group.TOOL_LENGTH, "ignore", "G43 tool length offset: coordinates are the "
+                    "tool tip, the tool length comes from the machine file (no tool table given)"),
     G.SPINDLE_RPM: (Group.SPINDLE_MODE, "ignore", "G97 spindle speed mode"),
     G.SURFACE_SPEED: (Group.SPINDLE_MODE, "ignore", "G96 constant surface speed (spindle only)"),
     G.RETRACT_INITIAL: (Group.RETRACT, "ignore", "G98 canned cycle return level"),

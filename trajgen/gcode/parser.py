@@ -35,6 +35,8 @@ Conventions chosen where RS274 dialects differ (each is stated in the Program's 
   G76, G7 / G8, ...) is refused with its name;
 - a feed set in one unit mode keeps its physical value when the units change; switching from G93
   to G94 clears the feed, so the next feed move needs an F.
+"""
+
 from __future__ import annotations
 
 import hashlib
