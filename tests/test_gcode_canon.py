@@ -107,8 +107,8 @@ def test_error_after_a_lowered_construct_is_reported_at_its_source_line_and_word
 
 def test_an_unsupported_code_next_to_a_lowered_one_is_named():
     with pytest.raises(GCodeError) as info:
-        parse("G21 G0 X0 Y0\nG92 X0\nG41 D1 G1 X5 F10\nM2\n")
-    assert info.value.line == 3 and "G41" in info.value.msg
+        parse("G21 G0 X0 Y0\nG92 X0\nG33 X5 K1\nM2\n")
+    assert info.value.line == 3 and "G33" in info.value.msg
 
 
 def test_var_file_and_tool_table_errors_are_one_line(tmp_path):

@@ -248,6 +248,44 @@ def test_polar_coordinates(tmp_path, body):
     assert_same(tmp_path, HEAD + body + "M2\n")
 
 
+_COMP_PATH = ("G1 X10 F100\nY10\nX-10\nY20\nX10\nY30\nX0\nY40\nG3 Y50 J5\n"
+              "G2 X10 Y60 I10 J0\nG1 X20\nG3 X30 Y70 R10\nG1 Y80\n")
+
+
+@pytest.mark.parametrize("on, off", [
+    ("G42.1 D4", "G40 G1 Y90"), ("G41.1 D4", "G40 G1 X0 Y90"), ("G41.1 D-4", "G40 G1 Y90"),
+    ("G42 D1", "G40 G1 X40 Y90"), ("G41.1 D0", "G40 G1 Y90"),
+], ids=["right", "left", "negative-diameter", "tool-table", "zero-diameter"])
+def test_cutter_radius_compensation(tmp_path, on, off):
+    text = HEAD + f"{on}\n" + _COMP_PATH + off + "\nM2\n"
+    assert_same(tmp_path, text, tools={1: (0.0, 6.0)})
+
+
+def test_cutter_compensation_in_inch_and_inverse_time(tmp_path):
+    body = ("G20 G0 X0 Y0\nG42.1 D0.4\nG93 G1 X1 F30\nY1 F20\nX-1 F20\nY2 F40\nG94\nX1 F33\n"
+            "Y3\nX0\nY4\nG93 G3 Y5 J.5 F6\nG40 G94 G1 Y6 F25\n")
+    assert_same(tmp_path, HEAD + body + "M2\n")
+
+
+@pytest.mark.parametrize("text, message", [
+    ("G41.1 D4\nG1 X10 F10\nG2 X20 Y0 I5 J0\nG40\nG2 X30 I5 J0\n",
+     "The move just after exiting cutter compensation mode must be straight, not an arc"),
+    ("G41.1 D4\nG1 X10 F10\nG3 X12 Y0 I1 J0\n", "Tool radius not less than arc radius with comp"),
+    ("G41.1 D4\nG42.1 D4\n", "Cannot turn cutter radius comp on when on"),
+    ("G41.1 D4\nG81 X1 Z-1 R1 F10\n", "Cannot use canned cycles with cutter compensation on"),
+    ("G41.1 D4\nG1 X10 F10\nG18\n", "Cannot change planes with cutter radius compensation on"),
+])
+def test_cutter_compensation_refusals_match_linuxcnc(tmp_path, text, message):
+    prog = tmp_path / "bad.ngc"
+    prog.write_text("G21 G90 G0 X0 Y0 Z0\n" + text + "M2\n")
+    r = subprocess.run(["rs274", "-g", str(prog)], capture_output=True, text=True, timeout=60,
+                       cwd=tmp_path, stdin=subprocess.DEVNULL)
+    assert message.lower() in (r.stdout + r.stderr).lower(), "LinuxCNC refuses it too"
+    with pytest.raises(trajgen.GCodeError) as info:
+        trajgen.parse(prog)
+    assert message.lower() in info.value.msg.lower()
+
+
 def test_pauses_keep_the_program_going(tmp_path):
     text = HEAD + "G1 X1 F100\nM0\nG1 X2\nM1\nG1 X3 M60\nG1 X4\nM2\n"
     prog = assert_same(tmp_path, text)

@@ -31,6 +31,7 @@ from scipy.interpolate import BSpline
 
 from ..errors import GCodeError
 from .codes import SEQUENTIAL, G, g_name
+from .cutter import Segment, corner, offset
 from .lexer import format_number, lex_line
 from .setup import (
     ACTIVE_SYSTEM, G28_HOME, G30_HOME, G5X_BASE, G92_BASE, MachineSetup, Tool,
@@ -55,8 +56,10 @@ _MOTION = {G.RAPID, G.LINE, G.ARC_CW, G.ARC_CCW, G.CYCLE_OFF} | _CYCLES | _SPLIN
 _AXIS_USERS = {G.SET_OFFSETS: "G10", G.HOME: "G28", G.HOME_2: "G30", G.LOCAL_OFFSET: "G52",
                G.AXIS_OFFSET: "G92"}
 _PASS_G = {G.PLANE_XY, G.PLANE_XZ, G.PLANE_YZ, G.INCH, G.MM, G.INVERSE_TIME, G.UNITS_PER_MINUTE,
-           G.EXACT_STOP, G.EXACT_PATH, G.BLEND, G.CUTTER_COMP_OFF, G.SURFACE_SPEED,
-           G.SPINDLE_RPM, G.EXACT_STOP_BLOCK}
+           G.EXACT_STOP, G.EXACT_PATH, G.BLEND, G.SURFACE_SPEED, G.SPINDLE_RPM,
+           G.EXACT_STOP_BLOCK}
+_COMP = {G.CUTTER_COMP_OFF: 0, G.CUTTER_COMP_LEFT: 1, G.CUTTER_COMP_RIGHT: -1,
+         G.CUTTER_COMP_LEFT_DYNAMIC: 1, G.CUTTER_COMP_RIGHT_DYNAMIC: -1}
 _STOPS = {0, 1, 2, 30, 60}  # M codes
 _WORK_SYSTEMS = {G.G54: 1, G.G55: 2, G.G56: 3, G.G57: 4, G.G58: 5, G.G59: 6, G.G59_1: 7,
                  G.G59_2: 8, G.G59_3: 9}
@@ -182,6 +185,14 @@ class _Canon:
         self.map: list[int] = []
         self.ended = False
         self.nurbs: list | None = None
+        self.comp_side = 0            # cutter radius compensation: +1 G41 left, -1 G42 right
+        self.comp_r = 0.0
+        self.comp_entry = self.comp_exit = False
+        self.comp_buf: dict | None = None   # the last compensated move, until the next is known
+        self.comp_last: Segment | None = None
+        self.comp_queue: list[tuple[str, int]] = []
+        self.tool: list[float] = [0.0] * 6  # where the tool is while compensating
+        self._flushing = False
         self.last_spline_pq: tuple[float, float] | None = None
         self.prev_motion: int | None = None
 
@@ -220,6 +231,9 @@ class _Canon:
         return AXES[k] + _number(v if _ROTARY[k] else v / self.scale)
 
     def emit(self, text: str):
+        if self.comp_buf is not None and not self._flushing:
+            self.comp_queue.append((text, self.line))  # after the held compensated move
+            return
         self.out.append(text)
         self.map.append(self.line)
 
@@ -255,12 +269,13 @@ class _Canon:
                 continue
             block = _Block(words, n + 1)
             unsupported = [c for c in block.codes() if c not in _MOTION | _PASS_G | set(
-                _AXIS_USERS) | _OTHER_G and c not in _WORK_SYSTEMS]
+                _AXIS_USERS) | _OTHER_G | set(_COMP) and c not in _WORK_SYSTEMS]
             foreign = set(block.w) - set(_LETTERS)
             if block.repeated or unsupported or foreign:
                 self.emit(raw)  # the vectorised passes report it in their words
                 continue
             self.block(block)
+        self.comp_flush()
         self.out.insert(0, "G90 G91.1")
         self.map.insert(0, 1)
         return self.out, self.map
@@ -308,14 +323,18 @@ class _Canon:
             self.emit("G4P" + format_number(w["P"]))
         for c in (G.PLANE_XY, G.PLANE_XZ, G.PLANE_YZ):
             if c in codes:
+                if self.comp_side and c != self.plane:
+                    raise b.fail("Cannot change planes with cutter radius compensation on",
+                                 code=c)
                 self.plane = c
                 words.append(g_name(c))
         for c in (G.INCH, G.MM):
             if c in codes:
                 self.scale = 25.4 if c == G.INCH else 1.0
                 words.append(g_name(c))
-        if G.CUTTER_COMP_OFF in codes:
-            words.append("G40")
+        for c in _COMP:
+            if c in codes:
+                self.compensation(b, c)
         for c in (G.SURFACE_SPEED, G.SPINDLE_RPM):
             if c in codes:
                 words.append(g_name(c))
@@ -482,7 +501,14 @@ class _Canon:
             raise b.fail("Cannot use axis values with G5.3", letter=next(
                 a for a in AXES + POLAR_WORDS if a in b.w))
         if code in _SPLINES:
+            if self.comp_side:
+                raise b.fail("not supported: splines with cutter radius compensation",
+                             code=code)
             self.spline(b, end)
+            return
+        self.comp_exit = False
+        if self.comp_side:
+            self.comp_move(b, code, end, None, self.take_prefix())
             return
         self.move(code, end, self.take_prefix(), given)
 
@@ -499,6 +525,16 @@ class _Canon:
         extra = ""
         if "P" in w:
             extra += "P" + format_number(w["P"])
+        if self.comp_exit:
+            raise b.fail("The move just after exiting cutter compensation mode must be straight, "
+                         "not an arc", code=self.motion)
+        if self.comp_side:
+            if "P" in w and w["P"] != 1:
+                raise b.fail("not supported: arcs of several turns with cutter compensation",
+                             letter="P")
+            self.comp_move(b, self.motion, end, self.arc_centre(b, end),
+                           self.take_prefix() + extra)
+            return
         if "R" in w:
             arc = "R" + format_number(w["R"])
         else:
@@ -519,6 +555,9 @@ class _Canon:
         self.move(self.motion, end, self.take_prefix() + extra, given, arc=arc)
 
     def g53(self, b: _Block):
+        if self.comp_side:
+            raise b.fail("Cannot use G53 with cutter radius compensation on",
+                         code=G.MACHINE_COORDINATES)
         if self.motion not in (0, 10):
             raise b.fail("Must use G0 or G1 with G53", code=G.MACHINE_COORDINATES)
         if self.incremental:
@@ -533,6 +572,9 @@ class _Canon:
         self.move(self.motion, self.from_machine_spindle(m), self.take_prefix(), given)
 
     def axis_user(self, b: _Block, code: int):
+        if self.comp_side and code in (G.HOME, G.HOME_2):
+            raise b.fail(f"Cannot use {g_name(code)} with cutter radius compensation on",
+                         code=code)
         if code in (G.HOME, G.HOME_2):
             self.home_return(b, code)
         elif code == G.AXIS_OFFSET:
@@ -672,6 +714,8 @@ class _Canon:
     def canned(self, b: _Block):
         """G73, G74, G81-G89 as LinuxCNC's ``convert_cycle_xy`` (and its YZ, XZ versions)."""
         motion = self.motion
+        if self.comp_side:
+            raise b.fail("Cannot use canned cycles with cutter compensation on", code=motion)
         name = g_name(motion)
         w = b.w
         if self.feed == 0.0:
@@ -929,3 +973,145 @@ class _Canon:
             if k == n:
                 target = list(end)
             self.move(10, target, self.take_prefix() if k == 1 else "", (0, 1))
+
+    # ------------------------------------------------------------------ cutter compensation
+    def compensation(self, b: _Block, code: int):
+        """G40 / G41 / G42 / G41.1 / G42.1 (LinuxCNC: D the tool number, or the diameter with .1;
+        a negative diameter swaps the side)."""
+        side = _COMP[code]
+        if side == 0:
+            if self.comp_side:
+                self.comp_flush()
+                self.comp_exit = True
+            self.comp_side = 0
+            return
+        if self.comp_side:
+            raise b.fail("Cannot turn cutter radius comp on when on", code=code)
+        if self.plane != G.PLANE_XY:
+            raise b.fail("not supported: cutter radius compensation outside the XY plane",
+                         code=code)
+        if code in (G.CUTTER_COMP_LEFT_DYNAMIC, G.CUTTER_COMP_RIGHT_DYNAMIC):
+            if "D" not in b.w:
+                raise b.fail(f"D word missing with {g_name(code)}", code=code)
+            diameter = b.w["D"] * self.scale
+        else:
+            number = int(b.w["D"]) if "D" in b.w else self.current_tool
+            diameter = self.s.tool(number).diameter
+            if not self.s.tools:
+                self.note("G41/G42 without a tool table: tool diameter 0")
+        if diameter < 0:
+            side, diameter = -side, -diameter
+        self.comp_side, self.comp_r = side, diameter / 2
+        self.comp_entry, self.comp_exit = True, False
+        self.comp_last = None
+        self.tool = list(self.pos)
+        self.note("cutter radius compensation (G41/G42) applied as LinuxCNC does")
+
+    def arc_centre(self, b: _Block, end):
+        """Programmed XY centre of an arc in the XY plane (I J or R format)."""
+        w = b.w
+        if "R" in w:
+            r = w["R"] * self.scale
+            x0, y0, x1, y1 = self.pos[0], self.pos[1], end[0], end[1]
+            d = math.hypot(x1 - x0, y1 - y0)
+            if d == 0:
+                raise b.fail("Current point same as end point of arc", letter="R")
+            h = math.sqrt(max(r * r - d * d / 4, 0.0))
+            side = (1 if self.motion == G.ARC_CCW else -1) * (-1 if r < 0 else 1)
+            return ((x0 + x1) / 2 - side * h * (y1 - y0) / d,
+                    (y0 + y1) / 2 + side * h * (x1 - x0) / d)
+        if not any(c in w for c in "IJ"):
+            raise b.fail("R, I, J and K words all missing for arc", code=self.motion)
+        centre = []
+        for k, letter in ((0, "I"), (1, "J")):
+            v = w.get(letter, 0.0) * self.scale
+            centre.append(v if self.arc_absolute else self.pos[k] + v)
+        return tuple(centre)
+
+    def comp_move(self, b: _Block, code: int, end, centre, words: str):
+        """A move under compensation: offset it, resolve the corner with the move held before."""
+        p0, p1 = (self.pos[0], self.pos[1]), (end[0], end[1])
+        if centre is None and math.dist(p0, p1) == 0:  # no XY motion: the tool keeps its XY
+            self.comp_flush()
+            target = list(end)
+            target[0], target[1] = self.tool[0], self.tool[1]
+            self.emit_tool(code, target, words)
+            self.pos = list(end)
+            return
+        seg = Segment(p0, p1, centre, code == G.ARC_CCW)
+        if self.comp_entry:
+            if centre is not None:
+                raise b.fail("not supported: an arc as the entry move of cutter compensation",
+                             code=code)
+            # the tool goes straight from where it is; a concave corner after the entry cuts
+            # the offset of the programmed entry line (as LinuxCNC)
+            offset(seg, self.comp_side, self.comp_r)
+            self.comp_entry = False
+        else:
+            err = offset(seg, self.comp_side, self.comp_r)
+            if err:
+                raise b.fail(err, code=code)
+            held = self.comp_buf["seg"] if self.comp_buf else self.comp_last
+            if held is not None:
+                kind, value = corner(held, seg, self.comp_side)
+                if kind == "error":
+                    raise b.fail(value, code=code)
+                if kind == "cut" and self.comp_buf is not None:
+                    held.q1 = value
+                    seg.q0 = value
+                    self.comp_flush()
+                else:
+                    self.comp_flush()
+                    if kind == "arc":
+                        target = list(self.tool)
+                        target[0], target[1] = seg.q0
+                        cx, cy = seg.p0
+                        self.emit_tool(G.ARC_CCW if value else G.ARC_CW, target,
+                                       self.g93_feed(), centre=(cx, cy))
+                    elif kind == "cut":
+                        seg.q0 = (self.tool[0], self.tool[1])
+        self.comp_buf = {"seg": seg, "code": code, "end": list(end), "words": words,
+                         "line": self.line}
+        self.pos = list(end)
+
+    def g93_feed(self) -> str:
+        """F of an inserted corner arc: the feed of the move after it (needed under G93, and
+        after a G94 that cleared the feed)."""
+        return "F" + format_number(self.feed) if self.feed else ""
+
+    def emit_tool(self, code: int, target, words: str, centre=None):
+        """Emit a move of the tool from ``self.tool`` to ``target`` (program coordinates)."""
+        saved = self.pos
+        self.pos = list(self.tool)
+        arc = ""
+        if centre is not None:
+            c = self.to_out([centre[0], centre[1]] + self.tool[2:])
+            here = self.pos_out()
+            arc = "I" + _number((c[0] - here[0]) / self.scale) + \
+                "J" + _number((c[1] - here[1]) / self.scale)
+        self._flushing = True
+        try:
+            self.move(code, target, words, (0, 1), arc=arc)
+        finally:
+            self._flushing = False
+        self.tool = list(target)
+        self.pos = saved
+
+    def comp_flush(self):
+        """Emit the held compensated move, then the lines that came after it."""
+        buf, self.comp_buf = self.comp_buf, None
+        queue, self.comp_queue = self.comp_queue, []
+        line = self.line
+        if buf is not None:
+            seg = buf["seg"]
+            target = list(buf["end"])
+            target[0], target[1] = seg.q1
+            self.line = buf["line"]
+            self.emit_tool(buf["code"], target, buf["words"], seg.centre)
+            self.comp_last = seg
+        self._flushing = True
+        for text, ln in queue:
+            self.line = ln
+            self.emit(text)
+        self._flushing = False
+        self.line = line
