@@ -198,6 +198,18 @@ def _parse_text(text: str, display: str, setup: MachineSetup, setup_given: bool)
             lines, source_line = parser.text.split("\n"), None
     else:
         lines, source_line = expanded
+        source_raw = parser.text.split("\n")
+        flat = _Parser("\n".join(lines), detect=parser.detect)
+        try:  # expanded lines without sequential constructs: straight to the vectorised passes
+            program = flat.parse()
+        except _NeedsCanon:
+            pass
+        except GCodeError as err:
+            raise _remap(err, np.asarray(source_line), lines, source_raw) from None
+        else:
+            program["line"] = np.asarray(source_line, dtype=np.int32)[program["line"] - 1]
+            program["lines"] = len(source_raw)
+            return program
     source_raw = parser.text.split("\n")
     notes: dict[str, None] = {}
     try:
