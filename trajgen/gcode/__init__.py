@@ -21,10 +21,15 @@ parser
     state that only a sequential reading can carry.
 canon
     The sequential interpreter for the constructs that need it (work offsets, G10, G92, G52,
-    G53, G28 / G30, tool length offsets, canned cycles, polar coordinates, splines): it lowers
-    them to plain absolute moves that the vectorised passes then read.
+    G53, G28 / G30, tool length offsets, canned cycles, polar coordinates, splines, cutter
+    radius compensation): it lowers them to plain absolute moves that the vectorised passes
+    then read.
+cutter
+    Plane geometry of cutter radius compensation (G41 / G42) as LinuxCNC does it.
 setup
     LinuxCNC's parameter file (``.var``) and tool table (``.tbl``).
+linuxcnc
+    The optional back end that reads a program through LinuxCNC's ``rs274``.
 
 ``from trajgen.gcode import Program, parse, AXES, ...`` is the public interface.
 """

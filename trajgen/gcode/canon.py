@@ -2,10 +2,12 @@
 
 Work offsets (G54-G59.3, G10 L2 / L20 with the XY rotation R), G92 / G92.1 / G92.2 / G92.3,
 G52, machine-coordinate moves (G53), the returns G28 / G30 (and G28.1 / G30.1), tool length
-offsets (G43 / G43.1 / G43.2 / G49 with T, M6, M61 and G10 L1 / L10 / L11) and the canned
-cycles G73, G74, G81-G89 (G80, G98 / G99, L repeats, incremental mode, every plane) follow
-LinuxCNC's interpreter (``rs274ngc``: ``interp_convert.cc``, ``interp_cycles.cc``; LinuxCNC
-documentation "G Codes" and "Coordinate Systems").
+offsets (G43 / G43.1 / G43.2 / G49 with T, M6, M61 and G10 L1 / L10 / L11), the canned
+cycles G73, G74, G81-G89 (G80, G98 / G99, L repeats, incremental mode, every plane), polar
+coordinates (@ ^), splines (G5, G5.1, G5.2 / G5.3) and cutter radius compensation (G40-G42.1,
+:mod:`trajgen.gcode.cutter`) follow LinuxCNC's interpreter (``rs274ngc``:
+``interp_convert.cc``, ``interp_cycles.cc``; LinuxCNC documentation "G Codes" and "Coordinate
+Systems"), checked against LinuxCNC 2.9's ``rs274`` (tests/test_rs274_diff.py).
 
 A program that uses any of them is *lowered* here to plain G-code: every move becomes an
 absolute ``G0``/``G1``/``G2``/``G3`` line in the program's units, every canned cycle its
