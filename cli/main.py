@@ -230,9 +230,9 @@ def check(
             mach = mach.with_limits(limits)
     for path in inputs:
         try:
-            result = trajgen.convert(_program(path, var_file, tool_table, interpreter), mach, period=period,
-                                     retime=retime, max_samples=max_samples,
-                                     **_blend(blend_tol, blend_tol_rot))
+            program = _program(path, var_file, tool_table, interpreter)
+            result = trajgen.convert(program, mach, period=period, retime=retime,
+                                     max_samples=max_samples, **_blend(blend_tol, blend_tol_rot))
         except _user_errors() as exc:
             failures += 1
             if as_json:
