@@ -29,6 +29,8 @@ class Group(IntEnum):
 class G(IntEnum):
     """G codes by name; the value is the code times 10 (G64 is 640, G59.3 is 593)."""
 
+    __hash__ = int.__hash__  # C-level hashing: the sequential path tests codes in sets per line
+
     RAPID = 0
     LINE = 10
     ARC_CW = 20
