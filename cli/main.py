@@ -86,6 +86,17 @@ def _progress(quiet: bool, total: int):
                     console=Console(stderr=True), transient=True)
 
 
+def _program(path: Path, var_file: Optional[Path], tool_table: Optional[Path],
+             interpreter: str = "trajgen"):
+    """The program to convert: its path, or parsed with LinuxCNC's parameter file / tool table
+    or through LinuxCNC's interpreter."""
+    if var_file is None and tool_table is None and interpreter == "trajgen":
+        return path
+    import trajgen
+
+    return trajgen.parse(path, var_file=var_file, tool_table=tool_table, interpreter=interpreter)
+
+
 @app.command()
 def convert(
     inputs: List[Path] = typer.Argument(..., help="G-code programs to convert."),
@@ -116,9 +127,17 @@ def convert(
     simulate_: bool = typer.Option(False, "--simulate",
                                    help="Also run each command file through the machine's "
                                         "digital twin: report in OUTDIR/<name>_report/."),
+    var_file: Optional[Path] = typer.Option(
+        None, "--var-file", help="LinuxCNC parameter file (.var, mm): work offsets, G28/G30."),
+    tool_table: Optional[Path] = typer.Option(
+        None, "--tool-table", help="LinuxCNC tool table (.tbl, mm): tool lengths for G43."),
+    interpreter: str = typer.Option(
+        "trajgen", "--interpreter",
+        help="G-code interpreter: trajgen, or linuxcnc (LinuxCNC's rs274, when installed)."),
     quiet: bool = typer.Option(False, "-q", "--quiet", help="No progress, no summary lines."),
 ):
     """Convert programs into command files (one per input, written atomically)."""
+    _check_choice("--interpreter", interpreter, ("trajgen", "linuxcnc"))
     _check_choice("--format", fmt, FORMAT_CHOICES)
     _check_choice("--retime", retime, RETIME_CHOICES)
     _check_choice("--compensate", compensate, COMPENSATE_CHOICES)
@@ -141,7 +160,8 @@ def convert(
             if bar:
                 bar.update(task, description=f"converting {path.name}")
             try:
-                result = trajgen.convert(path, mach, period=period, retime=retime,
+                program = _program(path, var_file, tool_table, interpreter)
+                result = trajgen.convert(program, mach, period=period, retime=retime,
                                          compensate=compensate, max_samples=max_samples,
                                          allow_limit_scale=allow_limit_scale,
                                          run_log=run_log, learn_from=learn_from,
@@ -155,7 +175,7 @@ def convert(
                                f"{s['moves']} moves ({retime}, {compensate})")
                 if simulate_:
                     report = outdir / f"{path.stem}_report"
-                    sim = trajgen.simulate(result, mach, path, out_dir=report,
+                    sim = trajgen.simulate(result, mach, program, out_dir=report,
                                            **_blend(blend_tol, blend_tol_rot))
                     if not quiet:
                         _print_metrics(report, sim.metrics)
@@ -187,10 +207,18 @@ def check(
         None, "--blend-tol-rot", help="Rotary blending tolerance, deg (default 0.0057)."),
     max_samples: int = typer.Option(100_000_000, "--max-samples",
                                     help="Refuse programs longer than this many samples."),
+    var_file: Optional[Path] = typer.Option(
+        None, "--var-file", help="LinuxCNC parameter file (.var, mm): work offsets, G28/G30."),
+    tool_table: Optional[Path] = typer.Option(
+        None, "--tool-table", help="LinuxCNC tool table (.tbl, mm): tool lengths for G43."),
+    interpreter: str = typer.Option(
+        "trajgen", "--interpreter",
+        help="G-code interpreter: trajgen, or linuxcnc (LinuxCNC's rs274, when installed)."),
     as_json: bool = typer.Option(False, "--json", help="One JSON object per input."),
     quiet: bool = typer.Option(False, "-q", "--quiet", help="Only errors."),
 ):
     """Parse and validate programs against a machine and print their summary."""
+    _check_choice("--interpreter", interpreter, ("trajgen", "linuxcnc"))
     _check_choice("--retime", retime, RETIME_CHOICES)
     limits = _parse_limits(limit)
     failures = 0
@@ -202,7 +230,8 @@ def check(
             mach = mach.with_limits(limits)
     for path in inputs:
         try:
-            result = trajgen.convert(path, mach, period=period, retime=retime,
+            program = _program(path, var_file, tool_table, interpreter)
+            result = trajgen.convert(program, mach, period=period, retime=retime,
                                      max_samples=max_samples, **_blend(blend_tol, blend_tol_rot))
         except _user_errors() as exc:
             failures += 1

@@ -82,9 +82,44 @@ def test_program_end_stops_reading():
     assert any("ignored" in n and "after the program end" in n for n in p.notes)
 
 
-@pytest.mark.parametrize("end", ["M2", "M30", "M0", "M1", "M02"])
+@pytest.mark.parametrize("end", ["M2", "M30", "M02", "M030"])
 def test_all_program_ends(end):
     assert len(parse(f"G1 X1 F10\n{end}\nG1 X2\n")) == 1
+
+
+@pytest.mark.parametrize("code", [0, 1, 60])
+def test_pause_codes_do_not_end_the_program(code):
+    # LinuxCNC: M0/M1/M60 stop and wait for cycle start; the program goes on after them
+    p = parse(f"G21 G1 X1 F10\nM{code}\nG1 X2\nG1 X3\nM2\n")
+    assert p.end[:, 0].tolist() == [1.0, 2.0, 3.0]
+    assert p.pause.tolist() == [code, -1, -1]
+    assert p.exact_stop.tolist() == [True, False, False]
+
+
+def test_pause_on_a_motion_line_acts_after_the_move():
+    p = parse("G21 G1 X1 F10\nG1 X2 M0\nG1 X3\nM2\n")
+    assert p.pause.tolist() == [-1, 0, -1]
+
+
+def test_pause_before_any_move_is_noted():
+    p = parse("G21\nM0\nG1 X1 F10\nM2\n")
+    assert p.pause.tolist() == [-1]
+    assert any("before the first move" in n for n in p.notes)
+
+
+def test_pause_in_a_later_chunk_attaches_to_the_previous_chunk(monkeypatch):
+    import trajgen.gcode.parser as g
+
+    monkeypatch.setattr(g, "_CHUNK_BYTES", 16)
+    p = parse("G21 G1 X1 F10\nG1 X2\nG1 X3\nM1\nG1 X4\nM2\n")
+    assert p.pause.tolist() == [-1, -1, 1, -1]
+    assert p.exact_stop.tolist() == [False, False, True, False]
+
+
+def test_user_m_codes_are_ignored_with_a_note():
+    p = parse("G21 G1 X1 F10\nM101\nG1 X2\nM2\n")
+    assert len(p) == 2
+    assert any("M101" in n and "user M code" in n for n in p.notes)
 
 
 def test_ignored_words_listed_once():
@@ -207,7 +242,6 @@ def test_len_and_source(tmp_path):
 
 
 @pytest.mark.parametrize("text,line,col,words", [
-    ("G1 X1 F1\nG5.2 X1\n", 2, 1, "G5.2 NURBS is not supported"),
     ("G1 X1 F1\nG7.5 X1\n", 2, 1, "unknown G code G7.5"),
     ("G0 G1 X1 F1\n", 1, 4, "two G codes of one modal group"),
     ("G17 G18 G1 X1 F1\n", 1, 5, "two G codes of one modal group"),
@@ -245,11 +279,9 @@ def test_len_and_source(tmp_path):
     ("X1\n", 1, 1, "axis words with no motion mode"),
     ("G1 X1 F1\nG90.1 G2 X2 Y0 J0 F1\n", 2, 1, "I word missing in an absolute-centre"),
     ("G2 X1 Y0 I1 P1.5 F1\n", 1, 13, "arc P (number of turns) must be an integer"),
-    ("G28 Z0\n", 1, 1, "G28 return to the reference position is not supported"),
-    ("G41 D1 G1 X1 F1\n", 1, 1, "G41 cutter radius compensation is not supported"),
+    ("G38.2 Z-1 F1\n", 1, 1, "G38.2 probing is not supported"),
     ("G1 X1 F1\n$H\n", 2, 1, "controller command '$'"),
-    ("G1 X1 F1 @5\n", 1, 10, "polar coordinate words"),
-    ("G54 G1 X1 F1\nG55 X2\n", 2, 1, "switching work offsets"),
+    ("G1 X1 F1 @5\n", 1, 10, "Cannot use polar coordinates with X or Y words"),
 ])
 def test_errors_name_line_column_and_problem(text, line, col, words):
     err = error_of(text)
@@ -298,7 +330,7 @@ def test_non_utf8_byte_in_a_comment_is_fine_outside_is_an_error():
 
 
 def test_long_program_in_chunks_matches_small_pieces(monkeypatch):
-    import trajgen.gcode as g
+    import trajgen.gcode.parser as g
 
     lines = ["G21 G90", "G0 X0 Y0 Z1"]
     for i in range(3000):
