@@ -309,9 +309,12 @@ def test_flat_parse_errors_name_the_source_line_and_column():
         parse_ngc(prog, name="prog.ngc")
 
 
-def test_polar_words_reach_the_parser_which_names_them():
-    with pytest.raises(GCodeError, match=r"^<program>:2:9: not supported: polar coordinate"):
-        parse_ngc("G1 X1 F100\nG91 G81 ^[360/17] R.1 Z-0.5 L17")
+def test_polar_words_reach_the_parser_through_the_expansion():
+    """``^[360/17]`` is expanded to a number, and the front end reads the polar word (a
+    canned cycle repeated 17 times, every move from source line 2)."""
+    prog = parse_ngc("G1 X1 F100\nG91 G81 @1 ^[360/17] R.1 Z-0.5 L17")
+    assert set(prog.line[1:].tolist()) == {2}
+    assert len(prog) > 17
 
 
 # ------------------------------------------------------------------ parse_ngc
