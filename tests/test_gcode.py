@@ -272,6 +272,7 @@ def test_len_and_source(tmp_path):
     ("G1 X[1 + #<_nope>] F1\n", 1, 10, "Named parameter #<_nope> not defined"),
     ("G1 X[1 EQ] F1\n", 1, 10, "Bad number format"),
     ("G1 X1 F1\nX[1/0]\n", 2, 4, "Attempt to divide by zero"),
+    ("G1 X1 F100\nG92 E0\n", 2, 5, "unknown word E"),  # a printer's G92: the word, not G92
     ("G1 X1 F1 K1\n", 1, 10, "K word with no arc"),
     ("G61 R0.5\n", 1, 5, "R word with no arc"),
     ("G1 X1 F1 P2\n", 1, 10, "P word with no G code"),

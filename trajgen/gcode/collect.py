@@ -17,6 +17,8 @@ class Priority(IntEnum):
     CODE = 2               # unknown, refused or malformed G / M code
     MODAL_GROUP = 3        # two codes of one modal group
     LETTER = 4             # unknown word letter
+    PASSED_ON = 5          # a code the sequential interpreter handles, left on a line that it
+                           # passed on for another word's error (that error is the one to show)
     WORDS = 10             # axis words without a motion mode, dwell words
     WORD_USE = 11          # a word no code on the line uses
     FEED = 12              # missing or zero feed rate

@@ -51,7 +51,7 @@ from .arcs import ArcBlock, arc_centres
 from .canon import CANON_G, CANON_G_SETUP, CANON_M_SETUP, POLAR_WORDS, lower
 from .codes import (
     _G, G, Group, _G_GROUP, _G_OK, _IGNORED_LETTERS, _KNOWN_LETTER, _LETTER_INDEX, _LETTER_LUT,
-    _M_GROUP_LUT, _UNKNOWN_LETTERS, _USED,
+    _M_GROUP_LUT, _UNKNOWN_LETTERS, _USED, SEQUENTIAL,
 )
 from .collect import ErrorCollector, Priority
 from .lexer import column_of, format_number, lex_line
@@ -489,7 +489,7 @@ class _Parser:
             ln = int(gl[k])
             msg = _G[int(g10[k])][1]
             nth = int(np.count_nonzero(gl[:k] == ln))
-            errors.append((ln, Priority.CODE,
+            errors.append((ln, Priority.PASSED_ON if int(g10[k]) in SEQUENTIAL else Priority.CODE,
                            lambda ln=ln, msg=msg, nth=nth: self.error_at(ln, "G", msg, nth)))
         # G80 beside another motion code on its line (a common CAM habit) is redundant: drop it
         motion_g = (group == Group.MOTION) & ~bad_g
