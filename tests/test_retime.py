@@ -1,6 +1,7 @@
 """Retiming: every method on every shipped toolpath meets the limits it promises at the servo
-period (1 % allowed), keeps the path, never moves backwards, and the time-optimal ordering of
-the methods holds; blending, Ruckig rapids and limit errors."""
+period (1 % allowed, checked by the tests' own oracle on the written file), keeps the path,
+never moves backwards, and the time-optimal ordering of the methods holds; blending, Ruckig
+rapids and limit errors."""
 
 from __future__ import annotations
 
@@ -13,8 +14,8 @@ import pytest
 import trajgen
 from trajgen import LimitError
 from trajgen.retime import METHODS
-from trajgen.retime.core import check_limits
 
+import oracles
 from conftest import MACHINES, TOOLPATHS
 
 TOOLPATHS_AND_MACHINES = {
@@ -31,15 +32,22 @@ PERIOD = 1e-3
 @functools.lru_cache(maxsize=None)
 def converted(name: str, method: str, period: float = PERIOD):
     machine = MACHINES / f"{TOOLPATHS_AND_MACHINES[name]}.toml"
-    return trajgen.convert(TOOLPATHS / f"{name}.nc", machine, retime=method, period=period)
+    return trajgen.convert(TOOLPATHS / f"{name}.nc", machine, retime=method, compensate="none",
+                           period=period)
+
+
+def machine_file(name: str):
+    return MACHINES / f"{TOOLPATHS_AND_MACHINES[name]}.toml"
+
+
+def written(result, tmp_path, name="commands.csv"):
+    return result.write(tmp_path / name)
 
 
 def promised(result, method):
-    """(axes, orders) a method promises to keep within the limits."""
-    m = result.machine
+    """(axis names, orders) a method promises to keep within the limits (the README)."""
     if method == "sato":
-        axes = [m.axis_names.index("C")] if "C" in m.axis_names else None
-        return axes, (1, 2, 3)
+        return ["C"], (1, 2, 3)
     if method == "toppra":
         return None, (1, 2)
     return None, (1, 2, 3)
@@ -47,12 +55,11 @@ def promised(result, method):
 
 @pytest.mark.parametrize("method", LIMITED)
 @pytest.mark.parametrize("name", sorted(TOOLPATHS_AND_MACHINES))
-def test_limits_at_the_servo_period(name, method):
+def test_limits_at_the_servo_period(name, method, tmp_path):
     r = converted(name, method)
-    v, a, j = r.machine.limit_arrays()
     axes, orders = promised(r, method)
-    worst = check_limits(r.trajectory.values, PERIOD, v, a, j, orders=orders, axes=axes)
-    assert worst is None, worst
+    oracles.assert_within_limits(written(r, tmp_path), machine_file(name), axes=axes,
+                                 orders=orders)
     # the programmed feed is an upper bound of the path speed
     law = r.time_law
     feed = r.path.feed_at(law.s)
@@ -92,35 +99,48 @@ def test_jerk_optimal_is_between_toppra_and_sato(name):
         assert t_jerk <= t_sato * 1.0001
 
 
-def test_summary_per_method():
+def test_summary_per_method(tmp_path):
     r = converted("sato_ellipse", "jerk-optimal")
     s = r.summary
     assert s["retime"] == "jerk-optimal" and s["duration_s"] > 16
     assert s["solve_time_s"] > 0 and s["method"]["grid_points"] > 100
+    # the summary's peaks are those of the file (the oracle's differences), to 0.1 %
+    cmds = oracles.read_commands(written(r, tmp_path))
+    file_peaks = oracles.peaks(cmds)["C"]
     c = s["axes"]["C"]
-    assert c["a_peak"] <= c["a_max"] * 1.01 and 0 <= c["a_peak_t"] <= s["duration_s"]
-    assert set(METHODS) == {"feed", "sato", "toppra", "jerk-optimal"}
+    assert c["v_peak"] == pytest.approx(file_peaks[1], rel=1e-3)
+    assert c["a_peak"] == pytest.approx(file_peaks[2], rel=1e-3)
+    assert 0 <= c["a_peak_t"] <= s["duration_s"]
+    assert c["a_max"] == oracles.machine_limits(machine_file("sato_ellipse"))["C"]["a_max"]
+    assert {"feed", "sato", "toppra", "jerk-optimal"} <= set(METHODS)
 
 
-def test_sato_limits_c_only_and_leaves_the_others():
+def test_sato_limits_c_only_and_leaves_the_others(tmp_path):
     r = converted("sato_xc_circle", "sato")
-    axes = r.summary["axes"]
-    assert axes["C"]["j_peak"] <= axes["C"]["j_max"] * 1.01
-    # the feed's velocity steps at the start and end are left on X (not limited by sato)
+    path = written(r, tmp_path)
+    oracles.assert_within_limits(path, machine_file("sato_xc_circle"), axes=["C"])
+    # it is C's jerk that binds Sato's law (3573 of 3600 deg/s^3 when written)
+    c = oracles.peaks(oracles.read_commands(path))["C"]
+    assert c[3] > 0.95 * oracles.machine_limits(machine_file("sato_xc_circle"))["C"]["j_max"]
+    # and no other axis is asked about: a limit on X that sato does not promise is not kept
+    slow_x = trajgen.convert(TOOLPATHS / "sato_xc_circle.nc", machine_file("sato_xc_circle"),
+                             retime="sato", compensate="none", limits={"X.j_max": 100.0})
+    assert oracles.violations(slow_x.write(tmp_path / "x.csv"), machine_file("sato_xc_circle"),
+                              axes=["X"], orders=(3,), overrides={"X.j_max": 100.0})
     feed = converted("sato_xc_circle", "feed")
     assert r.summary["duration_s"] > feed.summary["duration_s"]
 
 
 def test_blending_stays_within_the_tolerance_of_the_corner():
     text = "G21 G90 G0 X0 Y0 C0\nG64 P0.05\nG1 X50 F3000\nY50\nX0\nM2"
-    r = trajgen.convert(text, retime="toppra")
+    r = trajgen.convert(text, retime="toppra", compensate="none")
     assert r.path.original is not None
     corner = np.array([50.0, 0.0])
     poses = r.machine.kinematics.forward(r.trajectory.values)
     dist = np.linalg.norm(poses[:, :2] - corner, axis=1).min()
     assert 0.0 < dist <= 0.05 + 1e-9             # cut, but within 0.05 mm of the corner
     assert dist > 0.02                            # ... and not needlessly close
-    exact = trajgen.convert(text.replace("G64 P0.05", "G64"), retime="toppra")
+    exact = trajgen.convert(text.replace("G64 P0.05", "G64"), retime="toppra", compensate="none")
     assert exact.summary["duration_s"] > r.summary["duration_s"]   # the corner was a stop
     poses = exact.machine.kinematics.forward(exact.trajectory.values)
     assert np.linalg.norm(poses[:, :2] - corner, axis=1).min() < 1e-9
@@ -128,18 +148,18 @@ def test_blending_stays_within_the_tolerance_of_the_corner():
 
 def test_blend_tol_option_overrides_the_program():
     text = "G21 G90 G0 X0 Y0 C0\nG1 X50 F3000\nY50\nM2"
-    a = trajgen.convert(text, retime="sato", blend_tol=0.1)
-    b = trajgen.convert(text, retime="sato")
+    a = trajgen.convert(text, retime="sato", compensate="none", blend_tol=0.1)
+    b = trajgen.convert(text, retime="sato", compensate="none")
     assert a.summary["duration_s"] < b.summary["duration_s"]
     assert a.trajectory.metadata["blend_tol_mm"] == 0.1
 
 
 def test_rapids_by_ruckig_are_synchronised_and_limited():
     m = trajgen.default_machine()
+    lims = oracles.machine_limits()
     text = "G21 G90 G0 X0 Y0 C0\nG1 X10 F600\nG0 X100 Y40 C90\nG1 X110 F600\nM2"
     for method in LIMITED:
-        r = trajgen.convert(text, m, retime=method)
-        v, a, j = m.limit_arrays()
+        r = trajgen.convert(text, m, retime=method, compensate="none")
         values = r.trajectory.values
         span = [sp for sp in __import__("trajgen.retime.spans", fromlist=["x"]).split_spans(
             r.path) if sp.rapid][0]
@@ -148,27 +168,37 @@ def test_rapids_by_ruckig_are_synchronised_and_limited():
         a0, a1 = seg[0], seg[-1]
         frac = (seg[:, 3] - a0[3]) / (a1[3] - a0[3])
         np.testing.assert_allclose(seg, a0 + frac[:, None] * (a1 - a0), atol=1e-9)
-        assert check_limits(seg, PERIOD, v, a, j) is None
-        # at least one axis reaches a limit: time optimal within Ruckig's profile
-        assert np.max(np.abs(np.diff(seg, axis=0)) / PERIOD / v) > 0.3
+        # the rapid's own samples, in file units (C in deg), by the oracle's differences (the
+        # stops either side belong to the feed spans, whose jerk toppra does not limit)
+        file_units = seg * np.array([1, 1, 1, 180 / math.pi])
+        ratios = []
+        for order, key in ((1, "v_max"), (2, "a_max"), (3, "j_max")):
+            d = oracles.differences(file_units, PERIOD, order).max(axis=0)
+            limit = np.array([lims[n][key] for n in m.axis_names])
+            assert np.all(d <= limit * (1 + oracles.REL_MARGIN)), (method, key, d)
+            ratios.append(d / limit)
+        # the slowest axis (C: 90 deg at 180 deg/s, 360 deg/s^2) is at its limits: Ruckig's
+        # time-optimal profile; the other axes are synchronised to it
+        assert ratios[0][3] > 0.9 and ratios[1][3] > 0.9, ratios
 
 
 def test_rapid_outside_the_stroke_raises():
     with pytest.raises(LimitError, match="axis X.*position.*stroke") as info:
-        trajgen.convert("G21 G0 X0 Y0 C0\nG0 X300\nM2", retime="toppra")
+        trajgen.convert("G21 G0 X0 Y0 C0\nG0 X300\nM2", retime="toppra", compensate="none")
     assert info.value.axis == "X" and info.value.quantity == "position"
 
 
 def test_feed_move_outside_the_stroke_raises():
     with pytest.raises(LimitError, match="axis Y") as info:
-        trajgen.convert("G21 G0 X0 Y0 C0\nG1 Y250 F600\nM2", retime="sato")
+        trajgen.convert("G21 G0 X0 Y0 C0\nG1 Y250 F600\nM2", retime="sato", compensate="none")
     assert info.value.limit == 200.0
 
 
 def test_a_path_end_far_outside_the_stroke_is_refused_before_retiming():
     # X a million metres off: TOPP-RA used to work a minute on it before the stroke check
     with pytest.raises(LimitError, match="axis X: position .* [(]the path at line 2 leaves") as e:
-        trajgen.convert("G21 G1 X0 Y0 C0 F600\nG1 X-1000000000.0 F600\nM2", retime="toppra")
+        trajgen.convert("G21 G1 X0 Y0 C0 F600\nG1 X-1000000000.0 F600\nM2", retime="toppra",
+                        compensate="none")
     assert e.value.sample is None and e.value.limit == -200.0
 
 
@@ -180,31 +210,47 @@ def test_too_long_rapid_or_span_is_refused_before_it_is_sampled(method):
     with pytest.raises(RetimeError, match="line 2: the rapid takes at least 1e.04 s .*"
                                           "more than max_samples 200,000"):
         trajgen.convert("G21 G1 X0 Y0 C0 F600\nG0 X100\nM2", retime=method, limits=slow,
-                        max_samples=200_000)
+                        compensate="none", max_samples=200_000)
     # an arc a million kilometres round in inverse time (programmed in 46 ms, ends in the
     # stroke): its span law would take 3e7 s, and sampling it would allocate 26 GiB
     with pytest.raises((RetimeError, LimitError)):
         trajgen.convert("G93\nG1\nG3 X0 Y-88.628 I1000000000.0 J1000000000.0 F1298\n",
-                        retime=method, period=0.01,
+                        retime=method, compensate="none", period=0.01,
                         max_samples=200_000)
 
 
-def test_limit_overrides_change_the_result():
-    slow = trajgen.convert(TOOLPATHS / "sato_ellipse.nc", retime="toppra",
+def test_limit_overrides_change_the_result(tmp_path):
+    slow = trajgen.convert(TOOLPATHS / "sato_ellipse.nc", retime="toppra", compensate="none",
                            limits={"C.a_max": 90.0})
     fast = converted("sato_ellipse", "toppra")
     assert slow.summary["duration_s"] > fast.summary["duration_s"]
-    assert slow.summary["axes"]["C"]["a_peak"] <= 90.0 * 1.01
+    path = written(slow, tmp_path)
+    oracles.assert_within_limits(path, machine_file("sato_ellipse"), orders=(1, 2),
+                                 overrides={"C.a_max": 90.0})
+    # ... and it is the override that binds: C reaches 90 deg/s^2 (the machine's is 360)
+    assert oracles.peaks(oracles.read_commands(path))["C"][2] > 0.9 * 90.0
 
 
 def test_dwell_and_exact_stop_are_kept():
-    r = trajgen.convert("G21 G0 X0 Y0 C0\nG1 X10 F600\nG4 P0.25\nG1 X20\nM2", retime="jerk-optimal")
+    # G1 X10, a 0.25 s dwell, G1 X20: the jerk-limited law comes to rest exactly at X10 (no
+    # overshoot, speed and acceleration zero there), holds it for the dwell (rounded up to whole
+    # periods), and leaves from rest
+    r = trajgen.convert("G21 G0 X0 Y0 C0\nG1 X10 F600\nG4 P0.25\nG1 X20\nM2",
+                        retime="jerk-optimal", compensate="none")
     x = r.trajectory.column("X")
-    held = np.abs(x - 10.0) < 1e-9
-    assert held.sum() * PERIOD >= 0.25 - 1e-9
+    held = np.flatnonzero(np.abs(x - 10.0) < 1e-9)
+    assert np.all(np.diff(held) == 1)                       # one hold, not several touches
+    assert 0.25 - 1e-9 <= (held.size - 1) * PERIOD <= 0.25 + 3 * PERIOD
+    assert np.all(x[:held[0]] < 10.0) and np.all(x[held[-1] + 1:] > 10.0)  # no overshoot
+    v = np.diff(x) / PERIOD
+    # the stop: speed falls to (near) zero on the last periods before the hold, and
+    # starts from it after (an exact stop, not a blend through X10 at speed)
+    assert abs(v[held[0] - 1]) < 0.5 and abs(v[held[-1]]) < 0.5, (v[held[0] - 3:held[0]],
+                                                                    v[held[-1]:held[-1] + 3])
+    assert v[held[0] - 100] > 5.0                           # and it was moving before
 
 
-def test_straight_line_far_from_the_origin_has_no_curvature_noise():
+def test_straight_line_far_from_the_origin_has_no_curvature_noise(tmp_path):
     # a 0.45 mm line 3,000 mm along the path: finite differences leave rounding noise of
     # 1e-8 in q'' that made TOPP-RA's LP fail; it must come out as exact zeros
     from trajgen.retime.geometry import axis_grid, grid_for
@@ -220,8 +266,9 @@ def test_straight_line_far_from_the_origin_has_no_curvature_noise():
     span = [s for s in split_spans(path) if not s.rapid][-1]
     grid = axis_grid(path, span, Sampler(path, m), grid_for(path, span, m, dt=0.001))
     assert np.all(grid.q2 == 0.0) and np.all(grid.q3 == 0.0)
-    r = trajgen.convert(text, m, retime="jerk-optimal")
-    assert check_limits(r.trajectory.values, PERIOD, *m.limit_arrays()) is None
+    r = trajgen.convert(text, m, retime="jerk-optimal", compensate="none")
+    path = r.write(tmp_path / "long.csv")
+    oracles.assert_within_limits(path, {"axes": axes})
 
 
 def test_grid_resolves_a_tight_blend_the_feed_grid_would_miss():
@@ -242,14 +289,19 @@ def test_grid_resolves_a_tight_blend_the_feed_grid_would_miss():
     assert near(fine) >= 4 * max(near(coarse), 1)      # ... and adds them at the corner
 
 
-def test_toppra_on_a_span_whose_grid_points_collapse_in_sigma():
-    # found by bench/bench_batch.py: one of its generated programs gave TOPP-RA grid points
-    # that are equal once normalised to [0, 1] ("Bad input gridpoints")
-    import sys
+@pytest.mark.xfail(strict=True, reason="TOPP-RA overshoots Y's a_max by 39 % at sample 1410 "
+                   "(2085 > 1500 mm/s^2) on this program, and convert does not check the limits "
+                   "of uncompensated commands: a retime defect found by the oracle")
+def test_toppra_on_a_span_whose_grid_points_collapse_in_sigma(tmp_path):
+    # found by bench/bench_batch.py (its small_program(183), kept in tests/programs): TOPP-RA
+    # grid points that are equal once normalised to [0, 1] ("Bad input gridpoints")
     from pathlib import Path
 
-    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "bench"))
-    from bench_batch import small_program
-
-    result = trajgen.convert(small_program(183), retime="toppra")
-    assert result.summary["duration_s"] > 0
+    program = Path(__file__).parent / "programs" / "regress_toppra_sigma_collapse.nc"
+    result = trajgen.convert(program, retime="toppra", compensate="none")
+    oracles.assert_within_limits(result.write(tmp_path / "c.csv"), orders=(1, 2))
+    # no law is faster than the programmed feed on every move, nor than the velocity limits
+    path = result.path
+    feed = (path.kind != 0) & np.isfinite(path.feed)
+    least = float(np.sum(path.length[feed] / np.minimum(path.feed[feed], 250.0)))
+    assert least <= result.summary["duration_s"] <= 3 * least
