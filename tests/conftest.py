@@ -1,4 +1,4 @@
-"""Shared fixtures: shipped data, the golden-file switch, the corpus location."""
+"""Shared fixtures: shipped data, the golden-file switch (and its diff), the corpus location."""
 
 from __future__ import annotations
 
@@ -41,19 +41,22 @@ def corpus_dir() -> Path | None:
     return None
 
 
-def compare_golden(path: Path, text: str, update: bool) -> None:
-    """Exact text comparison with a golden file (or rewrite it with --update-golden)."""
-    if update:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(text, encoding="utf-8", newline="\n")
+def compare_golden(path: Path, text: str, update: bool, method: str = "feed") -> None:
+    """Compare a command file with its golden file as numbers within the method's tolerance,
+    the header field by field (tests/golden.py); or rewrite it with --update-golden, printing
+    what changed at the end of the run."""
+    import golden
+
+    golden.compare(path, text, method, update)
+
+
+def pytest_terminal_summary(terminalreporter):
+    """--update-golden: print the diff of every golden file the run rewrote."""
+    import sys
+
+    golden = sys.modules.get("golden")
+    if golden is None or not golden.UPDATES:
         return
-    assert path.exists(), f"{path} missing: run pytest --update-golden and review the diff"
-    expected = path.read_text(encoding="utf-8")
-    if text != expected:
-        a, b = expected.splitlines(), text.splitlines()
-        first = next((i for i, (x, y) in enumerate(zip(a, b)) if x != y), min(len(a), len(b)))
-        raise AssertionError(
-            f"{path.name} differs from its golden file at line {first + 1}:\n"
-            f"  golden: {a[first] if first < len(a) else '<end>'}\n"
-            f"  now:    {b[first] if first < len(b) else '<end>'}\n"
-            "(if the change is intended: pytest --update-golden, and review the diff)")
+    terminalreporter.section("golden files rewritten (review this diff before committing)")
+    for _, text in golden.UPDATES:
+        terminalreporter.write_line(text)

@@ -1,8 +1,9 @@
 """Golden files: every shipped toolpath converted by every retime method on its machine,
-compared as text.
+compared as numbers within the method's tolerance and the header field by field
+(tests/golden.py states the tolerances and why).
 
 The goldens are made at a 10 ms servo period to keep them small; ``pytest --update-golden``
-rewrites them (review the diff in the same commit).
+rewrites them and prints what changed (review the diff in the same commit).
 """
 
 from __future__ import annotations
@@ -31,9 +32,9 @@ GOLDEN_PERIOD = 0.01
 def test_golden(name, method, tmp_path, update_golden):
     machine = TOOLPATH_MACHINES[name]
     result = trajgen.convert(TOOLPATHS / f"{name}.nc", machine and MACHINES / machine,
-                             period=GOLDEN_PERIOD, retime=method)
+                             period=GOLDEN_PERIOD, retime=method, compensate="none")
     out = result.write(tmp_path / f"{name}.csv")
-    compare_golden(GOLDEN / f"{name}.{method}.csv", out.read_text(), update_golden)
+    compare_golden(GOLDEN / f"{name}.{method}.csv", out.read_text(), update_golden, method)
 
 
 def test_shipped_toolpaths_are_what_the_generator_makes():

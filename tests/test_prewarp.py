@@ -83,17 +83,22 @@ def xc():
     return machine, TOOLPATHS / "sato_xc_circle.nc", headroom
 
 
-def _check_within_limits(result):
-    from trajgen.retime.core import check_limits
+def _check_within_limits(result, machine_file=MACHINES / "sato_xyc.toml"):
+    """The compensated commands, written and re-read, keep every v, a, j limit of the machine
+    file by the tests' own oracle (finite differences, 1 % + file rounding)."""
+    import tempfile
+    from pathlib import Path
 
-    v, a, j = result.machine.limit_arrays()
-    values = result.trajectory.values
-    assert check_limits(values, 1e-3, v, a, j) is None
+    import oracles
+
+    with tempfile.TemporaryDirectory() as folder:
+        oracles.assert_within_limits(result.write(Path(folder) / "c.csv"), machine_file)
 
 
 def test_inverse_cuts_the_contour_error_within_the_limits(xc):
     machine, program, headroom = xc
-    none = trajgen.convert(program, machine, retime="jerk-optimal", smooth=True,
+    none = trajgen.convert(program, machine, retime="jerk-optimal", compensate="none",
+                           smooth=True,
                            timing_limits=headroom)
     inv = trajgen.convert(program, machine, retime="jerk-optimal", compensate="inverse",
                           timing_limits=headroom)
@@ -143,7 +148,7 @@ def test_a_compensation_over_a_limit_is_refused_or_slowed(xc):
 
 def test_unknown_strategy_names_the_known_ones():
     with pytest.raises(ValueError, match="static, corrected, inverse, optimal"):
-        trajgen.convert(TOOLPATHS / "sato_xc_circle.nc", compensate="magic")
+        trajgen.convert(TOOLPATHS / "sato_xc_circle.nc", retime="feed", compensate="magic")
 
 
 def test_learning_from_twin_runs_with_a_model_off_cuts_the_error(xc, tmp_path):
@@ -229,7 +234,7 @@ def test_the_optimal_measure_is_the_simulated_contour_error(machine_name, progra
 
     machine = trajgen.load_machine(MACHINES / f"{machine_name}.toml")
     program = TOOLPATHS / f"{program_name}.nc"
-    options = {}
+    options = {"retime": "feed"}
     if machine_name == "sato_xyc":
         options = dict(retime="jerk-optimal", timing_limits={
             f"{n}.j_max": machine.axes[n].in_file_units()["j_max"] * 0.5
@@ -302,7 +307,7 @@ def test_optimal_improves_on_its_inverse_start_at_a_pmm_corner(tmp_path):
     for strategy in ("inverse", "optimal"):
         result = trajgen.convert(program, machine, retime="jerk-optimal", compensate=strategy,
                                  smooth=True, timing_limits=timing)
-        _check_within_limits(result)
+        _check_within_limits(result, MACHINES / "pmm.toml")
         runs[strategy] = trajgen.simulate(result, machine, program, plots=False).metrics
     inv, opt = runs["inverse"], runs["optimal"]
     assert opt["contour_error_max_um"] < 0.7 * inv["contour_error_max_um"]
