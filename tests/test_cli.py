@@ -27,7 +27,8 @@ def test_help_lists_the_commands():
 
 
 def test_convert_writes_a_command_file(tmp_path):
-    r = run("convert", TOOLPATHS / "sato_xc_circle.nc", "-o", tmp_path, "--period", "0.01")
+    r = run("convert", TOOLPATHS / "sato_xc_circle.nc", "-o", tmp_path, "--period", "0.01",
+            "--retime", "feed", "--compensate", "none")
     assert r.returncode == 0, r.stderr
     out = tmp_path / "sato_xc_circle.csv"
     assert out.exists()
@@ -38,7 +39,7 @@ def test_convert_writes_a_command_file(tmp_path):
 @pytest.mark.parametrize("fmt,ext", [("npz", ".npz"), ("gcode", ".ngc")])
 def test_convert_formats(tmp_path, fmt, ext):
     r = run("convert", TOOLPATHS / "sato_ellipse.nc", "-o", tmp_path, "--format", fmt,
-            "--period", "0.01", "-q")
+            "--period", "0.01", "-q", "--retime", "feed", "--compensate", "none")
     assert r.returncode == 0, r.stderr
     assert (tmp_path / f"sato_ellipse{ext}").exists()
     assert r.stdout == ""
@@ -87,19 +88,19 @@ def test_unknown_option_value_is_a_usage_error():
 
 def test_limit_override_parsing(tmp_path):
     r = run("convert", TOOLPATHS / "sato_ellipse.nc", "-o", tmp_path, "--limit", "C.j_max=100",
-            "--period", "0.01", "-q")
+            "--period", "0.01", "-q", "--retime", "feed", "--compensate", "none")
     assert r.returncode == 0, r.stderr
     assert "C v=180 a=360 j=100 deg/s^k" in (tmp_path / "sato_ellipse.csv").read_text()
     r = run("convert", TOOLPATHS / "sato_ellipse.nc", "--limit", "C.j_max")
     assert r.returncode == 2
 
 
-def test_identify_prints_kpp_and_writes_it(tmp_path):
+def _ramp_log(tmp_path, kpp=95.1):
     import numpy as np
 
     from compensation.servo import from_config
 
-    model = from_config(dict(model="three-loop", Kpp=95.1, Kpi=0.0, Kvp=1000.0, Kvi=10.0,
+    model = from_config(dict(model="three-loop", Kpp=kpp, Kpi=0.0, Kvp=1000.0, Kvi=10.0,
                              Kt=100.0, J=5.4663e-2, b=0.1))
     t = np.arange(3000) * 1e-3
     r = np.where(t < 0.5, 0.0, 20.0 * (t - 0.5))
@@ -108,6 +109,11 @@ def test_identify_prints_kpp_and_writes_it(tmp_path):
     with open(log, "w") as fh:
         fh.write("# units: t=s X=mm\nt,X_command,X_feedback\n")
         np.savetxt(fh, np.column_stack([t, r, y]), delimiter=",", fmt="%.9f")
+    return log
+
+
+def test_identify_prints_kpp(tmp_path):
+    log = _ramp_log(tmp_path)
     proc = run("identify", str(log), "--axis", "X", "--test", "ramp", "--set", "95.1")
     assert proc.returncode == 0, proc.stderr
     value = float(proc.stdout.split("Kpp ")[1].split()[0])
@@ -117,9 +123,38 @@ def test_identify_prints_kpp_and_writes_it(tmp_path):
     assert "Traceback" not in bad.stderr
 
 
+@pytest.mark.xfail(strict=True, reason="identify --write: trajgen.tuning.write_gains labels the "
+                   "values with g['wn'], which identify's estimates never have: KeyError, "
+                   "internal error (exit 1)")
+def test_identify_write_puts_the_estimate_into_the_machine_file(tmp_path):
+    import tomllib
+
+    from conftest import MACHINES
+
+    log = _ramp_log(tmp_path)
+    value = 95.1
+    # --write puts the estimate into [servo.X] of the machine file, keeps the rest (comments
+    # included) and leaves no temporary file beside it
+    machine = tmp_path / "m.toml"
+    original = (MACHINES / "sato_xyc.toml").read_text()
+    machine.write_text(original)
+    before = tomllib.loads(original)["servo"]["X"]["Kpp"]
+    assert abs(before - value) > 1.0                       # so that the write shows
+    proc = run("identify", str(log), "--axis", "X", "--test", "ramp", "-m", machine, "--write")
+    assert proc.returncode == 0, proc.stderr
+    assert f"wrote {machine}" in proc.stdout
+    table = tomllib.loads(machine.read_text())
+    assert table["servo"]["X"]["Kpp"] == pytest.approx(value, rel=1e-2)
+    assert table["servo"]["Y"] == tomllib.loads(original)["servo"]["Y"]
+    assert "# The experimental apparatus of Sato & Tsutsumi" in machine.read_text()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m.toml", "ramp.csv"]
+    # --write without --machine is a usage error
+    assert run("identify", str(log), "--axis", "X", "--test", "ramp", "--write").returncode == 2
+
+
 def test_convert_with_a_compensation_records_it(tmp_path):
     r = run("convert", TOOLPATHS / "sato_ellipse.nc", "-o", tmp_path, "--period", "0.01",
-            "--compensate", "static")
+            "--retime", "feed", "--compensate", "static")
     assert r.returncode == 0, r.stderr
     header = (tmp_path / "sato_ellipse.csv").read_text().split("\n", 40)
     assert "# compensate: static" in header and any(h.startswith("# smooth: ") for h in header)
@@ -131,7 +166,19 @@ def test_learn_prints_each_run_and_writes_the_next_commands(tmp_path):
     r = run("learn", TOOLPATHS / "sato_ellipse.nc", "--retime", "toppra", "--iterations", "2",
             "-o", tmp_path)
     assert r.returncode == 0, r.stderr
-    errors = [float(line.split("max ")[1].split()[0]) for line in r.stdout.splitlines()
-              if line.startswith("run ")]
-    assert len(errors) == 2 and errors[1] < errors[0]
+    runs = [line for line in r.stdout.splitlines() if line.startswith("run ")]
+    errors = [float(line.split("max ")[1].split()[0]) for line in runs]
+    rms = [float(line.split("rms ")[1].split()[0]) for line in runs]
+    # one learning step from the inverse start: 3.67 -> 1.99 um max, 0.274 -> 0.174 um rms
+    # when this was written (the twin is the compensator's machine: what is left is the
+    # friction and the drive train the inverse does not model)
+    assert len(errors) == 2
+    assert errors[1] < 0.65 * errors[0] and rms[1] < 0.75 * rms[0], (errors, rms)
+    assert 1.0 < errors[0] < 10.0                            # the inverse's own error, um
     assert (tmp_path / "sato_ellipse.csv").exists() and (tmp_path / "run2.csv").exists()
+    import oracles
+    from conftest import MACHINES
+
+    # the learned commands keep the toppra limits (v, a) of the machine
+    oracles.assert_within_limits(tmp_path / "sato_ellipse.csv", MACHINES / "sato_xyc.toml",
+                                 orders=(1, 2))

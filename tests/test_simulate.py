@@ -21,7 +21,8 @@ CASES = {"sato_3axis_nonuniform": "sato_xyc", "sato_xc_circle": "sato_xyc",
 @functools.lru_cache(maxsize=None)
 def simulated(name: str):
     program = TOOLPATHS / f"{name}.nc"
-    result = trajgen.convert(program, MACHINES / f"{CASES[name]}.toml")
+    result = trajgen.convert(program, MACHINES / f"{CASES[name]}.toml", retime="feed",
+                             compensate="none")
     return result, trajgen.simulate(result, result.machine, program)
 
 
@@ -82,7 +83,8 @@ def test_contour_error_is_what_the_servo_lag_predicts_on_the_xc_circle():
 def test_simulate_cli_writes_report_and_log(tmp_path):
     runner = CliRunner()
     program = TOOLPATHS / "sato_xc_circle.nc"
-    res = runner.invoke(app, ["convert", str(program), "-o", str(tmp_path), "-q"])
+    res = runner.invoke(app, ["convert", str(program), "-o", str(tmp_path), "-q", "--retime",
+                              "feed", "--compensate", "none"])
     assert res.exit_code == 0, res.output
     cmd = tmp_path / "sato_xc_circle.csv"
     report = tmp_path / "report"
@@ -109,17 +111,19 @@ def test_simulate_cli_writes_report_and_log(tmp_path):
     assert head.startswith("t,X_command,X_feedback,X_fe_controller,X_fe_drive,X_velocity,")
     data = np.loadtxt(log, delimiter=",", comments="#", skiprows=6)
     assert data.shape == (sim.time.size, 1 + 5 * 4)
-    # a second run gives the same bytes
+    # a second run gives the same bytes (the old file removed first: the run must write it)
     first = (report / "metrics.json").read_bytes()
-    runner.invoke(app, ["simulate", str(cmd), "--reference", str(program), "-o", str(report),
-                        "-q", "--no-plots"])
+    (report / "metrics.json").unlink()
+    again = runner.invoke(app, ["simulate", str(cmd), "--reference", str(program), "-o",
+                                str(report), "-q", "--no-plots"])
+    assert again.exit_code == 0, again.output
     assert (report / "metrics.json").read_bytes() == first
 
 
 def test_convert_simulate_flag(tmp_path):
     res = CliRunner().invoke(app, ["convert", str(TOOLPATHS / "pmm_rabbit.nc"), "-m",
                                    str(MACHINES / "pmm.toml"), "-o", str(tmp_path),
-                                   "--simulate"])
+                                   "--retime", "feed", "--compensate", "none", "--simulate"])
     assert res.exit_code == 0, res.output
     assert (tmp_path / "pmm_rabbit_report" / "metrics.json").exists()
     assert not (tmp_path / "pmm_rabbit_report" / "polar.png").exists()   # not circular
@@ -128,7 +132,7 @@ def test_convert_simulate_flag(tmp_path):
 def test_simulate_errors_are_one_line_and_leave_no_report(tmp_path):
     runner = CliRunner()
     res = runner.invoke(app, ["convert", str(TOOLPATHS / "sato_xc_circle.nc"), "-o",
-                              str(tmp_path), "-q"])
+                              str(tmp_path), "-q", "--retime", "feed", "--compensate", "none"])
     cmd = tmp_path / "sato_xc_circle.csv"
     report = tmp_path / "report"
     res = runner.invoke(app, ["simulate", str(cmd), "--reference",
