@@ -86,12 +86,19 @@ def _check(program: str, table: dict, retime: str) -> None:
     try:
         machine = trajgen.machine_from_dict(table)
         result = trajgen.convert(program, machine, period=0.01, retime=retime,
-                                 max_samples=200_000)
-    except DOCUMENTED:
+                                 compensate="none", max_samples=200_000)
+    except DOCUMENTED as err:
+        # the CLI prints str(err) as the user's one line: it must be one, and say something
+        text = str(err)
+        assert text.strip() and "\n" not in text and "\r" not in text, repr(text)
+        assert "Traceback" not in text and not text.startswith(("nan", "None")), text
         return
-    values = result.trajectory.values if hasattr(result.trajectory, "values") else None
-    if values is not None:
-        assert np.all(np.isfinite(values))
+    # every sample, streamed or held (chunks() walks both without materialising a stream)
+    done = 0
+    for t, values in result.commands.chunks(1 << 16):
+        assert np.all(np.isfinite(values)) and np.all(np.isfinite(t))
+        done += len(t)
+    assert done == result.summary["samples"] >= 1
 
 
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])

@@ -28,7 +28,8 @@ def legs(speed_deg: float, seconds: float = 3.0):
 def test_twin_without_nonlinearities_is_the_linear_model():
     m = trajgen.default_machine()
     plain = trajgen.machine_from_dict({**m.table, "twin": {}})
-    r = trajgen.convert("G21 G90 G0 X50 Y0 C0\nG1 X20 C90 F600\nG1 X60 C-30\nM2", plain)
+    r = trajgen.convert("G21 G90 G0 X50 Y0 C0\nG1 X20 C90 F600\nG1 X60 C-30\nM2", plain,
+                        retime="feed", compensate="none")
     traj = r.trajectory
     run = twin_from_machine(plain).run(traj.t, traj.values)
     for i, name in enumerate(traj.names):
@@ -107,9 +108,15 @@ def test_friction_gives_a_quadrant_glitch_that_the_loop_then_removes():
     glitch = (rough.actual - plain.actual)[:, 0]
     rev = 500
     peak = rev + np.argmax(np.abs(glitch[rev:rev + 300]))
-    assert 0 < peak - rev < 100                              # right after the reversal
+    assert 15 <= peak - rev <= 40                            # right after the reversal
     size = abs(glitch[peak])
-    assert 1e-3 < size < 0.1                                 # 1 um .. 100 um
+    # the friction's sign flips at the reversal: a torque step of 2 x 0.08 N m into the linear
+    # loop, whose position response peaks at 6.85 um 24 ms later (measured when written); the
+    # glitch is that linear response, so it scales with the friction exactly
+    assert size == pytest.approx(6.85e-3, rel=0.03)
+    double = Twin(("X",), {"X": axis_twin("X", servo, {"coulomb": 0.16})}).run(t, x[:, None])
+    np.testing.assert_allclose((double.actual - plain.actual)[:, 0], 2 * glitch, rtol=0,
+                               atol=1e-9)
     assert np.max(np.abs(glitch[rev + 400:rev + 900])) < 0.2 * size   # and it decays
 
 
