@@ -1,0 +1,19 @@
+(inch part, G20, made by tests/programs/make_programs.py)
+G20 G90 G17 G94 G64 P0.0005
+G0 X0 Y0 Z0.2
+G1 Z-0.05 F20
+G1 X2.0 Y0 F40
+G3 X2.5 Y0.5 I0 J0.5
+G1 Y2.0
+G2 X2.0 Y2.5 R0.5
+G1 X0.5
+G3 X0 Y2.0 R0.5
+G1 Y0
+G91 G1 X0.25 Y0.25 F30
+X0.25
+Y-0.25
+G90
+G18 G2 X1.0 Z-0.05 I0.25 K0
+G17
+G0 Z0.5
+M2

@@ -1,0 +1,15 @@
+(work and tool offsets, made by tests/programs/make_programs.py)
+G21 G90 G17 G94
+G10 L2 P2 X20 Y10 Z0
+G54 G0 X0 Y0 Z5
+G1 Z0 F300
+G1 X10 Y10 F1000
+G55 G0 X0 Y0
+G1 X10 F1000
+G43 H1 G0 Z5
+G49
+G92 X0 Y0
+G1 X5 Y5
+G92.1
+G54 G0 X0 Y0
+M30
