@@ -289,19 +289,25 @@ def test_grid_resolves_a_tight_blend_the_feed_grid_would_miss():
     assert near(fine) >= 4 * max(near(coarse), 1)      # ... and adds them at the corner
 
 
-@pytest.mark.xfail(strict=True, reason="TOPP-RA overshoots Y's a_max by 39 % at sample 1410 "
-                   "(2085 > 1500 mm/s^2) on this program, and convert does not check the limits "
-                   "of uncompensated commands: a retime defect found by the oracle")
-def test_toppra_on_a_span_whose_grid_points_collapse_in_sigma(tmp_path):
+PROGRAMS = __import__("pathlib").Path(__file__).parent / "programs"
+
+
+def test_toppra_on_a_span_whose_grid_points_collapse_in_sigma():
     # found by bench/bench_batch.py (its small_program(183), kept in tests/programs): TOPP-RA
     # grid points that are equal once normalised to [0, 1] ("Bad input gridpoints")
-    from pathlib import Path
-
-    program = Path(__file__).parent / "programs" / "regress_toppra_sigma_collapse.nc"
-    result = trajgen.convert(program, retime="toppra", compensate="none")
-    oracles.assert_within_limits(result.write(tmp_path / "c.csv"), orders=(1, 2))
+    result = trajgen.convert(PROGRAMS / "regress_toppra_sigma_collapse.nc", retime="toppra",
+                             compensate="none")
     # no law is faster than the programmed feed on every move, nor than the velocity limits
     path = result.path
     feed = (path.kind != 0) & np.isfinite(path.feed)
     least = float(np.sum(path.length[feed] / np.minimum(path.feed[feed], 250.0)))
     assert least <= result.summary["duration_s"] <= 3 * least
+
+
+@pytest.mark.xfail(strict=True, reason="TOPP-RA overshoots Y's a_max by 39 % at sample 1410 "
+                   "(2085 > 1500 mm/s^2) on this program, and convert does not check the limits "
+                   "of uncompensated commands: a retime defect found by the oracle")
+def test_toppra_keeps_the_limits_on_the_collapsed_grid_program(tmp_path):
+    result = trajgen.convert(PROGRAMS / "regress_toppra_sigma_collapse.nc", retime="toppra",
+                             compensate="none")
+    oracles.assert_within_limits(result.write(tmp_path / "c.csv"), orders=(1, 2))
