@@ -8,7 +8,6 @@ A short X-C arc keeps it cheap; the twin's metrics (trajgen.simulate) judge the 
 from __future__ import annotations
 
 import math
-import os
 import shutil
 import subprocess
 import sys
