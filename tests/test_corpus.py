@@ -1,6 +1,7 @@
 """Real programs from other projects (../shared/corpus, not part of trajgen): each parses or
 stops with one GCodeError naming its line; the interpreter's bad/good test files are rejected
-and accepted. Skipped when the corpus is not beside the checkout."""
+and accepted. Skipped when the corpus is not beside the checkout; the project's own programs
+(tests/programs, tests/test_programs.py) make the same checks on every clone."""
 
 from __future__ import annotations
 
