@@ -211,3 +211,19 @@ def test_learn_twin_and_start_options(setup):
                                            smooth=True), trajgen.load_machine(SATO), program,
                            plots=False).metrics["contour_error_max_um"]
     assert abs(own - runs["none"]) > 0.01 * runs["none"]
+
+
+def test_cli_run_log_reaches_corrected(setup, tmp_path):
+    program = setup["program"]
+    plain = trajgen.convert(program, SATO, retime="feed", compensate="none", smooth=True)
+    log = tmp_path / "run.csv"
+    trajgen.simulate(plain, trajgen.load_machine(setup["slow"]), program, log=log,
+                     plots=False)
+    r = cli("convert", program, "-o", tmp_path / "cli", "--retime", "feed", "--compensate",
+            "corrected", "--run-log", log, "-q")
+    assert r.returncode == 0, r.stderr
+    api = trajgen.convert(program, SATO, retime="feed", compensate="corrected", run_log=log)
+    written = (tmp_path / "cli" / "arc.csv").read_bytes()
+    assert written == api.write(tmp_path / "api.csv").read_bytes()
+    twin = trajgen.convert(program, SATO, retime="feed", compensate="corrected")
+    assert written != twin.write(tmp_path / "twin.csv").read_bytes()   # the log was used
