@@ -13,6 +13,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import trajgen
@@ -63,10 +64,8 @@ def test_cli_converts_each_or_gives_one_located_line(machine, tmp_path):
         assert out.exists(), program
         oracles.assert_within_limits(out, MACHINES / (machine or "sato_xyc.toml"),
                                      orders=(1, 2))
-    # today the canned cycles and G10 offsets are refused; whatever a later parser does, the
-    # mm contour, the inch part and the five-axis part must convert
-    assert not {"cam_contour_mm.nc", "inch_part.nc", "five_axis_g93.nc",
-                "xc_rotary_mm.nc"} & set(failed), failed
+    # canned cycles, G10 offsets and M0 pauses are LinuxCNC's language: every program converts
+    assert not failed, failed
 
 
 @pytest.mark.parametrize("name", sorted(gen.PROGRAMS))
@@ -84,6 +83,16 @@ def test_api_converts_or_raises_one_documented_line(name):
     moves = len(re.findall(r"^(?:G[0-3]\b|X|Y|Z|[^(]*\bG[0-3] )", text, flags=re.M))
     if result.summary["moves"] < moves - 3:
         assert any("ignored" in w and "line" in w for w in result.warnings), result.warnings
+
+
+def test_m0_pauses_and_the_program_goes_on():
+    """M0 / M1 are pauses (LinuxCNC): every move after them is converted, the move before each
+    is an exact stop, and the Program records where it pauses."""
+    program = trajgen.parse(HERE / "tool_changes_m0.nc")
+    paused = np.flatnonzero(program.pause >= 0)
+    assert program.pause[paused].tolist() == [0, 1]            # M0 then M1
+    assert program.exact_stop[paused].all()
+    assert paused[0] < len(program) - 4           # the second tool's moves follow the M0
 
 
 def test_inch_program_is_scaled_to_mm():
