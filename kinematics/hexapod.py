@@ -5,8 +5,8 @@ roll-pitch-yaw angles ``R = Rz(c) Ry(b) Rx(a)`` (rad); axes ``L1 .. L6`` are the
 Inverse kinematics is closed form. Forward kinematics is the Newton method of
 :mod:`kinematics.limbs` on all samples at once, iterating on the position and a left rotation
 increment ``R <- exp([dw]x) R`` (no Euler-angle singularity inside the iteration), with the same
-starting points and failure reports as :class:`kinematics.pmm.PMM`; the platform belongs above
-the base by default.
+starting points and failure reports as :class:`kinematics.pmm.PMM`; the platform belongs on the
+home pose's side of the base joints' plane.
 """
 
 from __future__ import annotations
@@ -50,22 +50,23 @@ class Hexapod(LimbMachine):
 
     @classmethod
     def from_config(cls, table: dict) -> "Hexapod":
+        base_field = "limbs"
         if "base" in table or "platform" in table:  # the compact form: two lists of six points
             base, plat = table.get("base"), table.get("platform")
             for key, pts in (("base", base), ("platform", plat)):
                 if not isinstance(pts, list) or len(pts) != 6:
                     raise KinematicsConfigError(key, "must be a list of six [x, y, z] points")
-            stroke = table.get("stroke", [0.0, float("inf")])
-            table = {**table, "limbs": [{"kind": "ups", "base": b, "platform": p,
-                                         "stroke": stroke} for b, p in zip(base, plat)]}
+            stroke = {"stroke": table["stroke"]} if "stroke" in table else {}
+            table = {**table, "limbs": [{"kind": "ups", "base": b, "platform": p, **stroke}
+                                        for b, p in zip(base, plat)]}
+            base_field = "base"
         limbs, strokes = limbs_from_config(table, allowed=("ups",))
         if len(limbs) != 6:
             raise KinematicsConfigError("limbs", f"a hexapod needs 6 limbs, got {len(limbs)}")
         home = vector(table, "home", 6)
         home[3:] = np.radians(home[3:])
-        return cls(limbs, home, strokes, workspace_from_config(table),
-                   side_from_config(table, "above"),
-                   number(table, "cond_max", default=1e8, positive=True))
+        return cls(limbs, home, strokes, workspace_from_config(table), side_from_config(table),
+                   number(table, "cond_max", default=1e8, positive=True), base_field=base_field)
 
     def rotation(self, poses):
         return rpy_matrix(poses[:, 3], poses[:, 4], poses[:, 5])
@@ -99,4 +100,5 @@ class Hexapod(LimbMachine):
         return self.limbs.jacobian(p[:, :3], rpy_matrix(a, b, c), dw)[1]
 
     def describe(self) -> dict:
-        return {"type": self.type, "home": self.home.tolist(), "side": self.side}
+        return {"type": self.type, "home": self.home.tolist(),
+                "base_plane_normal": self.plane_normal.tolist()}

@@ -20,10 +20,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .base import Kinematics, as_poses
+from .base import Kinematics, KinematicsConfigError, as_poses
 from .errors import KinematicsError
 
-__all__ = ["LimbSet", "LimbMachine", "newton", "BLOCK", "STRIDE"]
+__all__ = ["LimbSet", "LimbMachine", "newton", "base_plane", "BLOCK", "STRIDE"]
 
 
 @dataclass(frozen=True)
@@ -270,8 +270,8 @@ class LimbMachine(Kinematics):
     #: within 1e-9 mm over the shipped workspaces (the issue's 1e-9 mm residual is looser)
     fk_tol = 1e-11
 
-    def __init__(self, limbs: LimbSet, home, strokes=None, workspace=None, side="below",
-                 cond_max=1e8):
+    def __init__(self, limbs: LimbSet, home, strokes=None, workspace=None, side=None,
+                 cond_max=1e8, base_field: str = "limbs"):
         self.limbs = limbs
         n = len(limbs)
         self.axis_names = tuple(f"L{i + 1}" for i in range(n))
@@ -280,8 +280,10 @@ class LimbMachine(Kinematics):
         self.strokes = (np.tile([0.0, np.inf], (n, 1)) if strokes is None
                         else np.asarray(strokes, dtype=float))
         self.workspace = workspace or {}
-        self.side = side
         self.cond_max = float(cond_max)
+        self.plane_point, self.plane_normal = base_plane(limbs.base, self.home[:3], side,
+                                                         base_field)
+        self.side = side
 
     def inverse(self, poses, guess=None) -> np.ndarray:
         """Limb lengths (n, L) of poses (n, k); every check runs block by block with the
@@ -334,12 +336,16 @@ class LimbMachine(Kinematics):
                                           f"{lengths[k, i]:.6f} mm, stroke {lo[i]:g} .. {hi[i]:g}")
 
     def check_side(self, p: np.ndarray) -> None:
-        wrong = p[:, 2] >= 0 if self.side == "below" else p[:, 2] <= 0
+        """Raise for the first TCP on the other side of the base joints' plane from home: the
+        mirrored assembly branch (with coplanar base and platform joints it has the same limb
+        lengths as the true pose, so only the side tells them apart)."""
+        d = (p - self.plane_point) @ self.plane_normal
+        wrong = ~(d > 0)
         if wrong.any():
             k = int(np.argmax(wrong))
             raise KinematicsError(k, "forward kinematics reached the mirrored assembly branch "
-                                     f"(TCP z = {p[k, 2]:.3f} mm, on the wrong side of the "
-                                     "base plane)")
+                                     f"(TCP {d[k]:.3f} mm from the plane of the base joints, on "
+                                     "the other side from the home pose)")
 
     # ---------------------------------------------------------------- forward
     def forward(self, axes, guess=None) -> np.ndarray:
@@ -414,3 +420,49 @@ class LimbMachine(Kinematics):
 
 
 STRIDE = 32
+
+
+def base_plane(base: np.ndarray, home_tcp: np.ndarray, side: str | None = None,
+               field: str = "limbs") -> tuple[np.ndarray, np.ndarray]:
+    """The plane that tells the assembly branches apart: (point, unit normal toward home).
+
+    The least-squares plane of the base joints (through their centroid, normal along the
+    smallest principal direction), which must separate them from the home TCP: the home TCP
+    lies farther from it than any base joint. ``side`` ("below" / "above", the older form for
+    a horizontal base) is checked against the home pose when given.
+
+    Raises
+    ------
+    KinematicsConfigError
+        ``field``: fewer than three base joints off one line (no plane); ``home``: the home TCP
+        on the plane, or not separated from the base joints by it; ``side``: contradicts home.
+    """
+    base = np.asarray(base, dtype=float)
+    centre = base.mean(axis=0)
+    _, sv, vt = np.linalg.svd(base - centre)
+    scale = max(float(sv[0]), 1e-300)
+    if base.shape[0] < 3 or sv[0] <= 0 or sv[1] <= 1e-9 * scale:
+        raise KinematicsConfigError(field, "the base joints lie on one line (or one point): "
+                                           "they define no plane to tell the assembly "
+                                           "branches apart")
+    normal = vt[2]
+    height = float((home_tcp - centre) @ normal)
+    if height < 0:
+        normal, height = -normal, -height
+    spread = float(np.max(np.abs((base - centre) @ normal)))
+    if not height > spread + 1e-6:
+        raise KinematicsConfigError("home", f"the home TCP is {height:.3f} mm from the "
+                                    "least-squares plane of the base joints, not beyond the "
+                                    f"base joints themselves ({spread:.3f} mm from it): no "
+                                    "plane through the base separates the platform at home")
+    if side is not None:
+        if side not in ("below", "above"):
+            raise KinematicsConfigError("side", 'must be "below" or "above"')
+        if abs(normal[2]) < 0.5:
+            raise KinematicsConfigError("side", "the base joints' plane is not horizontal: "
+                                        "remove side (the home pose gives the side)")
+        actual = "above" if normal[2] > 0 else "below"
+        if actual != side:
+            raise KinematicsConfigError("side", f"the home TCP is {actual} the base joints' "
+                                        f"plane, not {side}")
+    return centre, normal

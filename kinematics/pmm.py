@@ -13,9 +13,10 @@ analytic Jacobian of :mod:`kinematics.limbs` and step limiting (50 mm, 0.25 rad)
 (n, 5) every sample starts from its own guess (the previous sample's solution, or the commanded
 pose when reading back actual positions); otherwise the first sample starts from the home pose
 (or the one guess given), every 32nd sample from the same, and every sample from the solution of
-the nearest of those before it, moved by one linearised step. The TCP must stay on its side of
-the base plane (``side``); a solution on the other side is the mirrored assembly branch and is
-reported, as are samples that do not converge and Jacobians whose condition number passes
+the nearest of those before it, moved by one linearised step. The TCP must stay on the home pose's
+side of the least-squares plane of the base joints (any orientation of the machine: a
+horizontal pentapod's base stands in a vertical plane); a solution on the other side is the
+mirrored assembly branch and is reported, as are samples that do not converge and Jacobians whose condition number passes
 ``cond_max`` (default 1e8).
 """
 
@@ -25,9 +26,12 @@ import numpy as np
 
 from .base import KinematicsConfigError, as_poses, number, vector
 from .limbs import LimbMachine, LimbSet
-from .orientation import left_jacobian, rotvec_from_tt, rotvec_to_matrix, tool_axis, tt_from_rotvec
+from .orientation import (left_jacobian, rotvec_from_tt, rotvec_to_matrix, tool_axis, tt_from_axis,
+                          tt_from_rotvec)
 
-__all__ = ["PMM", "limbs_from_config", "tt_rotation"]
+__all__ = ["PMM", "limbs_from_config", "tt_rotation", "TOOL_AXIS_WORDS"]
+
+TOOL_AXIS_WORDS = ("tilt-azimuth", "roll-pitch")
 
 
 class _TorsionFree:
@@ -109,8 +113,10 @@ class PMM(LimbMachine):
     strokes : (L, 2) limb length ranges, mm
     workspace : dict, optional
         ``x``, ``y``, ``z`` ranges (mm) and ``tilt_max`` (rad) that poses must stay within.
-    side : "below" or "above"
-        Side of the base plane (z = 0 of the base frame) where the TCP belongs.
+    side : "below", "above" or None
+        Optional check for a horizontal base: the side of the base joints' plane where the TCP
+        belongs. The branch is always judged against the least-squares plane of the base
+        joints and the home pose's side of it (:func:`kinematics.limbs.base_plane`).
     cond_max : float
         Largest condition number of the limb Jacobian before a pose counts as singular.
     """
@@ -129,8 +135,39 @@ class PMM(LimbMachine):
             raise KinematicsConfigError("limbs", f"a 5-DoF PMM needs 5 limbs, got {len(limbs)}")
         home = vector(table, "home", 5)
         home[3:] = np.radians(home[3:])
-        return cls(limbs, home, strokes, workspace_from_config(table), side_from_config(table),
-                   number(table, "cond_max", default=1e8, positive=True))
+        words = table.get("tool_axis_words", "tilt-azimuth")
+        if words not in TOOL_AXIS_WORDS:
+            raise KinematicsConfigError("tool_axis_words", "must be one of "
+                                        + ", ".join(f'"{w}"' for w in TOOL_AXIS_WORDS))
+        model = cls(limbs, home, strokes, workspace_from_config(table), side_from_config(table),
+                    number(table, "cond_max", default=1e8, positive=True), base_field="limbs")
+        model.tool_axis_words = words
+        return model
+
+    #: how the program's A and B words give the tool axis: "tilt-azimuth" (through the
+    #: [kinematics.program] mapping, A = phi and B = theta by default) or "roll-pitch"
+    #: (LinuxCNC's pentakins: tool axis = Ry(B) Rx(A) (0, 0, 1))
+    tool_axis_words = "tilt-azimuth"
+
+    def program_to_pose(self, words: np.ndarray, mapping: dict) -> np.ndarray:
+        if self.tool_axis_words == "tilt-azimuth":
+            return super().program_to_pose(words, mapping)
+        words = np.asarray(words, dtype=float)
+        a, b = words[:, 3], words[:, 4]
+        ca = np.cos(a)
+        phi, theta = tt_from_axis(np.column_stack([np.sin(b) * ca, -np.sin(a), ca * np.cos(b)]))
+        by_pose = {pose: word for word, pose in mapping.items()}
+        xyz = words[:, ["XYZ".index(by_pose[c]) for c in "xyz"]]
+        return np.column_stack([xyz, phi, theta])
+
+    def check_program_mapping(self, mapping: dict) -> None:
+        super().check_program_mapping(mapping)
+        if self.tool_axis_words == "roll-pitch":
+            for word, pose in mapping.items():
+                if (word in "XYZ") != (pose in "xyz"):
+                    raise KinematicsConfigError(f"program.{word}", "with tool_axis_words = "
+                                                '"roll-pitch" A and B are roll and pitch; map '
+                                                "only X Y Z to x y z")
 
     def rotation(self, poses):
         return tt_rotation(poses[:, 3], poses[:, 4])
@@ -167,7 +204,8 @@ class PMM(LimbMachine):
 
     def describe(self) -> dict:
         return {"type": self.type, "limbs": len(self.limbs), "home": self.home.tolist(),
-                "side": self.side}
+                "base_plane_normal": self.plane_normal.tolist(),
+                "tool_axis_words": self.tool_axis_words}
 
 
 def _nearest(angle, ref, theta, eps=1e-12):
@@ -209,8 +247,9 @@ def workspace_from_config(table: dict) -> dict:
     return out
 
 
-def side_from_config(table: dict, default: str = "below") -> str:
-    side = table.get("side", default)
-    if side not in ("below", "above"):
+def side_from_config(table: dict) -> str | None:
+    """The optional ``side`` ("below" / "above" a horizontal base); None: from the home pose."""
+    side = table.get("side")
+    if side is not None and side not in ("below", "above"):
         raise KinematicsConfigError("side", 'must be "below" or "above"')
     return side
