@@ -3,9 +3,11 @@ loop with scipy.optimize.root, and inverse kinematics, in one run.
 
 Run: ``python bench/bench_kinematics.py [n_poses]``. The poses follow a smooth trajectory
 sampled at 1 kHz; forward kinematics starts every sample from the previous sample's solution
-(the true pose of the sample before) and stops at max |length residual| <= 1e-9 mm (also shown:
-trajgen's default, 1e-11 mm). Targets on the 2-core machine: forward >= 300,000 poses/s and
->= 100x the loop; inverse >= 5,000,000 poses/s.
+(the true pose of the sample before) and stops at max |length residual| <= 1e-10 mm, which keeps
+the poses within 1e-9 mm (also shown: trajgen's default, 1e-11 mm). Targets (issue 16) on the
+2-core machine when it is quiet: forward >= 500,000 poses/s, inverse >= 5,000,000 poses/s; the
+machine is shared, so the ratios against the scipy loop measured in the same run are the figures
+to compare between runs.
 """
 
 from __future__ import annotations
@@ -53,7 +55,7 @@ def main(n: int = 1_000_000, n_loop: int = 2000) -> None:
         L = k.inverse(P)
         previous = np.vstack([P[:1], P[:-1]])   # each sample from the previous sample's pose
         results = {}
-        for tol in (1e-9, 1e-11):
+        for tol in (1e-10, 1e-11):
             k.fk_tol = tol
             t_fwd = best_of(lambda: k.forward(L, guess=previous), repeat=2)
             err = np.abs(k.forward(L, guess=previous)[:, :3] - P[:, :3]).max()
@@ -61,15 +63,16 @@ def main(n: int = 1_000_000, n_loop: int = 2000) -> None:
         k.fk_tol = 1e-11
         t_loop = best_of(lambda: loop_forward(k, L[:n_loop], previous[:n_loop]), repeat=1)
         loop_rate = n_loop / t_loop
-        fwd_rate = n / results[1e-9][0]
+        fwd_rate = n / results[1e-10][0]
         print(f"{name}:")
-        print(f"  inverse            : {n / t_inv:14,.0f} poses/s   (target >= 5,000,000)")
+        print(f"  inverse            : {n / t_inv:14,.0f} poses/s   (target >= 5,000,000; "
+              f"{n / t_inv / loop_rate:,.0f}x the forward loop)")
         for tol, (t_fwd, err) in results.items():
             print(f"  forward, tol {tol:.0e}: {n / t_fwd:14,.0f} poses/s   max position error "
                   f"{err:.1e} mm")
         print(f"  forward, loop      : {loop_rate:14,.0f} poses/s   (scipy.optimize.root per pose)")
-        print(f"  forward speed-up   : {fwd_rate / loop_rate:14.0f}x  (target >= 100x; forward "
-              f"target >= 300,000 poses/s at 1e-9 mm)")
+        print(f"  forward speed-up   : {fwd_rate / loop_rate:14.0f}x  (forward target >= 500,000 "
+              f"poses/s within 1e-9 mm)")
 
 
 if __name__ == "__main__":

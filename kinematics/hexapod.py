@@ -36,6 +36,10 @@ class _Multiplicative:
     def retract(R, step):
         return rotvec_to_matrix(step) @ R
 
+    @staticmethod
+    def distance(R1, R2):
+        return np.linalg.norm((R1 - R2).reshape(-1, 9), axis=1) / np.sqrt(2.0)
+
 
 class Hexapod(LimbMachine):
     """Six-limb Stewart platform; parameters as :class:`kinematics.pmm.PMM` (the workspace may
@@ -70,6 +74,26 @@ class Hexapod(LimbMachine):
 
     def rotation(self, poses):
         return rpy_matrix(poses[:, 3], poses[:, 4], poses[:, 5])
+
+    def rotation_rows(self, poses, out):
+        """:func:`rpy_matrix` written into ``out`` (9, n), one contiguous row an entry."""
+        a, b, c = poses[:, 3], poses[:, 4], poses[:, 5]
+        ca, sa, cb, sb, cc, sc = np.cos(a), np.sin(a), np.cos(b), np.sin(b), np.cos(c), np.sin(c)
+        np.multiply(cc, cb, out=out[0])
+        t = cc * sb
+        np.multiply(t, sa, out=out[1])
+        out[1] -= sc * ca
+        np.multiply(t, ca, out=out[2])
+        out[2] += sc * sa
+        np.multiply(sc, cb, out=out[3])
+        t = sc * sb
+        np.multiply(t, sa, out=out[4])
+        out[4] += cc * ca
+        np.multiply(t, ca, out=out[5])
+        out[5] -= cc * sa
+        np.negative(sb, out=out[6])
+        np.multiply(cb, sa, out=out[7])
+        np.multiply(cb, ca, out=out[8])
 
     def check_pose_angles(self, poses):
         for j, key in ((3, "a_max"), (4, "b_max"), (5, "c_max")):

@@ -17,6 +17,7 @@ vector whose norm is the length.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -40,21 +41,62 @@ class LimbSet:
         return int(self.base.shape[0])
 
     def lengths(self, p: np.ndarray, R: np.ndarray) -> np.ndarray:
-        """Limb lengths (n, L) for positions (n, 3) and rotations (n, 3, 3).
+        """Limb lengths (n, L) for positions (n, 3) and rotations (n, 3, 3)."""
+        F = np.empty((16, p.shape[0]))
+        F[1:4] = p.T
+        F[7:16] = R.reshape(-1, 9).T
+        return self.lengths_rows(F).T
 
-        ``ups`` limbs by the expansion |p + R b - a|^2 = |p|^2 + |a|^2 + |b|^2 - 2 p.a
-        + 2 (R^T p).b - 2 R : (a b^T): three small matrix products for all samples at once.
+    @cached_property
+    def _ups_coefficients(self):
+        """(C (U, 16), const (U, 1)) of the ``ups`` limbs for :meth:`lengths_rows`."""
+        ups = ~self.ring
+        a, b = self.base[ups], self.platform[ups]
+        C = np.empty((a.shape[0], 16))
+        C[:, 0] = 1.0
+        C[:, 1:4] = -2 * a
+        C[:, 4:7] = 2 * b
+        C[:, 7:16] = -2 * np.einsum("li,lj->lij", a, b).reshape(-1, 9)
+        const = (np.einsum("li,li->l", a, a) + np.einsum("li,li->l", b, b))[:, None]
+        return C, const
+
+    def lengths_rows(self, F: np.ndarray) -> np.ndarray:
+        """Limb lengths (L, n) from the work array ``F`` (16, n), samples along rows.
+
+        On entry rows 1-3 hold the positions and rows 7-15 the rotation matrices (row-major
+        entries ``R_00, R_01 .. R_22``); rows 0 and 4-6 are scratch. ``ups`` limbs by the
+        expansion ``|p + R b - a|^2 = |p|^2 + |a|^2 + |b|^2 - 2 p.a + 2 (R^T p).b
+        - 2 R : (a b^T)``: one (U, 16) x (16, n) matrix product for all samples, every other
+        operation a contiguous row; ``ring`` limbs from ``e = R^T a - R^T p`` the same way.
         """
+        n = F.shape[1]
+        px, py, pz = F[1], F[2], F[3]
+        Rr = F[7:16]
+        for i in range(3):                                      # rows 4-6: R^T p
+            o = F[4 + i]
+            np.multiply(Rr[i], px, out=o)
+            o += Rr[3 + i] * py
+            o += Rr[6 + i] * pz
+        out = np.empty((len(self), n))
+        ups = ~self.ring
+        if ups.any():
+            np.multiply(px, px, out=F[0])
+            F[0] += py * py
+            F[0] += pz * pz
+            C, const = self._ups_coefficients
+            sq = C @ F
+            sq += const
+            np.maximum(sq, 0.0, out=sq)
+            out[ups] = np.sqrt(sq, out=sq)
         if self.ring.any():
-            return self._terms(p, R, None)[0]
-        a, b = self.base, self.platform
-        n = p.shape[0]
-        const = np.einsum("li,li->l", a, a) + np.einsum("li,li->l", b, b)
-        outer = np.einsum("li,lj->ijl", a, b).reshape(9, -1)     # vec(a b^T) per limb
-        rtp = np.einsum("nji,nj->ni", R, p)                      # R^T p
-        sq = (np.einsum("ni,ni->n", p, p)[:, None] + const - 2 * (p @ a.T) + 2 * (rtp @ b.T)
-              - 2 * (R.reshape(n, 9) @ outer))
-        return np.sqrt(sq)
+            idx = np.flatnonzero(self.ring)
+            a = self.base[idx]
+            e = [a @ Rr[i::3] - F[4 + i] for i in range(3)]     # R^T (a - p), (Lr, n) each
+            rho = np.hypot(e[0], e[1])
+            rho -= self.radius[idx][:, None]
+            e[2] -= self.height[idx][:, None]
+            out[idx] = np.hypot(e[2], rho)
+        return out
 
     def jacobian(self, p: np.ndarray, R: np.ndarray, tangent: np.ndarray | None = None):
         """(lengths (n, L), J (n, L, 3 + k)): ``dl = J [dp, dq]`` with ``dw = tangent dq``.
@@ -141,7 +183,8 @@ def newton(target: np.ndarray, p: np.ndarray, rot, limbs: LimbSet, model, *, tol
     target : (n, L) limb lengths, mm.
     p, rot : starting positions (n, 3) and rotation parameters (model-specific).
     model : object with ``matrix(rot) -> R``, ``tangent(rot) -> (n, 3, k)`` (``dw`` per
-        parameter step) and ``retract(rot, step) -> rot``.
+        parameter step), ``retract(rot, step) -> rot`` and ``distance(rot, rot) -> (n,)``
+        (about the rotation angle between two, rad).
     tol : largest allowed |length residual|, mm (1e-11 by default, so that poses come out
         within 1e-9 mm even where the Jacobian is poorly conditioned).
     max_step_mm, max_step_rad : step limits (the whole step is scaled down to respect both).
@@ -149,7 +192,8 @@ def newton(target: np.ndarray, p: np.ndarray, rot, limbs: LimbSet, model, *, tol
     Returns
     -------
     (p, rot, converged, cond): ``converged`` (n,) bool, ``cond`` (n,) the infinity-norm
-    condition number of each sample's Jacobian near its solution.
+    condition number of each sample's Jacobian near its solution (or near its start, within
+    NEAR_MM and NEAR_RAD, for a sample that converged on its anchor's Jacobian).
     """
     p = np.array(p, dtype=float)
     rot = np.array(rot, dtype=float)
@@ -163,56 +207,81 @@ def newton(target: np.ndarray, p: np.ndarray, rot, limbs: LimbSet, model, *, tol
     return p, rot, converged, cond
 
 
+#: samples of a block share the Jacobian inverse of their anchor (every ANCHOR-th sample) when
+#: they start within NEAR_MM and NEAR_RAD of it (a chord method across neighbouring samples of
+#: a trajectory: the inverse is the costly part of a step)
+ANCHOR = 16
+NEAR_MM = 2.0
+NEAR_RAD = 0.02
+
+
 def _newton_block(target, p, rot, limbs, model, tol, max_iter, max_step_mm, max_step_rad):
     """Newton with the Jacobian inverse kept while it works (a chord step), refreshed for a
     sample when its residual falls by less than 20x in a step; the condition number comes
-    with each refresh."""
+    with each inverse. The first inverse of a sample near its anchor is the anchor's."""
     n, L = target.shape
     k = 3 + model.tangent(rot[:1]).shape[2]
     inv = np.empty((n, k, L))
     cond = np.full(n, np.nan)
+    _first_inverses(p, rot, limbs, model, inv, cond)
     previous = np.full(n, np.inf)   # max |residual| at the last iteration
     converged = np.ones(n, dtype=bool)
     active = np.arange(n)
     for iterations in range(1, max_iter + 2):  # max_iter steps, then a last residual check
-        pa, ra = p[active], rot[active]
+        whole = active.size == n
+        pa, ra = (p, rot) if whole else (p[active], rot[active])
         R = model.matrix(ra)
-        if iterations == 1:
-            lengths, J = limbs.jacobian(pa, R, model.tangent(ra))
-        else:
-            lengths, J = limbs.lengths(pa, R), None
-        res = lengths - target[active]
+        res = limbs.lengths(pa, R)
+        res -= target if whole else target[active]
         worst = np.max(np.abs(res), axis=1)
         todo = np.flatnonzero(~(worst <= tol))
         if todo.size == 0 or iterations > max_iter:
             converged[active[todo]] = False
             break
-        refresh = todo if iterations == 1 else todo[~(worst[todo] <= 0.05 * previous[active[todo]])]
-        if refresh.size:
-            if J is None:
+        if iterations > 1:
+            refresh = todo[~(worst[todo] <= 0.05 * previous[active[todo]])]
+            if refresh.size:
                 _, Jr = limbs.jacobian(pa[refresh], R[refresh], model.tangent(ra[refresh]))
-            else:
-                Jr = J[refresh]
-            inv_r, ok = _inverse(Jr)
-            inv[active[refresh]] = inv_r
-            cond[active[refresh]] = np.where(ok, _cond(Jr, inv_r), np.inf)
+                inv_r, ok = _inverse(Jr)
+                inv[active[refresh]] = inv_r
+                cond[active[refresh]] = np.where(ok, _cond(Jr, inv_r), np.inf)
         previous[active] = worst
-        active = active[todo]
-        step = -np.matmul(inv[active], res[todo][..., None])[..., 0]
+        if todo.size == active.size:      # no gathers while every sample is still iterating
+            step = np.einsum("nkl,nl->nk", inv if whole else inv[active], res)
+            pa_t, ra_t = pa, ra
+        else:
+            active = active[todo]
+            step = np.einsum("nkl,nl->nk", inv[active], res[todo])
+            pa_t, ra_t = pa[todo], ra[todo]
+        np.nan_to_num(step, copy=False)
         dp, dr = step[:, :3], step[:, 3:]
         scale = np.minimum(1.0, np.minimum(
-            max_step_mm / np.maximum(np.linalg.norm(dp, axis=1), 1e-300),
-            max_step_rad / np.maximum(np.linalg.norm(dr, axis=1), 1e-300)))
-        scale = np.nan_to_num(scale)
-        p[active] = pa[todo] + scale[:, None] * np.nan_to_num(dp)
-        rot[active] = model.retract(ra[todo], scale[:, None] * np.nan_to_num(dr))
-    missing = np.flatnonzero(np.isnan(cond) & converged)  # exact from the start: no step
-    if missing.size:
-        _, J = limbs.jacobian(p[missing], model.matrix(rot[missing]),
-                              model.tangent(rot[missing]))
-        inv_m, ok = _inverse(J)
-        cond[missing] = np.where(ok, _cond(J, inv_m), np.inf)
+            max_step_mm / np.maximum(np.sqrt(np.einsum("ni,ni->n", dp, dp)), 1e-300),
+            max_step_rad / np.maximum(np.sqrt(np.einsum("ni,ni->n", dr, dr)), 1e-300)))
+        step *= -scale[:, None]
+        p[active] = pa_t + step[:, :3]
+        rot[active] = model.retract(ra_t, step[:, 3:])
     return p, rot, converged, cond
+
+
+def _first_inverses(p, rot, limbs, model, inv, cond):
+    """Jacobian inverses (and condition numbers) at the starts: computed at the anchors and at
+    the samples far from theirs, copied from the anchor for the others."""
+    n = p.shape[0]
+    owner = np.arange(n) // ANCHOR
+    anchors = np.arange(0, n, ANCHOR)
+    near = (np.abs(p - p[anchors][owner]).max(axis=1) <= NEAR_MM) & \
+        (model.distance(rot, rot[anchors][owner]) <= NEAR_RAD)
+    near[anchors] = False
+    own = np.flatnonzero(~near)
+    R = model.matrix(rot[own])
+    _, J = limbs.jacobian(p[own], R, model.tangent(rot[own]))
+    inv_o, ok = _inverse(J)
+    inv[own] = inv_o
+    cond[own] = np.where(ok, _cond(J, inv_o), np.inf)
+    shared = np.flatnonzero(near)
+    inv[shared] = inv[anchors[owner[shared]]]
+    cond[shared] = cond[anchors[owner[shared]]]
 
 
 def _inverse(J: np.ndarray):
@@ -292,18 +361,29 @@ class LimbMachine(Kinematics):
         if p.ndim != 2 or p.shape[1] != self.n_pose:
             p = as_poses(p, self.n_pose)
         out = np.empty((p.shape[0], len(self.limbs)))
+        lo, hi = self.strokes[:, :1], self.strokes[:, 1:]
+        ones = np.ones(self.n_pose)
         for start in range(0, p.shape[0], BLOCK):
             q = p[start:start + BLOCK]
             try:
-                as_poses(q, self.n_pose)
+                if not np.isfinite(q @ ones).all():   # one product finds any NaN or inf
+                    as_poses(q, self.n_pose)
                 self.check_workspace(q)
                 self.check_pose_angles(q)
-                lengths = self.limbs.lengths(q[:, :3], self.rotation(q))
-                self.check_strokes(lengths)
+                F = np.empty((16, q.shape[0]))
+                F[1:4] = q[:, :3].T
+                self.rotation_rows(q, F[7:16])
+                lengths = self.limbs.lengths_rows(F)
+                if ((lengths < lo) | (lengths > hi)).any():
+                    self.check_strokes(lengths.T)
             except KinematicsError as exc:
                 raise KinematicsError(start + exc.sample, exc.msg) from None
-            out[start:start + BLOCK] = lengths
+            out[start:start + BLOCK] = lengths.T
         return out
+
+    def rotation_rows(self, poses: np.ndarray, out: np.ndarray) -> None:
+        """Write the rotation matrices of ``poses`` into ``out`` (9, n), row-major entries."""
+        out[:] = self.rotation(poses).reshape(-1, 9).T
 
     # ---------------------------------------------------------------- checks
     def check_workspace(self, p: np.ndarray) -> None:

@@ -51,6 +51,10 @@ class _TorsionFree:
         out[:, :2] += step
         return out
 
+    @staticmethod
+    def distance(r1, r2):
+        return np.linalg.norm(r1 - r2, axis=1)
+
 
 def tt_rotation(phi, theta) -> np.ndarray:
     """``Rz(phi) Ry(theta) Rz(-phi)`` in closed form, shape (n, 3, 3)."""
@@ -171,6 +175,23 @@ class PMM(LimbMachine):
 
     def rotation(self, poses):
         return tt_rotation(poses[:, 3], poses[:, 4])
+
+    def rotation_rows(self, poses, out):
+        """:func:`tt_rotation` written into ``out`` (9, n), one contiguous row an entry."""
+        c, s = np.cos(poses[:, 4]), np.sin(poses[:, 4])
+        cp, sp = np.cos(poses[:, 3]), np.sin(poses[:, 3])
+        cc, ss = cp * cp, sp * sp
+        np.multiply(cc, c, out=out[0])
+        out[0] += ss
+        np.multiply(cp * sp, c - 1, out=out[1])
+        np.multiply(cp, s, out=out[2])
+        out[3] = out[1]
+        np.multiply(ss, c, out=out[4])
+        out[4] += cc
+        np.multiply(sp, s, out=out[5])
+        np.negative(out[2], out=out[6])
+        np.negative(out[5], out=out[7])
+        out[8] = c
 
     def check_pose_angles(self, poses):
         self.check_angle(poses[:, 4], "tilt_max", "tilt")
