@@ -126,6 +126,8 @@ REGISTRY = {
     "xyc": "kinematics.xyc:XYC",
     "trt-ac": "kinematics.trt:TRT",
     "trt-bc": "kinematics.trt:TRT",
+    "head-head": "kinematics.heads:Head5",
+    "head-table": "kinematics.heads:Head5",
     "pmm": "kinematics.pmm:PMM",
     "hexapod": "kinematics.hexapod:Hexapod",
     "urdf": "kinematics.urdf:URDF",
