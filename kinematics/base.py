@@ -131,6 +131,7 @@ REGISTRY = {
     "pmm": "kinematics.pmm:PMM",
     "hexapod": "kinematics.hexapod:Hexapod",
     "urdf": "kinematics.urdf:URDF",
+    "robot": "kinematics.robot:Robot",
 }
 
 

@@ -289,7 +289,7 @@ def _build(table: dict, name: str, sha: str, base_dir=None) -> Machine:
         loc = ".".join(str(x) for x in err["loc"])
         raise MachineConfigError(name, loc, _pydantic_message(err)) from None
     kin_table = dict(spec.kinematics)
-    if kin_table.get("type") == "urdf":
+    if kin_table.get("type") in ("urdf", "robot"):
         kin_table["_base_dir"] = str(base_dir) if base_dir else "."
     try:
         model = kin.from_config(kin_table)
