@@ -488,6 +488,11 @@ def _check_choice(option: str, value: str, choices: list[str]) -> None:
         raise typer.BadParameter(f"{option} {value!r}: choose one of {', '.join(choices)}")
 
 
+from cli.machine_cmd import machine_app  # noqa: E402
+
+app.add_typer(machine_app, name="machine")
+
+
 def main() -> None:
     """Console-script entry point."""
     try:

@@ -123,6 +123,7 @@ PROGRAM_WORDS = "XYZABC"
 
 #: kinematics type -> "module:Class"
 REGISTRY = {
+    "xyz": "kinematics.xyz:XYZ",
     "xyc": "kinematics.xyc:XYC",
     "trt-ac": "kinematics.trt:TRT",
     "trt-bc": "kinematics.trt:TRT",
