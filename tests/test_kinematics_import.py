@@ -165,3 +165,14 @@ def test_ini_reader_keeps_repeated_keys(tmp_path):
     ini = read_ini(path)
     assert ini["HAL"]["HALFILE"] == ["a.hal", "b.hal"]
     assert ini["KINS"]["KINEMATICS"] == ["x"]
+
+
+def test_gantry_coordinates_take_the_first_joint(tmp_path):
+    ini = tmp_path / "gantry.ini"
+    ini.write_text("[KINS]\nKINEMATICS = trivkins coordinates=XYYZ\n[TRAJ]\nLINEAR_UNITS = mm\n"
+                   + joints(4, 200, 2000, -500, 500))
+    result = import_config(ini)
+    m = machine_from_dict(tomllib.loads(result.toml))
+    assert m.axis_names == ("X", "Y", "Z")
+    assert m.axes["Z"].v_max == 200.0
+    assert any("gantry" in n for n in result.notes)

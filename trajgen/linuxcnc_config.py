@@ -243,10 +243,13 @@ def _map_kinematics(module, params, pins, coords, ini, source, scale, out: _Writ
 
     if module == "trivkins":
         letters = coords or list("XYZ")
+        if len(set(letters)) < len(letters):
+            notes.append(f"coordinates {''.join(letters)}: a gantry; each axis takes the "
+                         "limits of its first joint")
         if set(letters) <= set("XYZ"):
             out.kind = "xyz"
             out.value("type", "xyz", f"trivkins coordinates={''.join(letters)}")
-            return [(c, i, False) for i, c in enumerate(letters) if c in "XYZ"]
+            return [(c, letters.index(c), False) for c in "XYZ"]
         if set(letters) <= set("XYZC"):
             out.kind = "xyc"
             out.value("type", "xyc", f"trivkins coordinates={''.join(letters)}")
