@@ -18,7 +18,9 @@ about a constant axis), checked against pinocchio by the tests.
 Inverse kinematics, damped least squares (Levenberg-Marquardt) on ``[tip error (mm), 100 mm x
 axis error]``, vectorised over samples: the step is the least-norm joint step, so the free
 rotation about the tool axis is chosen by least joint motion from the seed, which carries it
-along the path (continuity). The damping adapts per sample (x 1/3 after a step that lowers the
+along the path (continuity); a joint within 20 deg of a URDF limit is pushed away from it
+through the task's null space (the free rotation takes it, the tool does not move). The damping
+adapts per sample (x 1/3 after a step that lowers the
 error, x 10 and the step refused after one that does not). Seeds: the first sample from the
 ``home`` configuration of the machine file (or the guess), then, if that fails, from restarts
 (home with the base joint turned toward the target, then with the wrist turned by +-90 deg);
@@ -49,6 +51,8 @@ TOL_MM = 1e-10           # tip tolerance; the axis to TOL_MM / AXIS_SCALE
 MAX_ITER = 60
 MAX_STEP = 0.3           # rad per joint per step
 WORDS = ("tilt-azimuth", "trt-ac", "trt-bc")
+LIMIT_MARGIN = np.radians(20.0)   # joints nearer their limit are pushed away (null space)
+LIMIT_TOL = 1e-10                 # rad: the push counts as done below this
 
 
 def resolve_urdf(name: str, base_dir: Path) -> Path:
@@ -223,19 +227,23 @@ class Robot(Kinematics):
         cost = np.einsum("ni,ni->n", err, err)
         done = np.zeros(n, dtype=bool)
         for _ in range(MAX_ITER):
-            done = self._converged(err)
+            done = self._converged(err) & self._pushed(q, J, lam)
             act = np.flatnonzero(~done)
             if act.size == 0:
                 break
             Ja, ea = J[act], err[act]
             A = Ja @ Ja.transpose(0, 2, 1) + lam[act, None, None] * np.eye(6)
-            step = -np.einsum("nij,ni->nj", Ja, np.linalg.solve(A, ea[..., None])[..., 0])
+            # the least-norm step, plus a step away from near joint limits projected on the
+            # task's null space (the free rotation about the tool axis takes it)
+            away = self._limit_push(q[act])
+            rhs = ea + np.einsum("nij,nj->ni", Ja, away)
+            step = away - np.einsum("nij,ni->nj", Ja, np.linalg.solve(A, rhs[..., None])[..., 0])
             big = np.abs(step).max(axis=1)
             step *= np.minimum(1.0, MAX_STEP / np.maximum(big, 1e-300))[:, None]
             trial = q[act] + step
             e_t, J_t = self._residual(trial, target[act])
             c_t = np.einsum("ni,ni->n", e_t, e_t)
-            better = c_t < cost[act]
+            better = (c_t < cost[act]) | self._converged(e_t)   # a null-space step: kept
             good = act[better]
             q[good], err[good], J[good], cost[good] = trial[better], e_t[better], \
                 J_t[better], c_t[better]
@@ -244,6 +252,29 @@ class Robot(Kinematics):
         done = self._converged(err)
         sv = np.linalg.svd(J, compute_uv=False)[:, 4]   # five task constraints
         return q, done, sv
+
+    def _limit_push(self, q):
+        """Joint step (n, m) that takes joints nearer than LIMIT_MARGIN to a limit back to the
+        margin (a Newton step on ``sum max(0, margin - distance)^2``; zero elsewhere). Its
+        null-space part is what the solver applies, so each sample ends where it vanishes:
+        a function of the pose, the same for every sample, so continuous along the path."""
+        near_lo = np.maximum(0.0, LIMIT_MARGIN - (q - self.lower))
+        near_hi = np.maximum(0.0, LIMIT_MARGIN - (self.upper - q))
+        return near_lo - near_hi
+
+    def _pushed(self, q, J, lam):
+        """Whether the null-space part of the limit push is negligible for each sample."""
+        away = self._limit_push(q)
+        moving = np.flatnonzero(np.abs(away).max(axis=1) > LIMIT_TOL)
+        out = np.ones(q.shape[0], dtype=bool)
+        if moving.size:
+            Jm, z = J[moving], away[moving]
+            A = Jm @ Jm.transpose(0, 2, 1) + 1e-12 * np.eye(6)
+            null = z - np.einsum("nij,ni->nj", Jm,
+                                 np.linalg.solve(A, np.einsum("nij,nj->ni", Jm, z)[..., None])
+                                 [..., 0])
+            out[moving] = np.abs(null).max(axis=1) <= LIMIT_TOL
+        return out
 
     def _residual(self, q, target):
         tip, axis, Jp, Ja = self._chain(q, jacobian=True)

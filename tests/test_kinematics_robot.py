@@ -165,3 +165,19 @@ def test_speed_at_least_10000_samples_per_second():
         best = min(best, time.perf_counter() - t0)
     # 10,000 samples/s is the target on a quiet machine; a shared one gets half
     assert P.shape[0] / best > 5_000, P.shape[0] / best
+
+
+def test_the_free_rotation_moves_away_from_a_joint_limit():
+    """Wrist 3 seeded 5 deg from its 180 deg limit (the joint-limited UR5): the null-space
+    step turns it away, by the free rotation only (the tool stays on the path)."""
+    k = Robot(resolve_urdf("example-robot-data:ur_description/urdf/"
+                           "ur5_joint_limited_robot.urdf", Path(".")), JOINTS,
+              tool_tip=(0.0, 0.0, 120.0), home=HOME)
+    Q = joint_walk(2000, 0.2)
+    Q[:, 5] = np.radians(175.0)
+    P = k.forward(Q)
+    back = k.inverse(P, guess=Q[0])
+    np.testing.assert_allclose(k.forward(back), P, atol=1e-9)
+    assert np.degrees(back[-1, 5]) < 160.5
+    assert np.all(np.degrees(back[:, 5]) <= 175.0 + 1e-9)
+    assert np.abs(np.diff(back[:, 5])).max() < np.radians(1.0)
