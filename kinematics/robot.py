@@ -250,7 +250,9 @@ class Robot(Kinematics):
             lam[good] = np.maximum(lam[good] / 3.0, 1e-12)
             lam[act[~better]] *= 10.0
         done = self._converged(err)
-        sv = np.linalg.svd(J, compute_uv=False)[:, 4]   # five task constraints
+        sv = np.full(n, np.inf)   # the fifth singular value (five task constraints), where failed
+        if not done.all():
+            sv[~done] = np.linalg.svd(J[~done], compute_uv=False)[:, 4]
         return q, done, sv
 
     def _limit_push(self, q):
