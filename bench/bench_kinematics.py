@@ -75,5 +75,30 @@ def main(n: int = 1_000_000, n_loop: int = 2000) -> None:
               f"poses/s within 1e-9 mm)")
 
 
+def robot(n: int = 20_000, n_loop: int = 500) -> None:
+    """UR5 (example-robot-data) inverse kinematics along a smooth joint path: the batched
+    solver against the same solver called once per sample (target >= 10,000 samples/s)."""
+    try:
+        k = load_machine(ROOT / "data" / "machines" / "ur5_robot.toml").kinematics
+    except Exception as exc:  # noqa: BLE001 - example-robot-data missing
+        print(f"robot: skipped ({exc})")
+        return
+    t = np.linspace(0, 1, n)[:, None]
+    Q = k.home + 0.3 * np.sin(2 * np.pi * t * [1, 0.7, 0.5, 1.3, 0.9, 1.1])
+    P = k.forward(Q)
+    t_batch = best_of(lambda: k.inverse(P, guess=Q[0]), repeat=2)
+
+    def loop():
+        q = Q[:1]
+        for i in range(n_loop):
+            q = k.inverse(P[i:i + 1], guess=q)
+    t_loop = best_of(loop, repeat=1)
+    err = np.abs(k.forward(k.inverse(P, guess=Q[0])) - P).max()
+    print(f"robot (UR5, 6 joints):\n  inverse, batched   : {n / t_batch:14,.0f} samples/s   "
+          f"max pose error {err:.1e} (target >= 10,000)\n  inverse, per sample: "
+          f"{n_loop / t_loop:14,.0f} samples/s   ({n / t_batch / (n_loop / t_loop):.0f}x)")
+
+
 if __name__ == "__main__":
     main(int(sys.argv[1]) if len(sys.argv) > 1 else 1_000_000)
+    robot()
