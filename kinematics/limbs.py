@@ -77,7 +77,6 @@ class LimbSet:
             np.multiply(Rr[i], px, out=o)
             o += Rr[3 + i] * py
             o += Rr[6 + i] * pz
-        out = np.empty((len(self), n))
         ups = ~self.ring
         if ups.any():
             np.multiply(px, px, out=F[0])
@@ -87,7 +86,12 @@ class LimbSet:
             sq = C @ F
             sq += const
             np.maximum(sq, 0.0, out=sq)
-            out[ups] = np.sqrt(sq, out=sq)
+            np.sqrt(sq, out=sq)
+            if ups.all():
+                return sq
+        out = np.empty((len(self), n))
+        if ups.any():
+            out[ups] = sq
         if self.ring.any():
             idx = np.flatnonzero(self.ring)
             a = self.base[idx]
@@ -363,6 +367,7 @@ class LimbMachine(Kinematics):
         out = np.empty((p.shape[0], len(self.limbs)))
         lo, hi = self.strokes[:, :1], self.strokes[:, 1:]
         ones = np.ones(self.n_pose)
+        scratch = np.empty((16, min(BLOCK, p.shape[0])))   # reused: no page faults a block
         for start in range(0, p.shape[0], BLOCK):
             q = p[start:start + BLOCK]
             try:
@@ -370,7 +375,7 @@ class LimbMachine(Kinematics):
                     as_poses(q, self.n_pose)
                 self.check_workspace(q)
                 self.check_pose_angles(q)
-                F = np.empty((16, q.shape[0]))
+                F = scratch[:, :q.shape[0]]
                 F[1:4] = q[:, :3].T
                 self.rotation_rows(q, F[7:16])
                 lengths = self.limbs.lengths_rows(F)
