@@ -25,6 +25,10 @@ maxkins)::
     tip (machine) = [X, Y, Z] + (0, 0, pivot_length) - d a = Rz(gamma) tip + table_offset
     tool axis (workpiece) = Rz(gamma)^T a
 
+The offsets are named after Sinumerik's machine data and LinuxCNC's pins; which vector of a
+given control maps onto which field (and its sign) is for the user to check against the
+machine's own data, as with any TRAORI commissioning.
+
 Conventional directions (ISO 841, the default): the head's axes turn by the right-hand rule
 (``tilt_sign = c_sign = +1`` on a head), a table's C the other way (``c_sign = -1``, as on
 :mod:`kinematics.trt`). LinuxCNC's demos: 5axiskins has ``tilt_sign = -1``, ``c_sign = +1``;
