@@ -3,9 +3,11 @@ loop with scipy.optimize.root, and inverse kinematics, in one run.
 
 Run: ``python bench/bench_kinematics.py [n_poses]``. The poses follow a smooth trajectory
 sampled at 1 kHz; forward kinematics starts every sample from the previous sample's solution
-(the true pose of the sample before) and stops at max |length residual| <= 1e-9 mm (also shown:
-trajgen's default, 1e-11 mm). Targets on the 2-core machine: forward >= 300,000 poses/s and
->= 100x the loop; inverse >= 5,000,000 poses/s.
+(the true pose of the sample before) and stops at max |length residual| <= 1e-10 mm, which keeps
+the poses within 1e-9 mm (also shown: trajgen's default, 1e-11 mm). Targets (issue 16) on the
+2-core machine when it is quiet: forward >= 500,000 poses/s, inverse >= 5,000,000 poses/s; the
+machine is shared, so the ratios against the scipy loop measured in the same run are the figures
+to compare between runs.
 """
 
 from __future__ import annotations
@@ -53,7 +55,7 @@ def main(n: int = 1_000_000, n_loop: int = 2000) -> None:
         L = k.inverse(P)
         previous = np.vstack([P[:1], P[:-1]])   # each sample from the previous sample's pose
         results = {}
-        for tol in (1e-9, 1e-11):
+        for tol in (1e-10, 1e-11):
             k.fk_tol = tol
             t_fwd = best_of(lambda: k.forward(L, guess=previous), repeat=2)
             err = np.abs(k.forward(L, guess=previous)[:, :3] - P[:, :3]).max()
@@ -61,16 +63,42 @@ def main(n: int = 1_000_000, n_loop: int = 2000) -> None:
         k.fk_tol = 1e-11
         t_loop = best_of(lambda: loop_forward(k, L[:n_loop], previous[:n_loop]), repeat=1)
         loop_rate = n_loop / t_loop
-        fwd_rate = n / results[1e-9][0]
+        fwd_rate = n / results[1e-10][0]
         print(f"{name}:")
-        print(f"  inverse            : {n / t_inv:14,.0f} poses/s   (target >= 5,000,000)")
+        print(f"  inverse            : {n / t_inv:14,.0f} poses/s   (target >= 5,000,000; "
+              f"{n / t_inv / loop_rate:,.0f}x the forward loop)")
         for tol, (t_fwd, err) in results.items():
             print(f"  forward, tol {tol:.0e}: {n / t_fwd:14,.0f} poses/s   max position error "
                   f"{err:.1e} mm")
         print(f"  forward, loop      : {loop_rate:14,.0f} poses/s   (scipy.optimize.root per pose)")
-        print(f"  forward speed-up   : {fwd_rate / loop_rate:14.0f}x  (target >= 100x; forward "
-              f"target >= 300,000 poses/s at 1e-9 mm)")
+        print(f"  forward speed-up   : {fwd_rate / loop_rate:14.0f}x  (forward target >= 500,000 "
+              f"poses/s within 1e-9 mm)")
+
+
+def robot(n: int = 20_000, n_loop: int = 500) -> None:
+    """UR5 (example-robot-data) inverse kinematics along a smooth joint path: the batched
+    solver against the same solver called once per sample (target >= 10,000 samples/s)."""
+    try:
+        k = load_machine(ROOT / "data" / "machines" / "ur5_robot.toml").kinematics
+    except Exception as exc:  # noqa: BLE001 - example-robot-data missing
+        print(f"robot: skipped ({exc})")
+        return
+    t = np.linspace(0, 1, n)[:, None]
+    Q = k.home + 0.3 * np.sin(2 * np.pi * t * [1, 0.7, 0.5, 1.3, 0.9, 1.1])
+    P = k.forward(Q)
+    t_batch = best_of(lambda: k.inverse(P, guess=Q[0]), repeat=2)
+
+    def loop():
+        q = Q[:1]
+        for i in range(n_loop):
+            q = k.inverse(P[i:i + 1], guess=q)
+    t_loop = best_of(loop, repeat=1)
+    err = np.abs(k.forward(k.inverse(P, guess=Q[0])) - P).max()
+    print(f"robot (UR5, 6 joints):\n  inverse, batched   : {n / t_batch:14,.0f} samples/s   "
+          f"max pose error {err:.1e} (target >= 10,000)\n  inverse, per sample: "
+          f"{n_loop / t_loop:14,.0f} samples/s   ({n / t_batch / (n_loop / t_loop):.0f}x)")
 
 
 if __name__ == "__main__":
     main(int(sys.argv[1]) if len(sys.argv) > 1 else 1_000_000)
+    robot()

@@ -123,12 +123,16 @@ PROGRAM_WORDS = "XYZABC"
 
 #: kinematics type -> "module:Class"
 REGISTRY = {
+    "xyz": "kinematics.xyz:XYZ",
     "xyc": "kinematics.xyc:XYC",
     "trt-ac": "kinematics.trt:TRT",
     "trt-bc": "kinematics.trt:TRT",
+    "head-head": "kinematics.heads:Head5",
+    "head-table": "kinematics.heads:Head5",
     "pmm": "kinematics.pmm:PMM",
     "hexapod": "kinematics.hexapod:Hexapod",
     "urdf": "kinematics.urdf:URDF",
+    "robot": "kinematics.robot:Robot",
 }
 
 

@@ -5,8 +5,8 @@ roll-pitch-yaw angles ``R = Rz(c) Ry(b) Rx(a)`` (rad); axes ``L1 .. L6`` are the
 Inverse kinematics is closed form. Forward kinematics is the Newton method of
 :mod:`kinematics.limbs` on all samples at once, iterating on the position and a left rotation
 increment ``R <- exp([dw]x) R`` (no Euler-angle singularity inside the iteration), with the same
-starting points and failure reports as :class:`kinematics.pmm.PMM`; the platform belongs above
-the base by default.
+starting points and failure reports as :class:`kinematics.pmm.PMM`; the platform belongs on the
+home pose's side of the base joints' plane.
 """
 
 from __future__ import annotations
@@ -36,6 +36,10 @@ class _Multiplicative:
     def retract(R, step):
         return rotvec_to_matrix(step) @ R
 
+    @staticmethod
+    def distance(R1, R2):
+        return np.linalg.norm((R1 - R2).reshape(-1, 9), axis=1) / np.sqrt(2.0)
+
 
 class Hexapod(LimbMachine):
     """Six-limb Stewart platform; parameters as :class:`kinematics.pmm.PMM` (the workspace may
@@ -50,25 +54,46 @@ class Hexapod(LimbMachine):
 
     @classmethod
     def from_config(cls, table: dict) -> "Hexapod":
+        base_field = "limbs"
         if "base" in table or "platform" in table:  # the compact form: two lists of six points
             base, plat = table.get("base"), table.get("platform")
             for key, pts in (("base", base), ("platform", plat)):
                 if not isinstance(pts, list) or len(pts) != 6:
                     raise KinematicsConfigError(key, "must be a list of six [x, y, z] points")
-            stroke = table.get("stroke", [0.0, float("inf")])
-            table = {**table, "limbs": [{"kind": "ups", "base": b, "platform": p,
-                                         "stroke": stroke} for b, p in zip(base, plat)]}
+            stroke = {"stroke": table["stroke"]} if "stroke" in table else {}
+            table = {**table, "limbs": [{"kind": "ups", "base": b, "platform": p, **stroke}
+                                        for b, p in zip(base, plat)]}
+            base_field = "base"
         limbs, strokes = limbs_from_config(table, allowed=("ups",))
         if len(limbs) != 6:
             raise KinematicsConfigError("limbs", f"a hexapod needs 6 limbs, got {len(limbs)}")
         home = vector(table, "home", 6)
         home[3:] = np.radians(home[3:])
-        return cls(limbs, home, strokes, workspace_from_config(table),
-                   side_from_config(table, "above"),
-                   number(table, "cond_max", default=1e8, positive=True))
+        return cls(limbs, home, strokes, workspace_from_config(table), side_from_config(table),
+                   number(table, "cond_max", default=1e8, positive=True), base_field=base_field)
 
     def rotation(self, poses):
         return rpy_matrix(poses[:, 3], poses[:, 4], poses[:, 5])
+
+    def rotation_rows(self, poses, out):
+        """:func:`rpy_matrix` written into ``out`` (9, n), one contiguous row an entry."""
+        a, b, c = poses[:, 3], poses[:, 4], poses[:, 5]
+        ca, sa, cb, sb, cc, sc = np.cos(a), np.sin(a), np.cos(b), np.sin(b), np.cos(c), np.sin(c)
+        np.multiply(cc, cb, out=out[0])
+        t = cc * sb
+        np.multiply(t, sa, out=out[1])
+        out[1] -= sc * ca
+        np.multiply(t, ca, out=out[2])
+        out[2] += sc * sa
+        np.multiply(sc, cb, out=out[3])
+        t = sc * sb
+        np.multiply(t, sa, out=out[4])
+        out[4] += cc * ca
+        np.multiply(t, ca, out=out[5])
+        out[5] -= cc * sa
+        np.negative(sb, out=out[6])
+        np.multiply(cb, sa, out=out[7])
+        np.multiply(cb, ca, out=out[8])
 
     def check_pose_angles(self, poses):
         for j, key in ((3, "a_max"), (4, "b_max"), (5, "c_max")):
@@ -99,4 +124,5 @@ class Hexapod(LimbMachine):
         return self.limbs.jacobian(p[:, :3], rpy_matrix(a, b, c), dw)[1]
 
     def describe(self) -> dict:
-        return {"type": self.type, "home": self.home.tolist(), "side": self.side}
+        return {"type": self.type, "home": self.home.tolist(),
+                "base_plane_normal": self.plane_normal.tolist()}
