@@ -23,17 +23,37 @@ app = typer.Typer(
     help="Retime, map and pre-warp G-code toolpaths into servo command files.",
 )
 
-RETIME_CHOICES = ["feed", "sato", "toppra", "jerk-optimal"]  # = trajgen.retime.METHODS
-COMPENSATE_CHOICES = ["none", "static", "corrected", "inverse", "optimal"]  # = prewarp
+from compensation.strategies import DEFAULT_STRATEGY, STRATEGIES  # noqa: E402
+from trajgen.retime import DEFAULT_METHOD, METHODS  # noqa: E402
+
+# the choices are the registries' names
+RETIME_CHOICES = list(METHODS)
+COMPENSATE_CHOICES = ["auto", *STRATEGIES]
 FORMAT_CHOICES = ["csv", "npz", "gcode"]
 
 # options that convert and batch share
 OUTDIR_OPTION = typer.Option(Path("out"), "-o", "--outdir", help="Output folder.")
 PERIOD_OPTION = typer.Option(1e-3, "--period", help="Servo period, s.")
 FORMAT_OPTION = typer.Option("csv", "--format", help="csv, npz or gcode.")
-RETIME_OPTION = typer.Option("feed", "--retime", help="Time law: " + ", ".join(RETIME_CHOICES))
-COMPENSATE_OPTION = typer.Option("none", "--compensate",
-                                 help="Pre-warp: " + ", ".join(COMPENSATE_CHOICES))
+RETIME_OPTION = typer.Option(DEFAULT_METHOD, "--retime",
+                             help="Time law: " + ", ".join(RETIME_CHOICES) + ".")
+COMPENSATE_OPTION = typer.Option(
+    "auto", "--compensate", help="Pre-warp: " + ", ".join(COMPENSATE_CHOICES)
+    + f" (auto: {DEFAULT_STRATEGY} with the machine's servo models, none without).")
+LIMIT_OPTION = typer.Option([], "--limit", help="Override a limit: C.j_max=3600.")
+TIMING_LIMIT_OPTION = typer.Option(
+    [], "--timing-limit", help="A limit for the retimer only: C.j_max=1800 (the commands are "
+                               "still checked against the machine's).")
+ALLOW_EXCEED_OPTION = typer.Option(
+    False, "--allow-limit-exceed",
+    help="Write a file that exceeds a limit the time law does not keep, with a warning and "
+         "the exceeded limits in its header.")
+BLEND_TOL_OPTION = typer.Option(None, "--blend-tol",
+                                help="Blend corners within this many mm (default: G64 P).")
+BLEND_TOL_ROT_OPTION = typer.Option(None, "--blend-tol-rot",
+                                    help="Rotary blending tolerance, deg (default 0.0057).")
+MAX_SAMPLES_OPTION = typer.Option(100_000_000, "--max-samples",
+                                  help="Refuse command files longer than this.")
 
 
 def _err(line: str) -> None:
@@ -96,18 +116,17 @@ def convert(
     fmt: str = FORMAT_OPTION,
     retime: str = RETIME_OPTION,
     compensate: str = COMPENSATE_OPTION,
-    limit: List[str] = typer.Option([], "--limit", help="Override a limit: C.j_max=3600."),
-    blend_tol: Optional[float] = typer.Option(
-        None, "--blend-tol", help="Blend corners within this many mm (default: G64 P)."),
-    blend_tol_rot: Optional[float] = typer.Option(
-        None, "--blend-tol-rot", help="Rotary blending tolerance, deg (default 0.0057)."),
+    limit: List[str] = LIMIT_OPTION,
+    timing_limit: List[str] = TIMING_LIMIT_OPTION,
+    allow_limit_exceed: bool = ALLOW_EXCEED_OPTION,
+    blend_tol: Optional[float] = BLEND_TOL_OPTION,
+    blend_tol_rot: Optional[float] = BLEND_TOL_ROT_OPTION,
     gcode_tol: float = typer.Option(0.0, "--gcode-tol",
                                     help="gcode format: merge samples within this mm/deg."),
-    max_samples: int = typer.Option(100_000_000, "--max-samples",
-                                    help="Refuse command files longer than this."),
+    max_samples: int = MAX_SAMPLES_OPTION,
     allow_limit_scale: bool = typer.Option(
-        False, "--allow-limit-scale",
-        help="When a compensated command exceeds a limit, retime slower and try again."),
+        False, "--allow-limit-scale", hidden=True,
+        help="Deprecated, no effect: the headroom a compensation needs is always reserved."),
     run_log: Optional[Path] = typer.Option(
         None, "--run-log", help="A measured run's log (corrected: its actual tracking error)."),
     learn_from: Optional[Path] = typer.Option(
@@ -120,18 +139,17 @@ def convert(
 ):
     """Convert programs into command files (one per input, written atomically)."""
     _check_choice("--format", fmt, FORMAT_CHOICES)
-    _check_choice("--retime", retime, RETIME_CHOICES)
-    _check_choice("--compensate", compensate, COMPENSATE_CHOICES)
-    if not period > 0:
-        raise typer.BadParameter("--period must be > 0")
-    limits = _parse_limits(limit)
+    options = _convert_options(period=period, retime=retime, compensate=compensate,
+                               limit=limit, timing_limit=timing_limit,
+                               allow_limit_exceed=allow_limit_exceed, blend_tol=blend_tol,
+                               blend_tol_rot=blend_tol_rot, max_samples=max_samples)
     failures = 0
     with _guarded():
         import trajgen
 
-        mach = trajgen.pipeline.resolve_machine(machine)
-        if limits:
-            mach = mach.with_limits(limits)
+        mach = trajgen.resolve.resolve_machine(machine)
+        if options.limits:
+            mach.with_limits(options.limits)     # a bad --limit fails here, once
     bar = _progress(quiet, len(inputs))
     task = bar.add_task("converting", total=len(inputs)) if bar else None
     if bar:
@@ -141,22 +159,21 @@ def convert(
             if bar:
                 bar.update(task, description=f"converting {path.name}")
             try:
-                result = trajgen.convert(path, mach, period=period, retime=retime,
-                                         compensate=compensate, max_samples=max_samples,
-                                         allow_limit_scale=allow_limit_scale,
-                                         run_log=run_log, learn_from=learn_from,
-                                         **_blend(blend_tol, blend_tol_rot))
+                result = trajgen.convert(path, mach, options, run_log=run_log,
+                                         learn_from=learn_from)
+                for w in result.warnings:
+                    if w.startswith("limit exceeded"):
+                        _err(f"{path}: warning: {w}")
                 options = {"tolerance": gcode_tol} if fmt == "gcode" else {}
                 written = result.write(outdir / (path.stem + trajgen.io.extension(fmt)), fmt,
                                        **options)
                 if not quiet:
                     s = result.summary
                     typer.echo(f"{written}: {s['samples']} samples, {s['duration_s']:.3f} s, "
-                               f"{s['moves']} moves ({retime}, {compensate})")
+                               f"{s['moves']} moves ({s['retime']}, {_compensated(s)})")
                 if simulate_:
                     report = outdir / f"{path.stem}_report"
-                    sim = trajgen.simulate(result, mach, path, out_dir=report,
-                                           **_blend(blend_tol, blend_tol_rot))
+                    sim = trajgen.simulate(result, mach, path, out_dir=report)
                     if not quiet:
                         _print_metrics(report, sim.metrics)
             except _user_errors() as exc:
@@ -178,32 +195,33 @@ def convert(
 def check(
     inputs: List[Path] = typer.Argument(..., help="G-code programs to check."),
     machine: Optional[Path] = typer.Option(None, "-m", "--machine", help="Machine file."),
-    retime: str = typer.Option("feed", "--retime", help="Time law for the cycle time and peaks."),
-    period: float = typer.Option(1e-3, "--period", help="Servo period, s."),
-    limit: List[str] = typer.Option([], "--limit", help="Override a limit: C.j_max=3600."),
-    blend_tol: Optional[float] = typer.Option(
-        None, "--blend-tol", help="Blend corners within this many mm (default: G64 P)."),
-    blend_tol_rot: Optional[float] = typer.Option(
-        None, "--blend-tol-rot", help="Rotary blending tolerance, deg (default 0.0057)."),
-    max_samples: int = typer.Option(100_000_000, "--max-samples",
-                                    help="Refuse programs longer than this many samples."),
+    retime: str = RETIME_OPTION,
+    compensate: str = COMPENSATE_OPTION,
+    period: float = PERIOD_OPTION,
+    limit: List[str] = LIMIT_OPTION,
+    timing_limit: List[str] = TIMING_LIMIT_OPTION,
+    blend_tol: Optional[float] = BLEND_TOL_OPTION,
+    blend_tol_rot: Optional[float] = BLEND_TOL_ROT_OPTION,
+    max_samples: int = MAX_SAMPLES_OPTION,
     as_json: bool = typer.Option(False, "--json", help="One JSON object per input."),
     quiet: bool = typer.Option(False, "-q", "--quiet", help="Only errors."),
 ):
-    """Parse and validate programs against a machine and print their summary."""
-    _check_choice("--retime", retime, RETIME_CHOICES)
-    limits = _parse_limits(limit)
+    """Convert programs as convert would (without writing) and check every axis's limits:
+    every exceeded limit is listed; exit 2 when there is one or an input fails."""
+    options = _convert_options(period=period, retime=retime, compensate=compensate,
+                               limit=limit, timing_limit=timing_limit, allow_limit_exceed=True,
+                               blend_tol=blend_tol, blend_tol_rot=blend_tol_rot,
+                               max_samples=max_samples)
     failures = 0
     with _guarded():
         import trajgen
 
-        mach = trajgen.pipeline.resolve_machine(machine)
-        if limits:
-            mach = mach.with_limits(limits)
+        mach = trajgen.resolve.resolve_machine(machine)
+        if options.limits:
+            mach.with_limits(options.limits)
     for path in inputs:
         try:
-            result = trajgen.convert(path, mach, period=period, retime=retime,
-                                     max_samples=max_samples, **_blend(blend_tol, blend_tol_rot))
+            result = trajgen.convert(path, mach, options)
         except _user_errors() as exc:
             failures += 1
             if as_json:
@@ -214,11 +232,16 @@ def check(
         except Exception as exc:  # noqa: BLE001
             _fail_internal(exc)
             raise typer.Exit(1)
+        status = "limits exceeded" if result.exceeded else "ok"
+        failures += bool(result.exceeded)
         if as_json:
-            typer.echo(json.dumps({"input": str(path), "status": "ok", **result.summary,
+            typer.echo(json.dumps({"input": str(path), "status": status, **result.summary,
                                    "warnings": result.warnings}, sort_keys=True))
-        elif not quiet:
-            _print_summary(path, result)
+        else:
+            if not quiet:
+                _print_summary(path, result)
+            for e in result.exceeded:
+                _err(f"{path}: limit exceeded: {e.text()}")
     if failures:
         raise typer.Exit(2)
 
@@ -412,17 +435,25 @@ def learn(
         None, "--twin", help="The machine the twin runs (default: --machine): a file with "
                              "other servo parameters or friction stands in for the real one."),
     iterations: int = typer.Option(5, "--iterations", help="Twin runs."),
-    retime: str = typer.Option("jerk-optimal", "--retime",
-                               help="Time law: " + ", ".join(RETIME_CHOICES)),
-    start: str = typer.Option("inverse", "--start", help="First command: "
-                                                         + ", ".join(COMPENSATE_CHOICES)),
+    retime: str = RETIME_OPTION,
+    start: str = typer.Option("inverse", "--start", "--compensate",
+                              help="First command: " + ", ".join(COMPENSATE_CHOICES)),
+    period: float = PERIOD_OPTION,
+    limit: List[str] = LIMIT_OPTION,
+    timing_limit: List[str] = TIMING_LIMIT_OPTION,
+    allow_limit_exceed: bool = ALLOW_EXCEED_OPTION,
+    blend_tol: Optional[float] = BLEND_TOL_OPTION,
+    blend_tol_rot: Optional[float] = BLEND_TOL_ROT_OPTION,
+    max_samples: int = MAX_SAMPLES_OPTION,
     outdir: Path = typer.Option(Path("out"), "-o", "--outdir",
                                 help="Where the last command file and the logs go."),
 ):
     """Learning control against the twin: run, measure, ``u + Q[G^-1 e]``, again; prints the
     contour error of each run."""
-    _check_choice("--retime", retime, RETIME_CHOICES)
-    _check_choice("--start", start, COMPENSATE_CHOICES)
+    options = _convert_options(period=period, retime=retime, compensate=start,
+                               limit=limit, timing_limit=timing_limit,
+                               allow_limit_exceed=allow_limit_exceed, blend_tol=blend_tol,
+                               blend_tol_rot=blend_tol_rot, max_samples=max_samples)
     if iterations < 1:
         raise typer.BadParameter("--iterations must be >= 1")
     with _guarded():
@@ -432,8 +463,11 @@ def learn(
             typer.echo(f"run {k}: contour error max {metrics['contour_error_max_um']:.4g} um, "
                        f"rms {metrics['contour_error_rms_um']:.4g} um")
 
+        opts = options.model_dump()
+        opts.pop("compensate")
         result = trajgen.learn(program, machine, twin=twin, iterations=iterations,
-                               retime=retime, start=start, log_dir=outdir, callback=report)
+                               start=options.compensate, log_dir=outdir, callback=report,
+                               **{**opts, "retime": retime})
         written = result.write(outdir / (program.stem + ".csv"))
         typer.echo(f"{written}: the commands after {iterations} runs")
 
@@ -463,7 +497,8 @@ def _print_metrics(report, m: dict) -> None:
 
 def _print_summary(path: Path, result) -> None:
     s = result.summary
-    typer.echo(f"{path}: ok: {s['moves']} moves, path {s['path_length_mm']:.3f} mm, "
+    status = "limits exceeded" if result.exceeded else "ok"
+    typer.echo(f"{path}: {status}: {s['moves']} moves, path {s['path_length_mm']:.3f} mm, "
                f"cycle time {s['duration_s']:.3f} s ({s['retime']}, solved in "
                f"{s['solve_time_s']:.2f} s)")
     for name, a in s["axes"].items():
@@ -476,11 +511,33 @@ def _print_summary(path: Path, result) -> None:
         typer.echo(f"  note: {w}")
 
 
-def _blend(tol, tol_rot) -> dict:
+def _compensated(summary: dict) -> str:
+    """``inverse`` or ``compensate none: the machine has no servo models``."""
+    name, reason = summary["compensate"], summary.get("compensate_reason", "")
+    return name if name != "none" or reason == "requested" else f"compensate none: {reason}"
+
+
+def _convert_options(*, period, retime, compensate, limit, timing_limit, blend_tol,
+                     blend_tol_rot, **rest):
+    """The ConvertOptions of the command line (usage errors name the option)."""
     import math
 
-    return {"blend_tol": tol,
-            "blend_tol_rot": None if tol_rot is None else math.radians(tol_rot)}
+    from trajgen.options import OptionsError, build
+
+    _check_choice("--retime", retime, RETIME_CHOICES)
+    _check_choice("--compensate", compensate, COMPENSATE_CHOICES)
+    if not period > 0:
+        raise typer.BadParameter("--period must be > 0")
+    try:
+        return build(period=period, retime=retime, compensate=compensate,
+                     limits=_parse_limits(limit),
+                     timing_limits=_parse_pairs(timing_limit, "--timing-limit",
+                                                "AXIS.QUANTITY=NUMBER (e.g. C.j_max=1800)"),
+                     blend_tol=blend_tol,
+                     blend_tol_rot=None if blend_tol_rot is None else math.radians(blend_tol_rot),
+                     **rest)
+    except OptionsError as exc:
+        raise typer.BadParameter(str(exc)) from None
 
 
 def _check_choice(option: str, value: str, choices: list[str]) -> None:

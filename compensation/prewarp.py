@@ -34,6 +34,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .strategies import STRATEGIES, strategy_spec
+
 __all__ = ["STRATEGIES", "prewarp", "Context", "axis_models", "predict", "loop_target",
            "ContourMeasure"]
 
@@ -48,7 +50,7 @@ class Context:
     polyline: np.ndarray | None = None    # the reference path's tool points (m, 3), mm
     reference: np.ndarray | None = None   # the commands before S1/S2 (set by prewarp)
     run_log: dict | None = None           # {axis: {"command", "feedback", "fe_drive", ...}}
-    options: dict = field(default_factory=dict)
+    options: object = None                # the strategy's options model (set by prewarp)
     info: dict = field(default_factory=dict)
 
 
@@ -99,10 +101,6 @@ def _each_axis(values, context, fn):
     return out
 
 
-def _none(t, values, context):
-    return values
-
-
 def _static(t, values, context):
     from .tracking import estimate
 
@@ -118,7 +116,7 @@ def _corrected(t, values, context):
     models = axis_models(context.machine)
     if context.run_log is None:
         actual = predict(models, names, values, period)
-    window = context.options.get("k_window")
+    window = context.options.k_window
     factors = {}
 
     def one(axis, r, i):
@@ -141,8 +139,8 @@ def _inverse(t, values, context):
     from .inversion import feedforward_prefilter, stable_inverse
 
     period = context.period
-    method = context.options.get("inverse_method", "zpetc")
-    coulomb = bool(context.options.get("coulomb_friction", True))
+    method = context.options.inverse_method
+    coulomb = context.options.coulomb_friction
 
     def invert(axis, target, i):
         if method != "feedforward":
@@ -178,7 +176,7 @@ def _optimal(t, values, context):
     discrete = [models[n].model.discrete(period) if n in models else None for n in names]
     v, a, j = machine.limit_arrays()
     opts = context.options
-    mu = float(opts.get("optimal_mu", 1e-2))
+    mu = opts.optimal_mu
     # the machine's axes are the loop's less Sato's S1/S2 (what the loop adds for them)
     offset = None if context.reference is None else values - context.reference
     measure = ContourMeasure(machine.kinematics, poses, context.polyline, offset, models, names,
@@ -187,9 +185,8 @@ def _optimal(t, values, context):
                     discrete, values, pj, tj, (v, a, j), period,
                     friction=_friction_slopes(models, names, period),
                     held=[n in models and models[n].semi_closed for n in names],
-                    window=int(opts.get("optimal_window", 150)),
-                    tolerance=float(opts.get("optimal_tolerance", 1e-5)),
-                    passes=int(opts.get("optimal_passes", 3)),
+                    window=opts.optimal_window, tolerance=opts.optimal_tolerance,
+                    passes=opts.optimal_passes,
                     mu=corner_weights(poses[:, :3], mu), settle=_settling_samples(models, period),
                     measure=measure, info=context.info)
 
@@ -323,10 +320,6 @@ def _settling_samples(models: dict, period: float, probe: int = 1 << 15,
     return longest
 
 
-STRATEGIES = {"none": _none, "static": _static, "corrected": _corrected, "inverse": _inverse,
-              "optimal": _optimal}
-
-
 def _sato(values, context):
     """``values`` plus S1 + S2 of them on the axes with a ``[compensation.<axis>]`` table."""
     from .sato import sato_compensation
@@ -357,27 +350,34 @@ def _band_limited(correction: np.ndarray, context: Context) -> np.ndarray:
     from .inversion import CUTOFF_HZ, zero_phase_lowpass
 
     return zero_phase_lowpass(correction, context.period,
-                              context.options.get("correction_cutoff_hz", CUTOFF_HZ))
+                              getattr(context.options, "correction_cutoff_hz", CUTOFF_HZ))
 
 
 def prewarp(t: np.ndarray, values: np.ndarray, method: str = "none",
             context: Context | dict | None = None) -> np.ndarray:
     """Apply the named strategy (then Sato's S1/S2 where configured); see the module
-    docstring."""
-    if method not in STRATEGIES:
-        raise ValueError(f"unknown compensation {method!r} (known: {', '.join(STRATEGIES)})")
+    docstring. ``context.options`` may be a dict or the strategy's options model: it is
+    validated by the model (unknown keys refused)."""
+    import importlib
+
+    spec = strategy_spec(method)
     if isinstance(context, dict) or context is None:
         context = Context(**(context or {}))
+    if not isinstance(context.options, spec.options):
+        context.options = spec.options.model_validate(dict(context.options or {}))
     values = np.asarray(values, float)
-    if method == "none":
+    if spec.target is None:
         return values
+    missing = [need for need in sorted(spec.needs) if getattr(context, need) is None]
+    if missing:
+        raise ValueError(f"the {method} strategy needs the reference {', '.join(missing)}")
     # Sato's S1/S2 first: the loop must bring the motor to ``r + S`` for the table to be at
     # ``r``, so the strategies shape that target
     target = _sato(values, context)
     context.reference = values
-    out = STRATEGIES[method](t, target, context)
-    # optimal keeps the limits itself (from a band-limited start); inverse band-limits itself
-    if method not in ("optimal", "inverse"):
+    module, name = spec.target.split(":")
+    out = getattr(importlib.import_module(module), name)(t, target, context)
+    if not spec.band_limits_itself:
         out = target + _band_limited(out - target, context)
     if not np.all(np.isfinite(out)):
         raise ValueError(f"the {method} compensation produced non-finite commands")

@@ -4,7 +4,7 @@ The public API::
 
     program = trajgen.parse("part.nc")               # G-code -> Program (numpy arrays)
     machine = trajgen.load_machine("machine.toml")   # kinematics + limits + servo models
-    result = trajgen.convert(program, machine, period=1e-3, retime="feed")
+    result = trajgen.convert(program, machine)       # jerk-limited, pre-warped, checked
     result.write("out/")                             # CSV with a metadata header
 
 Compensation: ``convert(..., retime="jerk-optimal", compensate="inverse")`` (or ``static``,
@@ -18,6 +18,7 @@ from .gcode import Program, parse
 from .io import read, write
 from .machine import AxisLimits, Machine, default_machine, load_machine, machine_from_dict
 from .path import Path, build_path
+from .options import ConvertOptions
 from .pipeline import ConvertResult, convert
 from .retime import TimeLaw
 from .simulate import SimulationResult, simulate
@@ -30,7 +31,7 @@ __version__ = "0.1.0"
 
 __all__ = [
     "parse", "Program", "build_path", "Path", "load_machine", "default_machine",
-    "machine_from_dict", "Machine", "AxisLimits", "convert", "ConvertResult",
+    "machine_from_dict", "Machine", "AxisLimits", "convert", "ConvertResult", "ConvertOptions",
     "TimeLaw", "Trajectory", "read", "write", "simulate", "SimulationResult", "tune",
     "identify", "learn", "batch", "BatchSummary",
     "GCodeError", "MachineConfigError", "KinematicsError", "LimitError", "InputFileError",

@@ -32,6 +32,8 @@ def learn(program, machine=None, *, twin=None, iterations: int = 5,
         Twin runs; the commands returned are learned from the last one.
     start : str
         The first run's compensation strategy.
+    **convert_options
+        Any option of :func:`trajgen.convert` (``timing_limits``, ``blend_tol``, ...).
     log_dir : path, optional
         Where the run logs go (``run<k>.csv``; default: a temporary folder).
     callback : callable (k, metrics), optional
@@ -43,18 +45,19 @@ def learn(program, machine=None, *, twin=None, iterations: int = 5,
         The commands for the next run; ``result.summary["learning"]`` lists each run's
         contour error max and RMS (um).
     """
-    from .pipeline import convert, resolve_machine, resolve_program
+    from .pipeline import convert
+    from .resolve import resolve_machine, resolve_program
     from .simulate import simulate
 
     mach = resolve_machine(machine)
     plant = mach if twin is None else resolve_machine(twin)
     prog = resolve_program(program)
-    options = dict(retime=retime, **convert_options)
     history = []
     with tempfile.TemporaryDirectory() as scratch:
         folder = FsPath(log_dir) if log_dir is not None else FsPath(scratch)
         folder.mkdir(parents=True, exist_ok=True)
-        result = convert(prog, mach, compensate=start, smooth=True, **options)
+        result = convert(prog, mach, retime=retime, compensate=start,
+                         **{"smooth": True, **convert_options})
         for k in range(1, iterations + 1):
             log = folder / f"run{k}.csv"
             sim = simulate(result, plant, prog, log=log, plots=False)
@@ -62,13 +65,8 @@ def learn(program, machine=None, *, twin=None, iterations: int = 5,
                             "contour_error_rms_um": sim.metrics["contour_error_rms_um"]})
             if callback is not None:
                 callback(k, sim.metrics)
-            options["timing_limits"] = _timing(result)    # the same time law every run
-            result = convert(prog, mach, learn_from=log, smooth=True, **options)
+            # the same time law every run: the options the first run resolved (its smoothing
+            # widths and headroom factor)
+            result = convert(prog, mach, result.options, learn_from=log)
     result.summary["learning"] = history
     return result
-
-
-def _timing(result):
-    from .pipeline import parse_limits
-
-    return parse_limits(result.metadata.get("timing_limits", "")) or None

@@ -27,15 +27,17 @@ import numpy as np
 from .errors import MachineConfigError, SimulationError
 from .io import atomic_write, read
 from .machine import Machine
-from .path import SEG_ARC, SEG_BLEND, Path
+from .options import ConvertOptions
+from .path import Path
+from .resolve import resolve_machine
+from .stages.compensate import POLYLINE_STEP, POLYLINE_TOL, reference_polyline
+from .stages.reference import reference as build_reference
 from .trajectory import Trajectory, differences
 
 __all__ = ["simulate", "SimulationResult", "reference_polyline", "write_log", "LOG_FORMAT"]
 
 LOG_FORMAT = "trajgen-log 1"
 _DEG = 180.0 / np.pi
-POLYLINE_TOL = 1e-6        # mm: chord error of the reference polyline
-POLYLINE_STEP = 0.05       # mm: longest polyline step (so the KD-tree finds long lines)
 
 
 @dataclass(eq=False)
@@ -55,34 +57,18 @@ class SimulationResult:
     log: FsPath | None = None
 
 
-def reference_polyline(path: Path, machine: Machine, tol: float = POLYLINE_TOL,
-                       step: float = POLYLINE_STEP) -> np.ndarray:
-    """Tool points (m, 3), mm, along ``path``: every segment end, and inside curved segments
-    points close enough that the chords stay within ``tol`` of the geometry
-    (``sqrt(8 tol / curvature)`` apart), never more than ``step`` apart."""
-    pieces = []
-    for k in range(len(path)):
-        length = float(path.length[k])
-        spacing = step
-        if path.kind[k] in (SEG_ARC, SEG_BLEND) and not path.rotary_only[k]:
-            probe = path.s0[k] + length * np.linspace(0.0, 1.0, 65)
-            (_, _, d2) = path.evaluate(probe, 2, segment=np.full(probe.size, k))
-            kappa = float(np.max(np.linalg.norm(d2[:, :3], axis=1)))
-            if kappa > 0:
-                spacing = min(step, np.sqrt(8 * tol / kappa))
-        n = 1 if path.rotary_only[k] else max(int(np.ceil(length / spacing)), 1)
-        pieces.append(path.s0[k] + length * np.arange(n) / n)
-    pieces.append([path.total_length])
-    s = np.concatenate(pieces)
-    (q,) = path.evaluate(s, 0)
-    return machine.poses(q)[:, :3]
-
-
 def _instant_points(path: Path, law, machine: Machine) -> np.ndarray:
     t = law.sample_times(0, law.n_samples)
     s, _, _ = law.evaluate(t)
     (q,) = path.evaluate(s, 0)
     return machine.poses(q)
+
+
+@dataclass(eq=False)
+class _Ref:
+    program: object
+    path: Path
+    time_law: object
 
 
 def _sig(x: float) -> float:
@@ -124,9 +110,11 @@ def simulate(commands, machine, reference, *, out_dir=None, log=None, plots: boo
         The machine, with ``[servo.<axis>]`` sections (and ``[twin.<axis>]`` where it has
         nonlinearities).
     reference : Program, path or str
-        The program the commands were made from; it is converted again with the options the
-        command file records (``retime``, ``blend_tol_mm``, ``period_s``; override them with
-        ``convert_options``) and must give the same number of samples.
+        The program the commands were made from; its path and time law are rebuilt from the
+        options the command file's header records (:meth:`ConvertOptions.from_metadata`;
+        override them with ``convert_options``) and must give the same number of samples.
+        For a :class:`ConvertResult` (without ``convert_options``) its own path and law are
+        used.
     out_dir : path, optional
         Report folder: ``metrics.json``, PNG plots and ``index.html``.
     log : path, optional
@@ -141,10 +129,10 @@ def simulate(commands, machine, reference, *, out_dir=None, log=None, plots: boo
     from compensation.contour import exact_contour_error, tracking_error, wen_contour_error
     from compensation.twin import twin_from_machine
 
-    from .pipeline import convert, parse_limits, resolve_machine
-
-    if hasattr(commands, "trajectory") and hasattr(commands, "time_law"):
-        commands = commands.trajectory
+    given = commands if hasattr(commands, "time_law") and hasattr(commands, "options") \
+        else None
+    if given is not None:
+        commands = given.trajectory
     traj = _resolve_commands(commands)
     mach = resolve_machine(machine)
     if not mach.servo:
@@ -153,25 +141,24 @@ def simulate(commands, machine, reference, *, out_dir=None, log=None, plots: boo
     if tuple(traj.names) != tuple(mach.axis_names):
         raise SimulationError(f"the command file has axes {', '.join(traj.names)}, the machine "
                               f"{mach.name} has {', '.join(mach.axis_names)}")
-    meta = traj.metadata or {}
-    options = {"retime": str(meta.get("retime", "feed")),
-               "period": float(meta.get("period_s", traj.t[1] - traj.t[0]
-                                        if traj.t.size > 1 else 1e-3))}
-    blend = meta.get("blend_tol_mm")
-    if blend not in (None, "", "program (G64 P)"):
-        options["blend_tol"] = float(blend)
-    smooth = str(meta.get("smooth", "") or "")
-    if smooth and smooth.lower() != "false":
-        options["smooth"] = [float(w) for w in smooth.split(",")]
-    if meta.get("timing_limits"):
-        options["timing_limits"] = parse_limits(meta["timing_limits"])
-    options.update(convert_options)
-    ref = convert(reference, mach, **options)
-    if ref.time_law.n_samples != traj.t.size:
+    meta = dict(traj.metadata or {})
+    if "period_s" not in meta and traj.t.size > 1:
+        meta["period_s"] = float(traj.t[1] - traj.t[0])
+    options = ConvertOptions.from_metadata(meta, **convert_options)
+    if given is not None and not convert_options:
+        # the run in memory: its own path and law are the reference
+        ref_path, ref_law, ref_program = given.path, given.time_law, given.program
+    else:
+        timing_mach = mach.with_limits(options.limits) if options.limits else mach
+        built = build_reference(reference, timing_mach, options, compensating=False)
+        ref_path, ref_law, ref_program = (built.path, built.stretched(options.time_scale),
+                                          built.program)
+    if ref_law.n_samples != traj.t.size:
         raise SimulationError(
-            f"{ref.program.source or '<program>'}: converted with retime={options['retime']} it "
-            f"gives {ref.time_law.n_samples} samples, the command file has {traj.t.size}: it "
+            f"{ref_program.source or '<program>'}: converted with retime={options.retime} it "
+            f"gives {ref_law.n_samples} samples, the command file has {traj.t.size}: it "
             f"was not made from this program with these options")
+    ref = _Ref(ref_program, ref_path, ref_law)
     poses = _instant_points(ref.path, ref.time_law, mach)
     run = twin_from_machine(mach).run(traj.t, traj.values)
     actual_pose = mach.kinematics.forward(run.actual, guess=poses)

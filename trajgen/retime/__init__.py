@@ -4,7 +4,17 @@ Every method takes the same inputs and returns the same :class:`TimeLaw`::
 
     law = retime(path, machine, period, method="feed")
 
+The registry :data:`METHODS` maps each name to a :class:`MethodSpec`: where the method lives,
+its options model (pydantic, unknown keys refused), whether it is jerk-limited, whether it
+takes a blended path, and ``keeps(machine, options)``: the limits it promises (axis name,
+quantity) pairs. The pipeline, its final check, the tests and the CLI's choices read these
+specs; nothing else names a method. :data:`DEFAULT_METHOD` is the time law of a plain
+``convert`` (it must be jerk-limited and keep every axis's v, a and j).
+
 - ``feed``: the programmed feed, no limits (the reference that shows what the limits cost)
+- ``toppra``: time-optimal under every axis's velocity and acceleration (not jerk)
+- ``sato``: Sato & Tsutsumi's jerk-limited process on C (every axis on a machine without C)
+- ``jerk-optimal``: minimum time under every axis's velocity, acceleration and jerk
 
 A time law is a piecewise cubic polynomial in time; it is evaluated on the servo grid
 ``t_k = k * period`` in chunks, so that a long program never has to sit in memory whole.
@@ -14,18 +24,112 @@ from __future__ import annotations
 
 import importlib
 from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
 
-__all__ = ["TimeLaw", "retime", "METHODS"]
+__all__ = ["TimeLaw", "retime", "METHODS", "MethodSpec", "DEFAULT_METHOD", "QUANTITIES",
+           "method_spec", "stretched"]
 
-#: method name -> "module:function"
-METHODS = {
-    "feed": "trajgen.retime.feed:retime_feed",
-    "toppra": "trajgen.retime.toppra_:retime_toppra",
-    "sato": "trajgen.retime.sato:retime_sato",
-    "jerk-optimal": "trajgen.retime.jerk_opt:retime_jerk_optimal",
+#: the limited quantities by derivative order
+QUANTITIES = {1: "v_max", 2: "a_max", 3: "j_max"}
+
+
+class MethodOptions(BaseModel):
+    """Options of a retime method (none); subclasses add theirs. Frozen, unknown keys refused."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class GridOptions(MethodOptions):
+    grid_dt: float = Field(0.002, gt=0, allow_inf_nan=False,
+                           description="path grid step, s of motion at the limits")
+
+
+class SatoOptions(GridOptions):
+    sato_axes: tuple[str, ...] | None = Field(
+        None, description="the axes the process limits (default C, or every axis without C)")
+
+
+class JerkOptimalOptions(MethodOptions):
+    grid_dt: float = Field(0.02, gt=0, allow_inf_nan=False)
+    window: int = Field(200, ge=8, description="grid intervals per IPOPT window")
+    max_iter: int = Field(400, ge=1, description="IPOPT iterations per window")
+
+
+def _every_axis(orders):
+    def keeps(machine, options=None) -> frozenset:
+        return frozenset((name, o) for name in machine.axis_names for o in orders)
+    return keeps
+
+
+def _sato_keeps(machine, options=None) -> frozenset:
+    names = (getattr(options, "sato_axes", None)
+             or (("C",) if "C" in machine.axis_names else machine.axis_names))
+    return frozenset((name, o) for name in names for o in (1, 2, 3))
+
+
+@dataclass(frozen=True)
+class MethodSpec:
+    """What a retime method is and what it promises.
+
+    Attributes
+    ----------
+    name : str
+    target : str
+        ``"module:function"``, called as ``function(path, machine, period, **options)``.
+    options : type
+        Its options model (a :class:`MethodOptions`).
+    jerk_limited : bool
+        Its laws have bounded jerk (it may be the default).
+    blends : bool
+        It takes a corner-blended path (``feed`` runs the program's corners as exact stops).
+    keeps : callable (machine, options) -> frozenset of (axis, order)
+        The limits it promises on ``machine``: order 1, 2, 3 for v, a, j.
+    summary : str
+        One line for help texts.
+    """
+
+    name: str
+    target: str
+    options: type
+    jerk_limited: bool
+    blends: bool
+    keeps: Callable
+    summary: str
+
+    def promises_all(self, machine, options=None) -> bool:
+        """Every axis's v, a and j."""
+        return self.keeps(machine, options) >= _every_axis((1, 2, 3))(machine)
+
+
+#: method name -> its spec (one entry per method)
+METHODS: dict[str, MethodSpec] = {
+    "feed": MethodSpec("feed", "trajgen.retime.feed:retime_feed", MethodOptions, False, False,
+                       lambda machine, options=None: frozenset(),
+                       "the programmed feed, no limits"),
+    "toppra": MethodSpec("toppra", "trajgen.retime.toppra_:retime_toppra", GridOptions, False,
+                         True, _every_axis((1, 2)),
+                         "time-optimal under every axis's v and a (TOPP-RA), jerk not limited"),
+    "sato": MethodSpec("sato", "trajgen.retime.sato:retime_sato", SatoOptions, True, True,
+                       _sato_keeps, "Sato's jerk-limited process on C (its v, a, j only)"),
+    "jerk-optimal": MethodSpec("jerk-optimal", "trajgen.retime.jerk_opt:retime_jerk_optimal",
+                               JerkOptimalOptions, True, True, _every_axis((1, 2, 3)),
+                               "minimum time under every axis's v, a, j (CasADi + IPOPT)"),
 }
+
+#: the time law of a plain ``convert`` (jerk-limited, keeps every axis's v, a, j)
+DEFAULT_METHOD = "jerk-optimal"
+
+
+def method_spec(name: str) -> MethodSpec:
+    """The spec of a method, or a ValueError naming the known ones."""
+    try:
+        return METHODS[name]
+    except KeyError:
+        raise ValueError(f"unknown retime method {name!r} (known: {', '.join(METHODS)})") \
+            from None
 
 
 @dataclass(frozen=True, eq=False)
@@ -119,9 +223,25 @@ def piecewise_linear(times: np.ndarray, s: np.ndarray, period: float, method: st
                    method=method, info=dict(info or {}))
 
 
+def stretched(law: TimeLaw, factor: float) -> TimeLaw:
+    """``law`` run ``factor`` (>= 1) times slower: s(t / factor). Its velocity, acceleration
+    and jerk along the path scale by ``factor**-1, -2, -3``."""
+    if factor == 1.0:
+        return law
+    powers = float(factor) ** -np.arange(4)
+    info = {**law.info, "time_scale": float(factor)}
+    return TimeLaw(law.knots * factor, law.coeffs * powers[None, :], law.period, law.method,
+                   info)
+
+
 def retime(path, machine, period: float, method: str = "feed", **options) -> TimeLaw:
-    """Retime ``path`` for ``machine`` at the servo ``period`` with the named method."""
-    if method not in METHODS:
-        raise ValueError(f"unknown retime method {method!r} (known: {', '.join(METHODS)})")
-    module, func = METHODS[method].split(":")
-    return getattr(importlib.import_module(module), func)(path, machine, period, **options)
+    """Retime ``path`` for ``machine`` at the servo ``period`` with the named method.
+
+    ``options`` are the method's (validated by its options model) and the retimers' common
+    ``max_samples``."""
+    spec = method_spec(method)
+    common = {k: options.pop(k) for k in ("max_samples",) if k in options}
+    opts = spec.options.model_validate(options)
+    module, func = spec.target.split(":")
+    kwargs = {**opts.model_dump(exclude_none=True), **(common if spec.blends else {})}
+    return getattr(importlib.import_module(module), func)(path, machine, period, **kwargs)

@@ -16,7 +16,6 @@ import numpy as np
 from ..errors import LimitError, RetimeError
 from ..path import Path
 from . import TimeLaw
-from .blend import blend_path
 from .spans import Span, split_spans
 
 __all__ = ["SpanLaw", "Context", "run_method", "hermite_law", "check_limits", "LIMIT_MARGIN",
@@ -195,17 +194,17 @@ def violation_error(machine, worst, offset: int = 0, hint: str = "") -> LimitErr
 
 
 def run_method(path: Path, machine, period: float, method: str, solve_span, *,
-               blend_tol: float | None = None, blend_tol_rot: float | None = None,
                max_samples: int | None = None, **options) -> TimeLaw:
-    """Blend, split, solve each span (rapids by Ruckig), add the dwells, join into a TimeLaw.
+    """Split, solve each span (rapids by Ruckig), add the dwells, join into a TimeLaw.
 
-    The TimeLaw's ``info`` holds the solve time, the blended path (``path``), warnings, and
-    what the method reports.
+    ``path`` is timed as it is: corner blending is the pipeline's stage before this one
+    (:func:`trajgen.retime.blend.blend_path`). The TimeLaw's ``info`` holds the solve time,
+    warnings, and what the method reports.
     """
     from ..sampling import Sampler
 
     t0 = time.perf_counter()
-    blended, warnings = blend_path(path, blend_tol, blend_tol_rot)
+    blended, warnings = path, []
     sampler = Sampler(blended, machine)
     v, a, j = machine.limit_arrays()
     ctx = Context(blended, machine, sampler, period, v, a, j, options,
@@ -233,7 +232,7 @@ def run_method(path: Path, machine, period: float, method: str, solve_span, *,
     if not coeffs:
         coeffs.append(np.array([[blended.total_length, 0, 0, 0]]))
         knots.append(np.array([0.0]))
-    info = {**ctx.info, "solve_time_s": time.perf_counter() - t0, "path": blended}
+    info = {**ctx.info, "solve_time_s": time.perf_counter() - t0}
     return TimeLaw(np.concatenate(knots), np.vstack(coeffs), period, method, info)
 
 

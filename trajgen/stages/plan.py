@@ -1,0 +1,65 @@
+"""Stage 1: the program parsed, checked against the machine, and made a path."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import GCodeError, ProgramTooLongError
+from ..gcode import AXES, Program
+from ..machine import Machine
+from ..path import Path, build_path
+from ..resolve import resolve_program
+
+__all__ = ["plan", "check_axes"]
+
+
+def check_axes(program: Program, machine: Machine) -> None:
+    """Refuse a program that moves an axis the machine has no pose coordinate for."""
+    mapped = set(machine.program_words)
+    if not len(program):
+        return
+    used = (program.start != 0) | (program.end != 0)
+    for j, word in enumerate(AXES):
+        if word in mapped or not used[:, j].any():
+            continue
+        row = int(np.argmax(used[:, j]))
+        raise GCodeError(int(program.line[row]), 1,
+                         f"axis {word} is not on this machine ({machine.source}: the "
+                         f"{machine.kinematics.type} kinematics takes "
+                         f"{' '.join(sorted(mapped, key=AXES.index))})", program.source)
+
+
+def _check_length(geometry: Path, prog: Program, period: float, max_samples: int) -> None:
+    """Refuse before retiming a program whose feed moves alone, at their programmed feed (no
+    time law goes faster), need more than ``max_samples``: a retimer would build its grid
+    first (a 1e9 mm arc is one line of G-code)."""
+    moving = np.isfinite(geometry.feed) & (geometry.feed > 0)
+    least = float(np.sum(geometry.length[moving] / geometry.feed[moving]))
+    if least / period > max_samples:
+        raise ProgramTooLongError(prog.source or "<program>", int(least / period), least,
+                                  period, max_samples)
+
+
+def _check_path_stroke(geometry: Path, machine: Machine) -> None:
+    """Refuse before retiming a path whose segment ends leave an axis's stroke (the sampled
+    commands, arcs' bulges included, are checked again after)."""
+    from ..retime.core import check_stroke
+
+    ends = machine.axes_of(np.vstack([geometry.q0[:1], geometry.q1]))
+    check_stroke(machine, ends, lines=np.concatenate([geometry.line[:1], geometry.line]))
+
+
+def plan(program, machine: Machine, *, period: float, chord_tol: float,
+         max_samples: int) -> tuple[Program, Path]:
+    """``(Program, Path)`` of ``program`` (a Program, a path or text) on ``machine``.
+
+    Raises GCodeError (an axis the machine lacks, no motion), LimitError (a segment end out
+    of stroke), ProgramTooLongError (more than ``max_samples`` at the programmed feed)."""
+    prog = resolve_program(program)
+    check_axes(prog, machine)
+    geometry = build_path(prog, chord_tol=chord_tol)
+    if len(geometry) == 0:
+        raise GCodeError(1, 1, "the program has no motion", prog.source)
+    _check_path_stroke(geometry, machine)
+    _check_length(geometry, prog, period, max_samples)
+    return prog, geometry
