@@ -1,27 +1,32 @@
-"""Compensation on the twin: every strategy's contour error as a reduction against ``none``.
+"""The defaults as a user gets them: ``trajgen convert P -m M --simulate`` on every shipped
+toolpath with its machine, and what it costs.
 
-Run: ``python bench/bench_compensation.py [toolpath ...]`` (default: the five shipped ones;
-about 30 minutes on a 2-core machine).
+Run: ``python bench/bench_compensation.py [toolpath ...] [--optimal] [--strategies]``
+(default: the five shipped ones).
 
-For each toolpath the time law is found once: jerk-optimal on half the machine's jerk limits,
-averaged for compensation (:mod:`trajgen.retime.smoothing`), slowed further where the
-``inverse`` command still needs it (``allow_limit_scale``); every strategy then uses exactly
-that law (``timing_limits`` and ``smooth`` recorded by the first), so the errors compare the
-strategies and nothing else.
+For each toolpath (sato_* on sato_xyc.toml, pmm_* on pmm.toml) it runs the command line itself
+(a subprocess: exactly what a user runs, with the defaults) and prints:
 
-1. compensator = twin (the shipped machine file, friction known): none, static, corrected,
-   inverse, optimal;
-2. compensator off (every servo parameter 15-20 % off, friction unknown), twin = the shipped
-   file: inverse, optimal, and learning control from 5 twin runs (``trajgen.learn``);
-3. one Table-4 axis (Wen's three-loop model) under a cosine: none, static, corrected, inverse.
+- the exit status and the wall time (targets: X-C circle < 20 s, PMM rabbit < 60 s, RTCP
+  sweep < 120 s), and beside it the wall time of the uncompensated run of the same time law
+  in this process (the peer: the machine is noisy);
+- the limit violations of the written file, counted here independently by differences of the
+  CSV's values at the servo period against the machine file's v, a, j (1 % margin) and stroke;
+- the contour error on the twin (max, RMS, um) from the run's ``metrics.json``, and the cut
+  against the same time law uncompensated (``ConvertOptions.from_metadata`` of the file's
+  header with ``compensate="none"``: the same path, law, smoothing and headroom factor);
+- the cycle time against ``feed`` (the programmed feed, limits ignored).
 
-Prints max and RMS contour error (um) and the reduction against none (%), and whether any
-compensated command broke a limit (they are checked in ``convert``: a violation raises).
+``--optimal`` adds ``--compensate optimal`` on the X-C circle (target < 40 s);
+``--strategies`` every strategy on the default law (the table of the README).
 """
 
 from __future__ import annotations
 
+import json
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -31,134 +36,119 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 import trajgen  # noqa: E402
+from trajgen.options import ConvertOptions  # noqa: E402
 
 TOOLPATHS = {"sato_xc_circle": "sato_xyc", "sato_ellipse": "sato_xyc",
              "sato_3axis_nonuniform": "sato_xyc", "pmm_rabbit": "pmm",
              "pmm_rtcp_sweep": "pmm"}
-OFF = {"Kpp": 1.2, "wn": 0.8, "J": 1.2, "Kvp": 0.85, "Kvi": 1.15, "Kpi": 0.8, "delay": 0.8}
+TARGET_S = {"sato_xc_circle": 20.0, "pmm_rabbit": 60.0, "pmm_rtcp_sweep": 120.0}
 
 
-def off_machine(name: str):
-    """The compensator's machine: servo parameters off by up to 20 %, no friction."""
-    import tomlkit
-
-    path = ROOT / "data" / "machines" / f"{name}.toml"
-    doc = tomlkit.parse(path.read_text())
-    for table in doc.get("servo", {}).values():
-        for key, factor in OFF.items():
-            if key in table:
-                table[key] = float(table[key]) * factor
-    for table in doc.get("twin", {}).values():
-        for key in ("coulomb", "viscous"):
-            table.pop(key, None)
-    out = Path("/tmp") / f"bench_compensation_{name}_off.toml"
-    out.write_text(tomlkit.dumps(doc))
-    return trajgen.load_machine(out)
-
-
-def line(label, m, base, seconds):
-    mx, rms = m["contour_error_max_um"], m["contour_error_rms_um"]
-    if base is None:
-        print(f"  {label:22s} max {mx:9.4g} um  rms {rms:9.4g} um  ({seconds:5.1f} s)",
-              flush=True)
-    else:
-        print(f"  {label:22s} max {mx:9.4g} um  rms {rms:9.4g} um  cut max "
-              f"{100 * (1 - mx / base[0]):5.1f} %  rms {100 * (1 - rms / base[1]):5.1f} %  "
-              f"({seconds:5.1f} s)", flush=True)
+def violations(path: Path, machine) -> dict:
+    """``{"X.j": count, ...}``: samples whose |d^k x / dt^k| by differences exceeds the
+    machine file's limit by more than 1 %, and samples outside the stroke (``X.stroke``)."""
+    traj = trajgen.read(path)
+    period = float(traj.metadata.get("period_s", traj.t[1] - traj.t[0]))
+    out = {}
+    for i, name in enumerate(traj.names):
+        lim = machine.axes[name]
+        x = traj.values[:, i]
+        for order, (q, limit) in enumerate((("v", lim.v_max), ("a", lim.a_max),
+                                            ("j", lim.j_max)), start=1):
+            d = np.abs(np.diff(x, n=order)) / period ** order
+            out[f"{name}.{q}"] = int(np.sum(d > limit * 1.01))
+        lo = -np.inf if lim.min is None else lim.min
+        hi = np.inf if lim.max is None else lim.max
+        out[f"{name}.stroke"] = int(np.sum((x < lo - 1e-9) | (x > hi + 1e-9)))
+    return out
 
 
-def measure(program, compensator, twin, strategy, common, label, base):
-    """Convert with the compensator's models, run on the twin's machine, print one line."""
+def cli(program: Path, machine_file: Path, out: Path, *extra: str):
+    """``trajgen convert PROGRAM -m MACHINE --simulate -o OUT`` in a subprocess."""
+    cmd = [sys.executable, "-c", "from cli.main import main; main()", "convert", str(program),
+           "-m", str(machine_file), "--simulate", "-q", "-o", str(out), *extra]
     t0 = time.perf_counter()
-    try:
-        result = trajgen.convert(program, compensator, compensate=strategy, **common)
-    except trajgen.LimitError as exc:
-        print(f"  {label:22s} LimitError: {exc}", flush=True)
-        return None
-    m = trajgen.simulate(result, twin, program, plots=False).metrics
-    line(label, m, base, time.perf_counter() - t0)
-    return m
+    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT,
+                          env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"})
+    return proc, time.perf_counter() - t0
 
 
-def toolpath(name: str, machine_name: str) -> None:
+def toolpath(name: str, machine_name: str, extra=(), label="defaults") -> None:
+    machine_file = ROOT / "data" / "machines" / f"{machine_name}.toml"
+    machine = trajgen.load_machine(machine_file)
+    program = ROOT / "data" / "toolpaths" / f"{name}.nc"
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp)
+        proc, wall = cli(program, machine_file, out, *extra)
+        target = TARGET_S.get(name) if not extra else (40.0 if name == "sato_xc_circle"
+                                                        else None)
+        head = f"{name} ({machine_name}, {label}): exit {proc.returncode}, {wall:.1f} s" + \
+            (f" (target {target:g} s)" if target else "")
+        if proc.returncode != 0:
+            print(head + f"\n  stderr: {proc.stderr.strip()}", flush=True)
+            return
+        written = out / f"{name}.csv"
+        metrics = json.loads((out / f"{name}_report" / "metrics.json").read_text())
+        counts = violations(written, machine)
+        bad = {k: v for k, v in counts.items() if v}
+        commands = trajgen.read(written)
+    # the comparison only: the averaged law alone may exceed a jerk limit the compensated
+    # command keeps (the averaging's spline), so it is allowed to
+    base_opts = ConvertOptions.from_metadata(commands.metadata, compensate="none",
+                                             allow_limit_exceed=True)
+    t0 = time.perf_counter()
+    base = trajgen.convert(program, machine, base_opts)
+    base_sim = trajgen.simulate(base, machine, program, plots=False)
+    peer = time.perf_counter() - t0
+    feed = trajgen.convert(program, machine, retime="feed", compensate="none",
+                           allow_limit_exceed=True)
+    mx, rms = metrics["contour_error_max_um"], metrics["contour_error_rms_um"]
+    bmx, brms = base_sim.metrics["contour_error_max_um"], base_sim.metrics["contour_error_rms_um"]
+    duration = float(commands.metadata["duration_s"])
+    print(f"{head}; uncompensated run of the same law {peer:.1f} s "
+          f"(x{wall / max(peer, 1e-9):.2f})\n"
+          f"  {commands.metadata['retime']} + {commands.metadata['compensate']}, time scale "
+          f"{float(commands.metadata['time_scale']):.4g}: violations by differences "
+          f"{sum(counts.values())} {bad or ''}\n"
+          f"  contour error max {mx:.4g} um, rms {rms:.4g} um; uncompensated {bmx:.4g} / "
+          f"{brms:.4g} um: cut max {100 * (1 - mx / bmx):.1f} %, rms "
+          f"{100 * (1 - rms / brms):.1f} %\n"
+          f"  cycle time {duration:.3f} s, feed {feed.summary['duration_s']:.3f} s "
+          f"(x{duration / feed.summary['duration_s']:.3f})", flush=True)
+
+
+def strategies(name: str, machine_name: str) -> None:
+    """Every strategy on the default law of the toolpath (the law of the default run)."""
     machine = trajgen.load_machine(ROOT / "data" / "machines" / f"{machine_name}.toml")
     program = ROOT / "data" / "toolpaths" / f"{name}.nc"
-    half = {f"{n}.j_max": machine.axes[n].in_file_units()["j_max"] * 0.5
-            for n in machine.axis_names}
-    t0 = time.perf_counter()
-    first = trajgen.convert(program, machine, retime="jerk-optimal", compensate="inverse",
-                            timing_limits=half, allow_limit_scale=True)
-    timing = trajgen.pipeline.parse_limits(first.metadata["timing_limits"])
-    print(f"{name} ({machine_name}): {first.time_law.n_samples} samples, "
-          f"{first.time_law.duration:.3f} s; timing limits {first.metadata['timing_limits']}",
-          flush=True)
-    common = dict(retime="jerk-optimal", smooth=True, timing_limits=timing)
+    first = trajgen.convert(program, machine)
     base = None
-    for strategy in ("none", "static", "corrected", "inverse", "optimal"):
-        m = measure(program, machine, machine, strategy, common, strategy, base)
-        if base is None and m is not None:
-            base = (m["contour_error_max_um"], m["contour_error_rms_um"])
-    off = off_machine(machine_name)
-    for strategy in ("inverse", "optimal"):
-        measure(program, off, machine, strategy, common, f"off: {strategy}", base)
-    t0 = time.perf_counter()
-    runs = []
-    try:
-        trajgen.learn(program, off, twin=machine, iterations=5, start="inverse",
-                      timing_limits=timing, callback=lambda k, m: runs.append(m))
-    except trajgen.LimitError as exc:
-        print(f"  off: learn            LimitError after {len(runs)} runs: {exc}")
-    for k, m in enumerate(runs, start=1):
-        line(f"off: learn run {k}", m, base, time.perf_counter() - t0)
+    from compensation.strategies import STRATEGIES
 
-
-def single_axis() -> None:
-    from compensation.inversion import stable_inverse
-    from compensation.servo import from_config
-    from compensation.tracking import correction_factor, estimate
-
-    period = 1e-3
-    model = from_config(dict(model="three-loop", Kpp=95.1, Kpi=50.0, Kvp=1000.0, Kvi=10.0,
-                             Kt=100.0, J=5.4663e-2, b=0.1))
-    t = np.arange(6000) * period
-    r = 10.0 * (1 - np.cos(2 * np.pi * 0.5 * t))
-    est = estimate(r, model, period)
-    k = correction_factor(r - model.simulate(r, period), est)
-    commands = {"none": r, "static": r + est, "corrected": r + k * est,
-                "inverse": stable_inverse(r, *model.discrete(period))}
-    print("single axis (Table 4 three-loop, 10 mm cosine at 0.5 Hz): tracking error")
-    base = None
-    for name, u in commands.items():
-        e = r - model.simulate(u, period)
-        m = {"contour_error_max_um": float(np.max(np.abs(e)) * 1e3),
-             "contour_error_rms_um": float(np.sqrt(np.mean(e ** 2)) * 1e3)}
-        line(name, m, base, 0.0)
-        base = base or (m["contour_error_max_um"], m["contour_error_rms_um"])
-
-
-def optimal_speed(samples: int = 100_000) -> None:
-    """``optimal`` on a long X-Y-C command (a circle traced again and again)."""
-    from compensation.prewarp import Context, prewarp
-
-    machine = trajgen.load_machine(ROOT / "data" / "machines" / "sato_xyc.toml")
-    period = 1e-3
-    t = np.arange(samples) * period
-    w = 2 * np.pi / 10.0
-    values = np.column_stack([40 * np.cos(w * t) - 40, 40 * np.sin(w * t), 0 * t,
-                              np.radians(20) * np.sin(w * t / 2)])
-    ramp = np.minimum(t / 1.0, 1.0) ** 3 * np.minimum((t[-1] - t) / 1.0, 1.0) ** 3
-    values[:, :2] *= ramp[:, None]
-    poses = machine.kinematics.forward(values)
-    context = Context(machine=machine, period=period, poses=poses)
-    t0 = time.perf_counter()
-    prewarp(t, values, "optimal", context)
-    print(f"optimal on {samples} samples: {time.perf_counter() - t0:.1f} s, "
-          f"{context.info.get('optimal_windows_solved')} windows solved")
+    for strategy in STRATEGIES:
+        t0 = time.perf_counter()
+        opts = ConvertOptions.from_metadata(first.metadata, compensate=strategy,
+                                            allow_limit_exceed=strategy == "none")
+        try:
+            result = trajgen.convert(program, machine, opts)
+        except trajgen.LimitError as exc:
+            print(f"  {strategy:10s} LimitError: {exc}", flush=True)
+            continue
+        m = trajgen.simulate(result, machine, program, plots=False).metrics
+        mx, rms = m["contour_error_max_um"], m["contour_error_rms_um"]
+        base = base or (mx, rms)
+        print(f"  {strategy:10s} max {mx:9.4g} um  rms {rms:9.4g} um  cut max "
+              f"{100 * (1 - mx / base[0]):5.1f} %  rms {100 * (1 - rms / base[1]):5.1f} %  "
+              f"({time.perf_counter() - t0:5.1f} s)", flush=True)
 
 
 if __name__ == "__main__":
     names = [a for a in sys.argv[1:] if not a.startswith("--")] or list(TOOLPATHS)
-    single_axis()
     for name in names:
         toolpath(name, TOOLPATHS[name])
-    optimal_speed()
+    if "--optimal" in sys.argv and "sato_xc_circle" in names:
+        toolpath("sato_xc_circle", "sato_xyc", ("--compensate", "optimal"), "optimal")
+    if "--strategies" in sys.argv:
+        for name in names:
+            print(name)
+            strategies(name, TOOLPATHS[name])

@@ -66,6 +66,10 @@ class StrategySpec:
     uses_run_log: bool = False
     band_limits_itself: bool = False
     summary: str = ""
+    #: the strategy whose correction sizes the headroom (None: this one): a costly strategy
+    #: that starts from a cheaper one and keeps the limits itself is sized by that one and
+    #: run once on the law it leaves room on
+    headroom_by: str | None = None
 
 
 STRATEGIES: dict[str, StrategySpec] = {
@@ -80,6 +84,7 @@ STRATEGIES: dict[str, StrategySpec] = {
                             summary="exact stable inversion of the servo models (ZPETC)"),
     "optimal": StrategySpec("optimal", "compensation.prewarp:_optimal", OptimalOptions,
                             needs=frozenset({"poses", "polyline"}), band_limits_itself=True,
+                            headroom_by="inverse",
                             summary="minimum predicted contour error under the limits "
                                     "(CasADi + IPOPT, from inverse)"),
 }

@@ -31,7 +31,8 @@ GOLDEN_PERIOD = 0.01
 def test_golden(name, method, tmp_path, update_golden):
     machine = TOOLPATH_MACHINES[name]
     result = trajgen.convert(TOOLPATHS / f"{name}.nc", machine and MACHINES / machine,
-                             period=GOLDEN_PERIOD, retime=method)
+                             period=GOLDEN_PERIOD, retime=method, compensate="none",
+                             allow_limit_exceed=True)
     out = result.write(tmp_path / f"{name}.csv")
     compare_golden(GOLDEN / f"{name}.{method}.csv", out.read_text(), update_golden)
 

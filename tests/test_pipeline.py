@@ -11,9 +11,13 @@ import trajgen
 from trajgen import GCodeError
 from trajgen.sampling import axis_path
 
+#: the programmed feed, uncompensated, written although it exceeds limits (what these tests
+#: time; the defaults are jerk-optimal + the servo-model pre-warp, tests/test_defaults.py)
+FEED = dict(retime="feed", compensate="none", allow_limit_exceed=True)
+
 
 def test_feed_timing_of_lines_and_arcs():
-    r = trajgen.convert("G21 G0 X0 Y0 C0\nG1 X60 F600\nG3 X60 Y20 I0 J10 F1200\nM2")
+    r = trajgen.convert("G21 G0 X0 Y0 C0\nG1 X60 F600\nG3 X60 Y20 I0 J10 F1200\nM2", **FEED)
     # 60 mm at 10 mm/s, then a half circle of radius 10 at 20 mm/s
     expected = 6.0 + math.pi * 10 / 20
     assert r.summary["duration_s"] == pytest.approx(expected, abs=1e-3)
@@ -23,7 +27,7 @@ def test_feed_timing_of_lines_and_arcs():
 
 def test_rapid_moves_axes_together_at_the_slowest_axis_speed():
     m = trajgen.default_machine()
-    r = trajgen.convert("G21 G0 X0 Y0 C0\nG0 X100 Y50 C90\nM2", m)
+    r = trajgen.convert("G21 G0 X0 Y0 C0\nG0 X100 Y50 C90\nM2", m, **FEED)
     v_c = m.axes["C"].v_max
     assert r.summary["duration_s"] == pytest.approx(math.pi / 2 / v_c, abs=1e-3)
     values = r.trajectory.values
@@ -36,7 +40,7 @@ def test_rapid_moves_axes_together_at_the_slowest_axis_speed():
 
 def test_sampled_commands_lie_on_the_program_geometry():
     text = "G21 G0 X105 Y0 C0\nG3 X5 Y0 C30 I-50 J0 F1000\nG1 X20 Y10 C0\nM2"
-    r = trajgen.convert(text)
+    r = trajgen.convert(text, **FEED)
     m = r.machine
     poses = m.kinematics.forward(r.trajectory.values)
     assert r.path.kind[0] == 2  # the first G0 has no length: the arc is the first segment
@@ -46,7 +50,7 @@ def test_sampled_commands_lie_on_the_program_geometry():
 
 
 def test_dwell_holds_position():
-    r = trajgen.convert("G21 G0 X0 Y0 C0\nG1 X1 F60\nG4 P0.5\nG1 X2\nM2")
+    r = trajgen.convert("G21 G0 X0 Y0 C0\nG1 X1 F60\nG4 P0.5\nG1 X2\nM2", **FEED)
     x = r.trajectory.column("X")
     t = r.trajectory.t
     hold = (t > 1.0 + 1e-6) & (t < 1.5 - 1e-6)
@@ -56,11 +60,11 @@ def test_dwell_holds_position():
 
 def test_program_axis_not_on_machine():
     with pytest.raises(GCodeError, match="axis A is not on this machine"):
-        trajgen.convert("G21 G1 X1 A5 F100\nM2")
+        trajgen.convert("G21 G1 X1 A5 F100\nM2", **FEED)
 
 
 def test_metadata_traces_the_inputs():
-    r = trajgen.convert("G21 G0 X0\nG1 X1 F100\nM2", period=2e-3)
+    r = trajgen.convert("G21 G0 X0\nG1 X1 F100\nM2", period=2e-3, **FEED)
     meta = r.trajectory.metadata
     assert meta["machine"] == "Sato XYC apparatus" and meta["period_s"] == 2e-3
     assert meta["retime"] == "feed" and meta["compensate"] == "none"
@@ -70,8 +74,8 @@ def test_metadata_traces_the_inputs():
 
 def test_same_inputs_same_bytes(tmp_path):
     text = "G21 G0 X0 Y0 C0\nG2 X10 Y0 C45 I5 J0 F500\nM2"
-    a = trajgen.convert(text).write(tmp_path / "a.csv").read_bytes()
-    b = trajgen.convert(text).write(tmp_path / "b.csv").read_bytes()
+    a = trajgen.convert(text, **FEED).write(tmp_path / "a.csv").read_bytes()
+    b = trajgen.convert(text, **FEED).write(tmp_path / "b.csv").read_bytes()
     assert a == b
 
 
@@ -83,7 +87,7 @@ def test_unknown_methods_are_refused():
 
 
 def test_axis_path_at_segment_ends():
-    r = trajgen.convert("G21 G0 X0 Y0 C0\nG1 X10 F100\nM2")
+    r = trajgen.convert("G21 G0 X0 Y0 C0\nG1 X10 F100\nM2", **FEED)
     ends = axis_path(r.path, r.machine, np.array([0.0, r.path.total_length]))
     assert ends[-1, 0] == pytest.approx(10.0)
 
@@ -92,10 +96,10 @@ def test_long_programs_stream_with_the_same_bytes(tmp_path, monkeypatch):
     import trajgen.pipeline as pl
 
     text = "G21 G0 X0 Y0 C0\nG2 X10 Y0 C45 I5 J0 F500\nG1 X30 Y5 C0\nM2"
-    whole = pl.convert(text)
+    whole = pl.convert(text, **FEED)
     assert isinstance(whole.commands, trajgen.Trajectory)
     monkeypatch.setattr(pl, "MATERIALISE_SAMPLES", 10)
-    streamed = pl.convert(text)
+    streamed = pl.convert(text, **FEED)
     assert not isinstance(streamed.commands, trajgen.Trajectory)
     assert streamed.summary == {**whole.summary, "solve_time_s": streamed.summary["solve_time_s"]}
     for fmt in ("csv", "npz"):
@@ -108,4 +112,4 @@ def test_too_long_program_is_refused_with_one_line():
     from trajgen.errors import ProgramTooLongError
 
     with pytest.raises(ProgramTooLongError, match="more than max_samples 1,000"):
-        trajgen.convert("G21 G0 X0\nG1 X100 F1\nM2", max_samples=1000)
+        trajgen.convert("G21 G0 X0\nG1 X100 F1\nM2", max_samples=1000, **FEED)

@@ -98,13 +98,15 @@ class ConvertOptions(BaseModel):
     def _method_options(self):
         # the method's and the strategy's own models validate their options (and fill in
         # their defaults, so that the header records every value used)
-        spec = METHODS[self.retime]
-        object.__setattr__(self, "retime_options",
-                           spec.options.model_validate(self.retime_options).model_dump())
+        models = [("retime_options", METHODS[self.retime].options)]
         if self.compensate != AUTO:
-            model = _strategies()[self.compensate].options
-            object.__setattr__(self, "compensate_options",
-                               model.model_validate(self.compensate_options).model_dump())
+            models.append(("compensate_options", _strategies()[self.compensate].options))
+        for name, model in models:
+            try:
+                value = model.model_validate(getattr(self, name)).model_dump()
+            except ValidationError as exc:
+                raise ValueError(f"{name}.{_message(exc)}") from None
+            object.__setattr__(self, name, value)
         return self
 
     # -- the header form ------------------------------------------------------------------
@@ -165,6 +167,9 @@ class ConvertOptions(BaseModel):
             out["max_samples"] = int(meta["max_samples"])
         if meta.get("allow_limit_exceed") not in (None, ""):
             out["allow_limit_exceed"] = str(meta["allow_limit_exceed"]).lower() == "true"
+        for key in ("retime", "compensate"):
+            if key in overrides and f"{key}_options" not in overrides:
+                out.pop(f"{key}_options", None)     # the recorded ones were another's
         out.update(overrides)
         return build(**out)
 
@@ -187,6 +192,16 @@ def _parse_smooth(text):
     return tuple(float(w) for w in text.split(",") if w.strip() and float(w) > 0)
 
 
+def _message(exc: ValidationError) -> str:
+    """``where: message`` of a pydantic error's first entry."""
+    err = exc.errors()[0]
+    where = ".".join(str(x) for x in err["loc"])
+    msg = err.get("msg", "invalid").removeprefix("Value error, ")
+    if err.get("type") == "extra_forbidden":
+        msg = "unknown option"
+    return f"{where}: {msg}" if where else msg
+
+
 def build(**kwargs) -> ConvertOptions:
     """ConvertOptions from keyword arguments, errors as one :class:`OptionsError` line."""
     if isinstance(kwargs.get("smooth"), list):
@@ -194,12 +209,7 @@ def build(**kwargs) -> ConvertOptions:
     try:
         return ConvertOptions(**kwargs)
     except ValidationError as exc:
-        err = exc.errors()[0]
-        where = ".".join(str(x) for x in err["loc"]) or "options"
-        msg = err.get("msg", "invalid").removeprefix("Value error, ")
-        if err.get("type") == "extra_forbidden":
-            msg = "unknown option"
-        raise OptionsError(f"{where}: {msg}") from None
+        raise OptionsError(_message(exc)) from None
 
 
 def options_from_kwargs(options: ConvertOptions | None = None, **kwargs) -> ConvertOptions:

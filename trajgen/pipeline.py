@@ -26,6 +26,8 @@ from .options import MAX_SAMPLES, ConvertOptions, build, options_from_kwargs
 from .path import Path
 from .resolve import format_limits, parse_limits, resolve_machine, resolve_program
 from .retime import TimeLaw
+from compensation.strategies import STRATEGIES
+
 from .stages.check import check_commands, limit_error
 from .stages.compensate import compensate, learned, resolve_strategy
 from .stages.headroom import reserve
@@ -248,16 +250,22 @@ def convert(program, machine=None, options: ConvertOptions | None = None, *, run
         return meta, final
 
     if compensating:
-        def one_round(current: TimeLaw):
+        def one_round(current: TimeLaw, name: str = strategy):
             whole = sample(geometry, current, mach, {}, whole=True)
             if learn_from is not None:
                 return whole, learned(whole, mach, opts.period, learn_from)
-            return whole, compensate(whole, geometry, current, mach, strategy,
-                                     opts.compensate_options, run_log)
+            fields = STRATEGIES[name].options.model_fields
+            own = {k: v for k, v in opts.compensate_options.items() if k in fields}
+            return whole, compensate(whole, geometry, current, mach, name, own, run_log)
 
-        room = reserve(law, mach, promised, one_round, scale=scale,
-                       adjust=learn_from is None and bool(promised))
-        law, scale, rounds = room.law, room.scale, room.rounds
+        adjust = learn_from is None and bool(promised)
+        sizer = STRATEGIES[strategy].headroom_by if learn_from is None else None
+        if sizer is not None and adjust and scale == 1.0:
+            # the headroom sized by the cheaper strategy the costly one starts from
+            first = reserve(law, mach, promised, lambda c: one_round(c, sizer))
+            scale, rounds = first.scale, first.rounds
+        room = reserve(law, mach, promised, one_round, scale=scale, adjust=adjust)
+        law, scale, rounds = room.law, room.scale, rounds + room.rounds
         meta, final = header(law)
         commands = Trajectory(t=room.whole.t, values=room.values, names=room.whole.names,
                               units=room.whole.units, metadata=meta)
@@ -273,6 +281,7 @@ def convert(program, machine=None, options: ConvertOptions | None = None, *, run
             raise limit_error(worst, _hint(worst, ref.method.name, strategy, learn_from,
                                            rounds))
         meta["limits_exceeded"] = "; ".join(e.text() for e in exceeded)
+        commands.metadata["limits_exceeded"] = meta["limits_exceeded"]
         warnings += [f"limit exceeded (allow_limit_exceed): {e.text()}" for e in exceeded]
     summary = summarize(prog, geometry, peaks, commands.names, commands.units, law, mach,
                         ref.solve_s)
