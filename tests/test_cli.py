@@ -72,11 +72,14 @@ def test_missing_input_file(tmp_path):
 def test_check_json_and_good_and_bad_inputs(tmp_path):
     bad = tmp_path / "bad.nc"
     bad.write_text("G1 X1 X2 F10\n")
-    r = run("check", TOOLPATHS / "sato_xc_circle.nc", bad, "--json")
+    r = run("check", TOOLPATHS / "sato_xc_circle.nc", bad, "--json", "--retime", "feed",
+            "--compensate", "none")
     assert r.returncode == 2
     lines = [json.loads(x) for x in r.stdout.splitlines()]
-    assert lines[0]["status"] == "ok" and lines[0]["moves"] > 1000
+    assert lines[0]["status"] == "limits exceeded" and lines[0]["moves"] > 1000
     assert lines[0]["axes"]["C"]["v_peak"] > 180  # the programmed feed exceeds the C limit
+    assert {(e["axis"], e["quantity"]) for e in lines[0]["limits_exceeded"]} >= {
+        ("C", "velocity"), ("C", "jerk")}
     assert lines[1]["status"] == "error" and ":1:7: repeated word" in lines[1]["error"]
 
 

@@ -21,7 +21,9 @@ CASES = {"sato_3axis_nonuniform": "sato_xyc", "sato_xc_circle": "sato_xyc",
 @functools.lru_cache(maxsize=None)
 def simulated(name: str):
     program = TOOLPATHS / f"{name}.nc"
-    result = trajgen.convert(program, MACHINES / f"{CASES[name]}.toml")
+    # the golden metrics are of the programmed feed, uncompensated (not the defaults)
+    result = trajgen.convert(program, MACHINES / f"{CASES[name]}.toml", retime="feed",
+                             compensate="none", allow_limit_exceed=True)
     return result, trajgen.simulate(result, result.machine, program)
 
 
@@ -82,7 +84,8 @@ def test_contour_error_is_what_the_servo_lag_predicts_on_the_xc_circle():
 def test_simulate_cli_writes_report_and_log(tmp_path):
     runner = CliRunner()
     program = TOOLPATHS / "sato_xc_circle.nc"
-    res = runner.invoke(app, ["convert", str(program), "-o", str(tmp_path), "-q"])
+    res = runner.invoke(app, ["convert", str(program), "-o", str(tmp_path), "-q", "--retime",
+                              "feed", "--compensate", "none", "--allow-limit-exceed"])
     assert res.exit_code == 0, res.output
     cmd = tmp_path / "sato_xc_circle.csv"
     report = tmp_path / "report"

@@ -242,7 +242,10 @@ def convert(program, machine=None, options: ConvertOptions | None = None, *, run
     scale = opts.time_scale
 
     def header(current: TimeLaw) -> dict:
-        final = build(**{**opts.model_dump(), "compensate": strategy, "smooth": ref.widths,
+        used = opts.model_dump()
+        if strategy != opts.compensate:
+            used["compensate_options"] = {}       # another strategy's (learning: none)
+        final = build(**{**used, "compensate": strategy, "smooth": ref.widths,
                          "time_scale": scale})
         meta = _header(prog, mach, final, current)
         if learn_from is not None:
