@@ -93,10 +93,12 @@ def _check_within_limits(result):
 
 def test_inverse_cuts_the_contour_error_within_the_limits(xc):
     machine, program, headroom = xc
-    none = trajgen.convert(program, machine, retime="jerk-optimal", smooth=True,
-                           timing_limits=headroom)
     inv = trajgen.convert(program, machine, retime="jerk-optimal", compensate="inverse",
                           timing_limits=headroom)
+    # the same time law uncompensated (its header's options; the averaged law alone may
+    # exceed a jerk limit, which the comparison allows)
+    none = trajgen.convert(program, machine, trajgen.ConvertOptions.from_metadata(
+        inv.metadata, compensate="none", allow_limit_exceed=True))
     assert inv.time_law.n_samples == none.time_law.n_samples
     assert inv.metadata["smooth"] and inv.metadata["timing_limits"]
     _check_within_limits(inv)
@@ -131,13 +133,13 @@ def test_optimal_improves_on_its_inverse_start_within_the_limits(xc):
     assert np.all(step_signs(commands["optimal"])[way != 0] * way[way != 0] >= 0)
 
 
-def test_a_compensation_over_a_limit_is_refused_or_slowed(xc):
+def test_a_compensation_over_a_limit_is_given_headroom(xc):
+    """static on the full limits exceeds C's jerk; the headroom loop slows the law until it
+    does not (the factor recorded), never ending in an error."""
     machine, program, _ = xc
-    with pytest.raises(trajgen.LimitError, match="axis C: .*jerk.*--allow-limit-scale"):
-        trajgen.convert(program, machine, retime="jerk-optimal", compensate="static")
-    slowed = trajgen.convert(program, machine, retime="jerk-optimal", compensate="static",
-                             allow_limit_scale=True)
-    assert "j_max" in slowed.metadata["timing_limits"]
+    slowed = trajgen.convert(program, machine, retime="jerk-optimal", compensate="static")
+    assert float(slowed.metadata["time_scale"]) > 1.0
+    assert slowed.summary["headroom_rounds"] >= 2
     _check_within_limits(slowed)
 
 

@@ -15,7 +15,16 @@ from trajgen import LimitError
 from trajgen.retime import METHODS
 from trajgen.retime.core import check_limits
 
+
 from conftest import MACHINES, TOOLPATHS
+
+
+def convert_plain(*args, **kwargs):
+    """convert with the old defaults these tests time: the programmed feed unless a method
+    is named, uncompensated, written although a limit the method does not keep is exceeded
+    (these tests check the limits themselves)."""
+    return trajgen.convert(*args, **{"retime": "feed", "compensate": "none",
+                                     "allow_limit_exceed": True, **kwargs})
 
 TOOLPATHS_AND_MACHINES = {
     "sato_3axis_nonuniform": "sato_xyc",
@@ -31,7 +40,7 @@ PERIOD = 1e-3
 @functools.lru_cache(maxsize=None)
 def converted(name: str, method: str, period: float = PERIOD):
     machine = MACHINES / f"{TOOLPATHS_AND_MACHINES[name]}.toml"
-    return trajgen.convert(TOOLPATHS / f"{name}.nc", machine, retime=method, period=period)
+    return convert_plain(TOOLPATHS / f"{name}.nc", machine, retime=method, period=period)
 
 
 def promised(result, method):
@@ -113,14 +122,14 @@ def test_sato_limits_c_only_and_leaves_the_others():
 
 def test_blending_stays_within_the_tolerance_of_the_corner():
     text = "G21 G90 G0 X0 Y0 C0\nG64 P0.05\nG1 X50 F3000\nY50\nX0\nM2"
-    r = trajgen.convert(text, retime="toppra")
+    r = convert_plain(text, retime="toppra")
     assert r.path.original is not None
     corner = np.array([50.0, 0.0])
     poses = r.machine.kinematics.forward(r.trajectory.values)
     dist = np.linalg.norm(poses[:, :2] - corner, axis=1).min()
     assert 0.0 < dist <= 0.05 + 1e-9             # cut, but within 0.05 mm of the corner
     assert dist > 0.02                            # ... and not needlessly close
-    exact = trajgen.convert(text.replace("G64 P0.05", "G64"), retime="toppra")
+    exact = convert_plain(text.replace("G64 P0.05", "G64"), retime="toppra")
     assert exact.summary["duration_s"] > r.summary["duration_s"]   # the corner was a stop
     poses = exact.machine.kinematics.forward(exact.trajectory.values)
     assert np.linalg.norm(poses[:, :2] - corner, axis=1).min() < 1e-9
@@ -128,8 +137,8 @@ def test_blending_stays_within_the_tolerance_of_the_corner():
 
 def test_blend_tol_option_overrides_the_program():
     text = "G21 G90 G0 X0 Y0 C0\nG1 X50 F3000\nY50\nM2"
-    a = trajgen.convert(text, retime="sato", blend_tol=0.1)
-    b = trajgen.convert(text, retime="sato")
+    a = convert_plain(text, retime="sato", blend_tol=0.1)
+    b = convert_plain(text, retime="sato")
     assert a.summary["duration_s"] < b.summary["duration_s"]
     assert a.trajectory.metadata["blend_tol_mm"] == 0.1
 
@@ -138,7 +147,7 @@ def test_rapids_by_ruckig_are_synchronised_and_limited():
     m = trajgen.default_machine()
     text = "G21 G90 G0 X0 Y0 C0\nG1 X10 F600\nG0 X100 Y40 C90\nG1 X110 F600\nM2"
     for method in LIMITED:
-        r = trajgen.convert(text, m, retime=method)
+        r = convert_plain(text, m, retime=method)
         v, a, j = m.limit_arrays()
         values = r.trajectory.values
         span = [sp for sp in __import__("trajgen.retime.spans", fromlist=["x"]).split_spans(
@@ -155,20 +164,20 @@ def test_rapids_by_ruckig_are_synchronised_and_limited():
 
 def test_rapid_outside_the_stroke_raises():
     with pytest.raises(LimitError, match="axis X.*position.*stroke") as info:
-        trajgen.convert("G21 G0 X0 Y0 C0\nG0 X300\nM2", retime="toppra")
+        convert_plain("G21 G0 X0 Y0 C0\nG0 X300\nM2", retime="toppra")
     assert info.value.axis == "X" and info.value.quantity == "position"
 
 
 def test_feed_move_outside_the_stroke_raises():
     with pytest.raises(LimitError, match="axis Y") as info:
-        trajgen.convert("G21 G0 X0 Y0 C0\nG1 Y250 F600\nM2", retime="sato")
+        convert_plain("G21 G0 X0 Y0 C0\nG1 Y250 F600\nM2", retime="sato")
     assert info.value.limit == 200.0
 
 
 def test_a_path_end_far_outside_the_stroke_is_refused_before_retiming():
     # X a million metres off: TOPP-RA used to work a minute on it before the stroke check
     with pytest.raises(LimitError, match="axis X: position .* [(]the path at line 2 leaves") as e:
-        trajgen.convert("G21 G1 X0 Y0 C0 F600\nG1 X-1000000000.0 F600\nM2", retime="toppra")
+        convert_plain("G21 G1 X0 Y0 C0 F600\nG1 X-1000000000.0 F600\nM2", retime="toppra")
     assert e.value.sample is None and e.value.limit == -200.0
 
 
@@ -179,18 +188,18 @@ def test_too_long_rapid_or_span_is_refused_before_it_is_sampled(method):
     slow = {"X.v_max": 0.01}        # mm/s: the 100 mm rapid takes 10^4 s (Ruckig: -101)
     with pytest.raises(RetimeError, match="line 2: the rapid takes at least 1e.04 s .*"
                                           "more than max_samples 200,000"):
-        trajgen.convert("G21 G1 X0 Y0 C0 F600\nG0 X100\nM2", retime=method, limits=slow,
+        convert_plain("G21 G1 X0 Y0 C0 F600\nG0 X100\nM2", retime=method, limits=slow,
                         max_samples=200_000)
     # an arc a million kilometres round in inverse time (programmed in 46 ms, ends in the
     # stroke): its span law would take 3e7 s, and sampling it would allocate 26 GiB
     with pytest.raises((RetimeError, LimitError)):
-        trajgen.convert("G93\nG1\nG3 X0 Y-88.628 I1000000000.0 J1000000000.0 F1298\n",
+        convert_plain("G93\nG1\nG3 X0 Y-88.628 I1000000000.0 J1000000000.0 F1298\n",
                         retime=method, period=0.01,
                         max_samples=200_000)
 
 
 def test_limit_overrides_change_the_result():
-    slow = trajgen.convert(TOOLPATHS / "sato_ellipse.nc", retime="toppra",
+    slow = convert_plain(TOOLPATHS / "sato_ellipse.nc", retime="toppra",
                            limits={"C.a_max": 90.0})
     fast = converted("sato_ellipse", "toppra")
     assert slow.summary["duration_s"] > fast.summary["duration_s"]
@@ -198,7 +207,7 @@ def test_limit_overrides_change_the_result():
 
 
 def test_dwell_and_exact_stop_are_kept():
-    r = trajgen.convert("G21 G0 X0 Y0 C0\nG1 X10 F600\nG4 P0.25\nG1 X20\nM2", retime="jerk-optimal")
+    r = convert_plain("G21 G0 X0 Y0 C0\nG1 X10 F600\nG4 P0.25\nG1 X20\nM2", retime="jerk-optimal")
     x = r.trajectory.column("X")
     held = np.abs(x - 10.0) < 1e-9
     assert held.sum() * PERIOD >= 0.25 - 1e-9
@@ -220,7 +229,7 @@ def test_straight_line_far_from_the_origin_has_no_curvature_noise():
     span = [s for s in split_spans(path) if not s.rapid][-1]
     grid = axis_grid(path, span, Sampler(path, m), grid_for(path, span, m, dt=0.001))
     assert np.all(grid.q2 == 0.0) and np.all(grid.q3 == 0.0)
-    r = trajgen.convert(text, m, retime="jerk-optimal")
+    r = convert_plain(text, m, retime="jerk-optimal")
     assert check_limits(r.trajectory.values, PERIOD, *m.limit_arrays()) is None
 
 
@@ -251,5 +260,5 @@ def test_toppra_on_a_span_whose_grid_points_collapse_in_sigma():
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "bench"))
     from bench_batch import small_program
 
-    result = trajgen.convert(small_program(183), retime="toppra")
+    result = convert_plain(small_program(183), retime="toppra")
     assert result.summary["duration_s"] > 0

@@ -38,23 +38,25 @@ def test_headroom_converges_on_the_xc_circle():
     machine = r.machine
     promised = frozenset((n, o) for n in machine.axis_names for o in (1, 2, 3))
     assert max(peak_ratios(r.trajectory.values, 0.002, machine, promised).values()) <= 1.0
-    # the loop itself, on the law before the stretch
+    # the loop itself, from the retimer's law (the options of the run but its factor)
     from trajgen.stages.compensate import compensate
+    from trajgen.stages.reference import reference
     from trajgen.stages.sample import sample
 
-    base = stretched(r.time_law, 1 / r.summary["time_scale"])
+    options = r.options.model_copy(update={"time_scale": 1.0})
+    ref = reference(TOOLPATHS / "sato_xc_circle.nc", machine, options, compensating=True)
 
     def run(law):
-        whole = sample(r.path, law, machine, {}, whole=True)
-        return whole, compensate(whole, r.path, law, machine, "inverse", {})
+        whole = sample(ref.path, law, machine, {}, whole=True)
+        return whole, compensate(whole, ref.path, law, machine, "inverse", {})
 
-    room = reserve(base, machine, promised, run)
+    room = reserve(ref.law_at, machine, promised, run)
     ratios = [max(x.values()) for _, x in room.rounds]
+    assert ratios[0] > 1.0             # the full limits leave the correction no room
     assert ratios[-1] <= 1.0 and all(b < a for a, b in zip(ratios, ratios[1:]))
-    if len(ratios) > 1:
-        # one step of (rho * MARGIN)^(1/k) brings the ratio to about 1 / MARGIN
-        assert ratios[1] < 1.0 and ratios[1] > 0.8 / MARGIN
-    assert np.isclose(room.scale, r.summary["time_scale"], rtol=1e-9)
+    # one step of (rho * MARGIN)^(1/k) brings the ratio below 1 (the jerk falls as c^-3)
+    assert len(ratios) == 2 and 0.8 / MARGIN < ratios[1] < 1.0
+    assert np.isclose(room.scale, r.summary["time_scale"], rtol=1e-12)
 
 
 def test_check_stage_finds_what_differences_find():

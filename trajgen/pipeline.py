@@ -236,7 +236,7 @@ def convert(program, machine=None, options: ConvertOptions | None = None, *, run
     if compensating and opts.compensate == "auto":
         opts = build(**{**opts.model_dump(), "compensate": strategy})
     ref = reference(program, mach, opts, compensating)
-    law, geometry, prog = ref.law, ref.path, ref.program
+    geometry, prog = ref.path, ref.program
     promised = ref.method.keeps(mach, ref.method.options.model_validate(opts.retime_options))
     rounds = []
     scale = opts.time_scale
@@ -265,15 +265,15 @@ def convert(program, machine=None, options: ConvertOptions | None = None, *, run
         sizer = STRATEGIES[strategy].headroom_by if learn_from is None else None
         if sizer is not None and adjust and scale == 1.0:
             # the headroom sized by the cheaper strategy the costly one starts from
-            first = reserve(law, mach, promised, lambda c: one_round(c, sizer))
+            first = reserve(ref.law_at, mach, promised, lambda c: one_round(c, sizer))
             scale, rounds = first.scale, first.rounds
-        room = reserve(law, mach, promised, one_round, scale=scale, adjust=adjust)
+        room = reserve(ref.law_at, mach, promised, one_round, scale=scale, adjust=adjust)
         law, scale, rounds = room.law, room.scale, rounds + room.rounds
         meta, final = header(law)
         commands = Trajectory(t=room.whole.t, values=room.values, names=room.whole.names,
                               units=room.whole.units, metadata=meta)
     else:
-        law = ref.stretched(scale)
+        law = ref.law_at(scale)
         meta, final = header(law)
         commands = sample(geometry, law, mach, meta, materialise_samples=MATERIALISE_SAMPLES)
     peaks, exceeded = check_commands(commands, mach, law, geometry, promised)

@@ -151,7 +151,7 @@ def simulate(commands, machine, reference, *, out_dir=None, log=None, plots: boo
     else:
         timing_mach = mach.with_limits(options.limits) if options.limits else mach
         built = build_reference(reference, timing_mach, options, compensating=False)
-        ref_path, ref_law, ref_program = (built.path, built.stretched(options.time_scale),
+        ref_path, ref_law, ref_program = (built.path, built.law_at(options.time_scale),
                                           built.program)
     if ref_law.n_samples != traj.t.size:
         raise SimulationError(

@@ -14,6 +14,11 @@ second round (the test ``tests/test_stages.py`` shows it on the X-C circle). ``M
 bounds it for a correction that is not linear (friction); the final check then reports what
 is left, as for any command.
 
+The stretch is applied to the retimer's law before the averaging for compensation
+(:mod:`trajgen.retime.smoothing`): the averaged law has jerk spikes of its own at exact stops
+(11x the L2 jerk limit at the PMM corner of ``tests/test_prewarp.py``) which do not scale with
+a stretch of the averaged law but do, as ``c^-3``, with one of the law averaged.
+
 The loop changes the time law only, never the path; the factor is recorded in the header
 (``time_scale``) so that ``simulate`` rebuilds the same law.
 """
@@ -27,7 +32,6 @@ import numpy as np
 
 from ..machine import Machine
 from ..retime import TimeLaw
-from .timing import stretch
 
 __all__ = ["reserve", "peak_ratios", "Headroom", "MAX_ROUNDS", "MARGIN"]
 
@@ -64,17 +68,18 @@ def peak_ratios(values: np.ndarray, period: float, machine: Machine,
     return out
 
 
-def reserve(law: TimeLaw, machine: Machine, promised: frozenset,
+def reserve(law_at: Callable[[float], TimeLaw], machine: Machine, promised: frozenset,
             run: Callable[[TimeLaw], tuple[object, np.ndarray]], scale: float = 1.0,
             adjust: bool = True) -> Headroom:
-    """Run ``run(law) -> (whole, values)`` on ``law`` stretched by ``scale``, and while a
-    promised limit is exceeded (and ``adjust``), on a law stretched further; see the module
-    docstring. At most :data:`MAX_ROUNDS` rounds."""
+    """Run ``run(law) -> (whole, values)`` on ``law_at(scale)`` (the retimer's law stretched
+    by ``scale``, then averaged: :meth:`trajgen.stages.reference.Reference.law_at`), and
+    while a promised limit is exceeded (and ``adjust``), on a law stretched further; see the
+    module docstring. At most :data:`MAX_ROUNDS` rounds."""
     rounds = []
     for _ in range(MAX_ROUNDS if adjust else 1):
-        current = stretch(law, scale)
+        current = law_at(scale)
         whole, values = run(current)
-        ratios = peak_ratios(values, law.period, machine, promised)
+        ratios = peak_ratios(values, current.period, machine, promised)
         rounds.append((scale, ratios))
         over = {k: r for k, r in ratios.items() if r > 1.0}
         if not over or not adjust:

@@ -27,15 +27,20 @@ class Reference:
 
     program: Program
     path: Path
-    law: TimeLaw                 # after smoothing, before the headroom's stretch
+    raw: TimeLaw                 # the retimer's law
     method: MethodSpec
     timing: Machine              # the machine with the limits the law was timed on
     solve_s: float
     widths: tuple | bool         # the smoothing widths used (s), False for none
     warnings: list = field(default_factory=list)
 
-    def stretched(self, factor: float) -> TimeLaw:
-        return stretch(self.law, factor)
+    def law_at(self, factor: float) -> TimeLaw:
+        """The retimer's law ``factor`` times slower, then averaged over the widths (when
+        smoothing)."""
+        law = stretch(self.raw, factor)
+        if self.widths is False:
+            return law
+        return smooth(law, self.timing, law.period, self.widths)
 
 
 def reference(program, machine: Machine, options: ConvertOptions,
@@ -54,10 +59,10 @@ def reference(program, machine: Machine, options: ConvertOptions,
         widths = servo_widths(machine, options.period)
     if widths is not False:
         widths = tuple(float(w) for w in widths)
-        law = smooth(law, machine, options.period, widths)
-    check_samples(prog, stretch(law, options.time_scale), options.max_samples)
-    return Reference(prog, geometry, law, method, timing, solve_s, widths,
-                     warnings + list(law.info.get("warnings", [])))
+    ref = Reference(prog, geometry, law, method, timing, solve_s, widths,
+                    warnings + list(law.info.get("warnings", [])))
+    check_samples(prog, ref.law_at(options.time_scale), options.max_samples)
+    return ref
 
 
 def check_samples(prog: Program, law: TimeLaw, max_samples: int) -> None:
