@@ -21,7 +21,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from .inversion import CUTOFF_HZ
 
-__all__ = ["StrategySpec", "STRATEGIES", "DEFAULT_STRATEGY", "strategy_spec",
+__all__ = ["StrategySpec", "STRATEGIES", "DEFAULT_STRATEGY", "DEFAULT_OPTIONS", "strategy_spec",
            "StrategyOptions", "CorrectedOptions", "InverseOptions", "OptimalOptions"]
 
 
@@ -89,8 +89,15 @@ STRATEGIES: dict[str, StrategySpec] = {
                                     "(CasADi + IPOPT, from inverse)"),
 }
 
-#: the strategy of a plain ``convert`` on a machine with servo models
-DEFAULT_STRATEGY = "inverse"
+#: the strategy of a plain ``convert`` on a machine with servo models, and its options there.
+#: Measured with bench/bench_compensation.py (2026-12-15): ``inverse`` cuts the contour error
+#: of the same law by 98-99 % RMS but only 70-89 % max on four of the five shipped toolpaths
+#: (its residual is the friction glitch at a reversal, which a band-limited inverse cannot
+#: cancel); ``optimal`` solving only the windows whose predicted error exceeds 1 um reaches
+#: 95 % max / 99 % RMS on the X-C circle for a few seconds more than ``inverse``
+#: (``--compensate optimal``: every window down to 0.01 um, several times slower)
+DEFAULT_STRATEGY = "optimal"
+DEFAULT_OPTIONS = {"optimal_tolerance": 1e-3}
 
 
 def strategy_spec(name: str) -> StrategySpec:

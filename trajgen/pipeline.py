@@ -234,7 +234,10 @@ def convert(program, machine=None, options: ConvertOptions | None = None, *, run
         strategy, reason = "none", "learned from a run log"
     compensating = strategy != "none" or learn_from is not None
     if compensating and opts.compensate == "auto":
-        opts = build(**{**opts.model_dump(), "compensate": strategy})
+        from compensation.strategies import DEFAULT_OPTIONS
+
+        opts = build(**{**opts.model_dump(), "compensate": strategy,
+                        "compensate_options": {**DEFAULT_OPTIONS, **opts.compensate_options}})
     ref = reference(program, mach, opts, compensating)
     geometry, prog = ref.path, ref.program
     promised = ref.method.keeps(mach, ref.method.options.model_validate(opts.retime_options))
