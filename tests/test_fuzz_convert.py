@@ -85,8 +85,10 @@ def memory_cap():
 def _check(program: str, table: dict, retime: str) -> None:
     try:
         machine = trajgen.machine_from_dict(table)
+        # the whole pipeline down to the samples, also where the method leaves a limit
         result = trajgen.convert(program, machine, period=0.01, retime=retime,
-                                 max_samples=200_000)
+                                 max_samples=200_000, compensate="none",
+                                 allow_limit_exceed=True)
     except DOCUMENTED:
         return
     values = result.trajectory.values if hasattr(result.trajectory, "values") else None
