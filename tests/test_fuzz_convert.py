@@ -85,8 +85,10 @@ def memory_cap():
 def _check(program: str, table: dict, retime: str) -> None:
     try:
         machine = trajgen.machine_from_dict(table)
+        # the whole pipeline down to the samples, also where the method leaves a limit
         result = trajgen.convert(program, machine, period=0.01, retime=retime,
-                                 compensate="none", max_samples=200_000)
+                                 compensate="none", max_samples=200_000,
+                                 allow_limit_exceed=True)
     except DOCUMENTED as err:
         # the CLI prints str(err) as the user's one line: it must be one, and say something
         text = str(err)

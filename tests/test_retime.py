@@ -18,6 +18,15 @@ from trajgen.retime import METHODS
 import oracles
 from conftest import MACHINES, TOOLPATHS
 
+
+def convert_plain(*args, **kwargs):
+    """convert with the old defaults these tests time: the programmed feed unless a method
+    is named, uncompensated, written although a limit the method does not keep is exceeded
+    (these tests check the limits themselves)."""
+    return trajgen.convert(*args, **{"retime": "feed", "compensate": "none",
+                                     "allow_limit_exceed": True, **kwargs})
+
+
 TOOLPATHS_AND_MACHINES = {
     "sato_3axis_nonuniform": "sato_xyc",
     "sato_xc_circle": "sato_xyc",
@@ -32,7 +41,7 @@ PERIOD = 1e-3
 @functools.lru_cache(maxsize=None)
 def converted(name: str, method: str, period: float = PERIOD):
     machine = MACHINES / f"{TOOLPATHS_AND_MACHINES[name]}.toml"
-    return trajgen.convert(TOOLPATHS / f"{name}.nc", machine, retime=method, compensate="none",
+    return convert_plain(TOOLPATHS / f"{name}.nc", machine, retime=method, compensate="none",
                            period=period)
 
 
@@ -123,7 +132,7 @@ def test_sato_limits_c_only_and_leaves_the_others(tmp_path):
     c = oracles.peaks(oracles.read_commands(path))["C"]
     assert c[3] > 0.95 * oracles.machine_limits(machine_file("sato_xc_circle"))["C"]["j_max"]
     # and no other axis is asked about: a limit on X that sato does not promise is not kept
-    slow_x = trajgen.convert(TOOLPATHS / "sato_xc_circle.nc", machine_file("sato_xc_circle"),
+    slow_x = convert_plain(TOOLPATHS / "sato_xc_circle.nc", machine_file("sato_xc_circle"),
                              retime="sato", compensate="none", limits={"X.j_max": 100.0})
     assert oracles.violations(slow_x.write(tmp_path / "x.csv"), machine_file("sato_xc_circle"),
                               axes=["X"], orders=(3,), overrides={"X.j_max": 100.0})
@@ -133,14 +142,14 @@ def test_sato_limits_c_only_and_leaves_the_others(tmp_path):
 
 def test_blending_stays_within_the_tolerance_of_the_corner():
     text = "G21 G90 G0 X0 Y0 C0\nG64 P0.05\nG1 X50 F3000\nY50\nX0\nM2"
-    r = trajgen.convert(text, retime="toppra", compensate="none")
+    r = convert_plain(text, retime="toppra", compensate="none")
     assert r.path.original is not None
     corner = np.array([50.0, 0.0])
     poses = r.machine.kinematics.forward(r.trajectory.values)
     dist = np.linalg.norm(poses[:, :2] - corner, axis=1).min()
     assert 0.0 < dist <= 0.05 + 1e-9             # cut, but within 0.05 mm of the corner
     assert dist > 0.02                            # ... and not needlessly close
-    exact = trajgen.convert(text.replace("G64 P0.05", "G64"), retime="toppra", compensate="none")
+    exact = convert_plain(text.replace("G64 P0.05", "G64"), retime="toppra", compensate="none")
     assert exact.summary["duration_s"] > r.summary["duration_s"]   # the corner was a stop
     poses = exact.machine.kinematics.forward(exact.trajectory.values)
     assert np.linalg.norm(poses[:, :2] - corner, axis=1).min() < 1e-9
@@ -148,8 +157,8 @@ def test_blending_stays_within_the_tolerance_of_the_corner():
 
 def test_blend_tol_option_overrides_the_program():
     text = "G21 G90 G0 X0 Y0 C0\nG1 X50 F3000\nY50\nM2"
-    a = trajgen.convert(text, retime="sato", compensate="none", blend_tol=0.1)
-    b = trajgen.convert(text, retime="sato", compensate="none")
+    a = convert_plain(text, retime="sato", compensate="none", blend_tol=0.1)
+    b = convert_plain(text, retime="sato", compensate="none")
     assert a.summary["duration_s"] < b.summary["duration_s"]
     assert a.trajectory.metadata["blend_tol_mm"] == 0.1
 
@@ -159,7 +168,7 @@ def test_rapids_by_ruckig_are_synchronised_and_limited():
     lims = oracles.machine_limits()
     text = "G21 G90 G0 X0 Y0 C0\nG1 X10 F600\nG0 X100 Y40 C90\nG1 X110 F600\nM2"
     for method in LIMITED:
-        r = trajgen.convert(text, m, retime=method, compensate="none")
+        r = convert_plain(text, m, retime=method, compensate="none")
         values = r.trajectory.values
         span = [sp for sp in __import__("trajgen.retime.spans", fromlist=["x"]).split_spans(
             r.path) if sp.rapid][0]
@@ -184,20 +193,20 @@ def test_rapids_by_ruckig_are_synchronised_and_limited():
 
 def test_rapid_outside_the_stroke_raises():
     with pytest.raises(LimitError, match="axis X.*position.*stroke") as info:
-        trajgen.convert("G21 G0 X0 Y0 C0\nG0 X300\nM2", retime="toppra", compensate="none")
+        convert_plain("G21 G0 X0 Y0 C0\nG0 X300\nM2", retime="toppra", compensate="none")
     assert info.value.axis == "X" and info.value.quantity == "position"
 
 
 def test_feed_move_outside_the_stroke_raises():
     with pytest.raises(LimitError, match="axis Y") as info:
-        trajgen.convert("G21 G0 X0 Y0 C0\nG1 Y250 F600\nM2", retime="sato", compensate="none")
+        convert_plain("G21 G0 X0 Y0 C0\nG1 Y250 F600\nM2", retime="sato", compensate="none")
     assert info.value.limit == 200.0
 
 
 def test_a_path_end_far_outside_the_stroke_is_refused_before_retiming():
     # X a million metres off: TOPP-RA used to work a minute on it before the stroke check
     with pytest.raises(LimitError, match="axis X: position .* [(]the path at line 2 leaves") as e:
-        trajgen.convert("G21 G1 X0 Y0 C0 F600\nG1 X-1000000000.0 F600\nM2", retime="toppra",
+        convert_plain("G21 G1 X0 Y0 C0 F600\nG1 X-1000000000.0 F600\nM2", retime="toppra",
                         compensate="none")
     assert e.value.sample is None and e.value.limit == -200.0
 
@@ -209,18 +218,18 @@ def test_too_long_rapid_or_span_is_refused_before_it_is_sampled(method):
     slow = {"X.v_max": 0.01}        # mm/s: the 100 mm rapid takes 10^4 s (Ruckig: -101)
     with pytest.raises(RetimeError, match="line 2: the rapid takes at least 1e.04 s .*"
                                           "more than max_samples 200,000"):
-        trajgen.convert("G21 G1 X0 Y0 C0 F600\nG0 X100\nM2", retime=method, limits=slow,
+        convert_plain("G21 G1 X0 Y0 C0 F600\nG0 X100\nM2", retime=method, limits=slow,
                         compensate="none", max_samples=200_000)
     # an arc a million kilometres round in inverse time (programmed in 46 ms, ends in the
     # stroke): its span law would take 3e7 s, and sampling it would allocate 26 GiB
     with pytest.raises((RetimeError, LimitError)):
-        trajgen.convert("G93\nG1\nG3 X0 Y-88.628 I1000000000.0 J1000000000.0 F1298\n",
+        convert_plain("G93\nG1\nG3 X0 Y-88.628 I1000000000.0 J1000000000.0 F1298\n",
                         retime=method, compensate="none", period=0.01,
                         max_samples=200_000)
 
 
 def test_limit_overrides_change_the_result(tmp_path):
-    slow = trajgen.convert(TOOLPATHS / "sato_ellipse.nc", retime="toppra", compensate="none",
+    slow = convert_plain(TOOLPATHS / "sato_ellipse.nc", retime="toppra", compensate="none",
                            limits={"C.a_max": 90.0})
     fast = converted("sato_ellipse", "toppra")
     assert slow.summary["duration_s"] > fast.summary["duration_s"]
@@ -235,7 +244,7 @@ def test_dwell_and_exact_stop_are_kept():
     # G1 X10, a 0.25 s dwell, G1 X20: the jerk-limited law comes to rest exactly at X10 (no
     # overshoot, speed and acceleration zero there), holds it for the dwell (rounded up to whole
     # periods), and leaves from rest
-    r = trajgen.convert("G21 G0 X0 Y0 C0\nG1 X10 F600\nG4 P0.25\nG1 X20\nM2",
+    r = convert_plain("G21 G0 X0 Y0 C0\nG1 X10 F600\nG4 P0.25\nG1 X20\nM2",
                         retime="jerk-optimal", compensate="none")
     x = r.trajectory.column("X")
     held = np.flatnonzero(np.abs(x - 10.0) < 1e-9)
@@ -266,7 +275,7 @@ def test_straight_line_far_from_the_origin_has_no_curvature_noise(tmp_path):
     span = [s for s in split_spans(path) if not s.rapid][-1]
     grid = axis_grid(path, span, Sampler(path, m), grid_for(path, span, m, dt=0.001))
     assert np.all(grid.q2 == 0.0) and np.all(grid.q3 == 0.0)
-    r = trajgen.convert(text, m, retime="jerk-optimal", compensate="none")
+    r = convert_plain(text, m, retime="jerk-optimal", compensate="none")
     path = r.write(tmp_path / "long.csv")
     oracles.assert_within_limits(path, {"axes": axes})
 
@@ -295,7 +304,7 @@ PROGRAMS = __import__("pathlib").Path(__file__).parent / "programs"
 def test_toppra_on_a_span_whose_grid_points_collapse_in_sigma():
     # found by bench/bench_batch.py (its small_program(183), kept in tests/programs): TOPP-RA
     # grid points that are equal once normalised to [0, 1] ("Bad input gridpoints")
-    result = trajgen.convert(PROGRAMS / "regress_toppra_sigma_collapse.nc", retime="toppra",
+    result = convert_plain(PROGRAMS / "regress_toppra_sigma_collapse.nc", retime="toppra",
                              compensate="none")
     # no law is faster than the programmed feed on every move, nor than the velocity limits
     path = result.path
@@ -308,6 +317,6 @@ def test_toppra_on_a_span_whose_grid_points_collapse_in_sigma():
                    "(2085 > 1500 mm/s^2) on this program, and convert does not check the limits "
                    "of uncompensated commands: a retime defect found by the oracle")
 def test_toppra_keeps_the_limits_on_the_collapsed_grid_program(tmp_path):
-    result = trajgen.convert(PROGRAMS / "regress_toppra_sigma_collapse.nc", retime="toppra",
+    result = convert_plain(PROGRAMS / "regress_toppra_sigma_collapse.nc", retime="toppra",
                              compensate="none")
     oracles.assert_within_limits(result.write(tmp_path / "c.csv"), orders=(1, 2))
