@@ -8,6 +8,7 @@ the commands so that ``trajgen --help`` stays fast.
 from __future__ import annotations
 
 import json
+import math
 import os
 import sys
 from contextlib import contextmanager
@@ -16,21 +17,84 @@ from typing import List, Optional
 
 import typer
 
+try:                       # typer >= 0.29 carries its own click
+    from typer._click import exceptions as click
+except ImportError:        # pragma: no cover
+    from click import exceptions as click
+from typer.core import TyperGroup
+
+
+class _OneLineErrors(TyperGroup):
+    """Usage errors as one line on stderr (``trajgen convert: --period must be > 0``), exit 2,
+    instead of click's usage block or rich's box."""
+
+    def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True,
+             **extra):
+        if not standalone_mode:
+            return super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
+        try:
+            code = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
+        except click.NoArgsIsHelpError as exc:
+            click.echo(exc.ctx.get_help() if exc.ctx else str(exc), err=True)
+            sys.exit(2)
+        except click.ClickException as exc:
+            _err(_usage_line(exc))
+            sys.exit(exc.exit_code)
+        except click.Abort:
+            _err("trajgen: aborted")
+            sys.exit(1)
+        sys.exit(code if isinstance(code, int) else 0)
+
+
+def _usage_line(exc: click.ClickException) -> str:
+    """``trajgen convert: message (trajgen convert --help)``: one line."""
+    ctx = getattr(exc, "ctx", None)
+    where = ctx.command_path if ctx is not None else "trajgen"
+    msg = exc.format_message()
+    if isinstance(exc, click.BadParameter) and exc.param is None:
+        msg = exc.message         # ours name their option already ("--period must be > 0")
+    msg = " ".join(str(msg).split())
+    hint = f" (see {where} --help)" if isinstance(exc, click.UsageError) else ""
+    return f"{where}: {msg}{hint}"
+
+
+def _version(value: bool) -> None:
+    if value:
+        from trajgen import __version__
+
+        typer.echo(f"trajgen {__version__}")
+        raise typer.Exit(0)
+
+
 app = typer.Typer(
+    cls=_OneLineErrors,
     add_completion=False,
     pretty_exceptions_enable=False,
     no_args_is_help=True,
+    rich_markup_mode=None,
     help="Retime, map and pre-warp G-code toolpaths into servo command files.",
 )
 
+
+@app.callback()
+def _main(version: bool = typer.Option(False, "--version", is_eager=True, callback=_version,
+                                       help="Print the version and exit.")):
+    """Retime, map and pre-warp G-code toolpaths into servo command files."""
+
 RETIME_CHOICES = ["feed", "sato", "toppra", "jerk-optimal"]  # = trajgen.retime.METHODS
 COMPENSATE_CHOICES = ["none", "static", "corrected", "inverse", "optimal"]  # = prewarp
-FORMAT_CHOICES = ["csv", "npz", "gcode"]
+FORMAT_CHOICES = ["csv", "npz", "gcode", "halstreamer"]
 
 # options that convert and batch share
 OUTDIR_OPTION = typer.Option(Path("out"), "-o", "--outdir", help="Output folder.")
 PERIOD_OPTION = typer.Option(1e-3, "--period", help="Servo period, s.")
-FORMAT_OPTION = typer.Option("csv", "--format", help="csv, npz or gcode.")
+FORMAT_HELP = "csv, npz, gcode or halstreamer"
+FORMAT_OPTION = typer.Option("csv", "--format", help=FORMAT_HELP + ".")
+LIMIT_HELP = "Override a machine limit for this run, e.g. C.j_max=3600 (repeatable)."
+BLEND_TOL_OPTION = typer.Option(None, "--blend-tol",
+                                help="Blend corners within this many mm (default: G64 P).")
+BLEND_TOL_ROT_OPTION = typer.Option(None, "--blend-tol-rot",
+                                    help="Rotary blending tolerance, deg (default 0.0057).")
 RETIME_OPTION = typer.Option("feed", "--retime", help="Time law: " + ", ".join(RETIME_CHOICES))
 COMPENSATE_OPTION = typer.Option("none", "--compensate",
                                  help="Pre-warp: " + ", ".join(COMPENSATE_CHOICES))
@@ -86,21 +150,23 @@ def _progress(quiet: bool, total: int):
                     console=Console(stderr=True), transient=True)
 
 
-@app.command()
+@app.command(short_help="Convert programs into command files.")
 def convert(
-    inputs: List[Path] = typer.Argument(..., help="G-code programs to convert."),
+    inputs: List[Path] = typer.Argument(..., metavar="PROGRAM",
+                                        help="G-code programs to convert."),
     machine: Optional[Path] = typer.Option(None, "-m", "--machine",
                                            help="Machine file (default: the Sato XYC apparatus)."),
-    outdir: Path = OUTDIR_OPTION,
+    outdir: Path = typer.Option(Path("out"), "-o", "--outdir",
+                                help="Output folder, or with one program a file name ending "
+                                     "in .csv, .npz, .ngc or .stream (the format follows it)."),
     period: float = PERIOD_OPTION,
-    fmt: str = FORMAT_OPTION,
+    fmt: Optional[str] = typer.Option(None, "--format", help=FORMAT_HELP + " (default: from "
+                                      "the -o file name, else csv)."),
     retime: str = RETIME_OPTION,
     compensate: str = COMPENSATE_OPTION,
-    limit: List[str] = typer.Option([], "--limit", help="Override a limit: C.j_max=3600."),
-    blend_tol: Optional[float] = typer.Option(
-        None, "--blend-tol", help="Blend corners within this many mm (default: G64 P)."),
-    blend_tol_rot: Optional[float] = typer.Option(
-        None, "--blend-tol-rot", help="Rotary blending tolerance, deg (default 0.0057)."),
+    limit: List[str] = typer.Option([], "--limit", help=LIMIT_HELP),
+    blend_tol: Optional[float] = BLEND_TOL_OPTION,
+    blend_tol_rot: Optional[float] = BLEND_TOL_ROT_OPTION,
     gcode_tol: float = typer.Option(0.0, "--gcode-tol",
                                     help="gcode format: merge samples within this mm/deg."),
     max_samples: int = typer.Option(100_000_000, "--max-samples",
@@ -115,76 +181,79 @@ def convert(
                                    "of learning control instead."),
     simulate_: bool = typer.Option(False, "--simulate",
                                    help="Also run each command file through the machine's "
-                                        "digital twin: report in OUTDIR/<name>_report/."),
+                                        "digital twin: report in <name>_report/ beside it."),
     quiet: bool = typer.Option(False, "-q", "--quiet", help="No progress, no summary lines."),
 ):
-    """Convert programs into command files (one per input, written atomically)."""
-    _check_choice("--format", fmt, FORMAT_CHOICES)
+    """Convert programs into command files, one per program, each written atomically."""
+    target_file, fmt = _output_target(outdir, fmt, len(inputs))
     _check_choice("--retime", retime, RETIME_CHOICES)
     _check_choice("--compensate", compensate, COMPENSATE_CHOICES)
-    if not period > 0:
-        raise typer.BadParameter("--period must be > 0")
+    _check_numbers(period=period, blend_tol=blend_tol, blend_tol_rot=blend_tol_rot,
+                   gcode_tol=gcode_tol, max_samples=max_samples)
     limits = _parse_limits(limit)
-    failures = 0
     with _guarded():
         import trajgen
 
-        mach = trajgen.pipeline.resolve_machine(machine)
-        if limits:
-            mach = mach.with_limits(limits)
-    bar = _progress(quiet, len(inputs))
-    task = bar.add_task("converting", total=len(inputs)) if bar else None
-    if bar:
-        bar.start()
-    try:
-        for path in inputs:
-            if bar:
-                bar.update(task, description=f"converting {path.name}")
-            try:
-                result = trajgen.convert(path, mach, period=period, retime=retime,
-                                         compensate=compensate, max_samples=max_samples,
-                                         allow_limit_scale=allow_limit_scale,
-                                         run_log=run_log, learn_from=learn_from,
-                                         **_blend(blend_tol, blend_tol_rot))
-                options = {"tolerance": gcode_tol} if fmt == "gcode" else {}
-                written = result.write(outdir / (path.stem + trajgen.io.extension(fmt)), fmt,
-                                       **options)
-                if not quiet:
-                    s = result.summary
-                    typer.echo(f"{written}: {s['samples']} samples, {s['duration_s']:.3f} s, "
-                               f"{s['moves']} moves ({retime}, {compensate})")
-                if simulate_:
-                    report = outdir / f"{path.stem}_report"
-                    sim = trajgen.simulate(result, mach, path, out_dir=report,
-                                           **_blend(blend_tol, blend_tol_rot))
-                    if not quiet:
-                        _print_metrics(report, sim.metrics)
-            except _user_errors() as exc:
-                failures += 1
-                _err(str(exc))
-            except Exception as exc:  # noqa: BLE001
-                _fail_internal(exc)
-                raise typer.Exit(1)
-            if bar:
-                bar.advance(task)
-    finally:
-        if bar:
-            bar.stop()
+        mach = _machine_with_limits(trajgen.pipeline.resolve_machine(machine), limits, limit)
+    created = _check_outdir(outdir) if target_file is None else False
+    with _removed_if_empty(outdir if created else None):
+        failures = _convert_each(inputs, mach, outdir, target_file, fmt, quiet, simulate_,
+                                 dict(period=period, retime=retime, compensate=compensate,
+                                      max_samples=max_samples,
+                                      allow_limit_scale=allow_limit_scale, run_log=run_log,
+                                      learn_from=learn_from,
+                                      **_blend(blend_tol, blend_tol_rot)),
+                                 {"tolerance": gcode_tol} if fmt == "gcode" else {})
     if failures:
         raise typer.Exit(2)
 
 
-@app.command()
+def _convert_each(inputs, mach, outdir, target_file, fmt, quiet, simulate_, options,
+                  write_options) -> int:
+    """Convert (and simulate) each input; returns the number that failed."""
+    import trajgen
+    from trajgen.progress import conversion_progress
+
+    failures = 0
+    for path in inputs:
+        try:
+            with conversion_progress(path.name, enabled=not quiet) as progress:
+                result = trajgen.convert(path, mach, progress=progress, **options)
+                out = target_file or outdir / (path.stem + trajgen.io.extension(fmt))
+                written = result.write(out, fmt, **write_options)
+                if not quiet:
+                    s = result.summary
+                    typer.echo(f"{written}: {s['samples']} samples, {s['duration_s']:.3f} s, "
+                               f"{s['moves']} moves ({options['retime']}, "
+                               f"{options['compensate']})")
+                if simulate_:
+                    from trajgen.report import simulate_compared
+
+                    report = written.with_name(written.stem + "_report")
+                    sim = simulate_compared(result, mach, path, report, progress=progress,
+                                            blend_tol=options["blend_tol"],
+                                            blend_tol_rot=options["blend_tol_rot"])
+                    if not quiet:
+                        _print_metrics(report, sim.metrics)
+        except _user_errors() as exc:
+            failures += 1
+            _err(_naming(path, exc))
+        except Exception as exc:  # noqa: BLE001
+            _fail_internal(exc)
+            raise typer.Exit(1)
+    return failures
+
+
+@app.command(short_help="Check programs against a machine and print their summary.")
 def check(
-    inputs: List[Path] = typer.Argument(..., help="G-code programs to check."),
+    inputs: List[Path] = typer.Argument(..., metavar="PROGRAM",
+                                        help="G-code programs to check."),
     machine: Optional[Path] = typer.Option(None, "-m", "--machine", help="Machine file."),
     retime: str = typer.Option("feed", "--retime", help="Time law for the cycle time and peaks."),
     period: float = typer.Option(1e-3, "--period", help="Servo period, s."),
-    limit: List[str] = typer.Option([], "--limit", help="Override a limit: C.j_max=3600."),
-    blend_tol: Optional[float] = typer.Option(
-        None, "--blend-tol", help="Blend corners within this many mm (default: G64 P)."),
-    blend_tol_rot: Optional[float] = typer.Option(
-        None, "--blend-tol-rot", help="Rotary blending tolerance, deg (default 0.0057)."),
+    limit: List[str] = typer.Option([], "--limit", help=LIMIT_HELP),
+    blend_tol: Optional[float] = BLEND_TOL_OPTION,
+    blend_tol_rot: Optional[float] = BLEND_TOL_ROT_OPTION,
     max_samples: int = typer.Option(100_000_000, "--max-samples",
                                     help="Refuse programs longer than this many samples."),
     as_json: bool = typer.Option(False, "--json", help="One JSON object per input."),
@@ -192,14 +261,14 @@ def check(
 ):
     """Parse and validate programs against a machine and print their summary."""
     _check_choice("--retime", retime, RETIME_CHOICES)
+    _check_numbers(period=period, blend_tol=blend_tol, blend_tol_rot=blend_tol_rot,
+                   max_samples=max_samples)
     limits = _parse_limits(limit)
     failures = 0
     with _guarded():
         import trajgen
 
-        mach = trajgen.pipeline.resolve_machine(machine)
-        if limits:
-            mach = mach.with_limits(limits)
+        mach = _machine_with_limits(trajgen.pipeline.resolve_machine(machine), limits, limit)
     for path in inputs:
         try:
             result = trajgen.convert(path, mach, period=period, retime=retime,
@@ -207,9 +276,10 @@ def check(
         except _user_errors() as exc:
             failures += 1
             if as_json:
-                typer.echo(json.dumps({"input": str(path), "status": "error", "error": str(exc)}))
+                typer.echo(json.dumps({"input": str(path), "status": "error",
+                                       "error": _naming(path, exc)}))
             else:
-                _err(str(exc))
+                _err(_naming(path, exc))
             continue
         except Exception as exc:  # noqa: BLE001
             _fail_internal(exc)
@@ -223,9 +293,9 @@ def check(
         raise typer.Exit(2)
 
 
-@app.command()
+@app.command(short_help="Run a command file through the machine's digital twin.")
 def simulate(
-    commands: Path = typer.Argument(..., help="Command file (CSV or NPZ written by trajgen)."),
+    commands: Path = typer.Argument(..., metavar="COMMANDS", help="Command file (CSV or NPZ written by trajgen)."),
     machine: Optional[Path] = typer.Option(None, "-m", "--machine", help="Machine file."),
     reference: Path = typer.Option(..., "--reference",
                                    help="The program the command file was made from."),
@@ -250,9 +320,9 @@ def simulate(
             typer.echo(f"  log: {log}")
 
 
-@app.command()
+@app.command(short_help="Sato's matched servo gains for a machine.")
 def tune(
-    machine: Path = typer.Argument(..., help="Machine file."),
+    machine: Path = typer.Argument(..., metavar="MACHINE", help="Machine file."),
     wn: float = typer.Option(..., "--wn", help="Common velocity-loop response, rad/s."),
     axis: List[str] = typer.Option([], "--axis", help="Only these axes (repeatable)."),
     write: bool = typer.Option(False, "--write", help="Write the gains into the machine file."),
@@ -280,10 +350,11 @@ def tune(
             typer.echo(f"wrote {machine}")
 
 
-@app.command()
+@app.command(short_help="Convert a library of programs in parallel, with a manifest.")
 def batch(
-    inputs: List[Path] = typer.Argument(..., help="Programs, folders (recursive) or text "
-                                                  "files listing programs."),
+    inputs: List[Path] = typer.Argument(..., metavar="INPUT",
+                                        help="Programs, folders (recursive) or text files "
+                                             "listing programs."),
     machine: Optional[Path] = typer.Option(None, "-m", "--machine", help="Machine file."),
     outdir: Path = OUTDIR_OPTION,
     period: float = PERIOD_OPTION,
@@ -309,8 +380,8 @@ def batch(
     _check_choice("--executor", executor, ["process", "dask"])
     if workers is not None and workers < 1:
         raise typer.BadParameter("--workers must be >= 1")
-    if not period > 0:
-        raise typer.BadParameter("--period must be > 0")
+    _check_numbers(period=period)
+    created = _check_outdir(outdir)
     import time
 
     bar = None if json_lines else _progress(quiet, 0)
@@ -326,9 +397,9 @@ def batch(
             bar.update(task, completed=done, total=total,
                        description=f"{Path(rec['input']).name} ({rate:.2g} files/s)")
         if rec["status"] != "ok" and not json_lines:
-            _err(f"{rec['error']}")
+            _err(_naming(rec["input"], rec["error"]))
 
-    with _guarded():
+    with _guarded(), _removed_if_empty(outdir if created else None):
         import trajgen
 
         if bar:
@@ -354,7 +425,7 @@ def batch(
     else:
         typer.echo(line)
         for rec in failed:
-            typer.echo(f"  failed: {rec['input']}: {rec['error']}")
+            typer.echo(f"  failed: {_naming(rec['input'], rec['error'])}")
     if failed:
         raise typer.Exit(2)
 
@@ -362,9 +433,9 @@ def batch(
 IDENTIFY_TESTS = ["ramp", "accel", "delay", "fit"]
 
 
-@app.command()
+@app.command(short_help="Servo parameters from a run log.")
 def identify(
-    log: Path = typer.Argument(..., help="Run log CSV (t, <axis>_command, <axis>_feedback, "
+    log: Path = typer.Argument(..., metavar="LOG", help="Run log CSV (t, <axis>_command, <axis>_feedback, "
                                          "optionally _fe_controller, _fe_drive)."),
     axis: str = typer.Option(..., "--axis", help="The axis to identify."),
     test: str = typer.Option(..., "--test", help="ramp, accel, delay or fit."),
@@ -403,9 +474,9 @@ def identify(
             typer.echo(f"wrote {machine}")
 
 
-@app.command()
+@app.command(short_help="Learning control against the digital twin.")
 def learn(
-    program: Path = typer.Argument(..., help="G-code program."),
+    program: Path = typer.Argument(..., metavar="PROGRAM", help="G-code program."),
     machine: Optional[Path] = typer.Option(None, "-m", "--machine",
                                            help="The compensator's machine file."),
     twin: Optional[Path] = typer.Option(
@@ -419,8 +490,8 @@ def learn(
     outdir: Path = typer.Option(Path("out"), "-o", "--outdir",
                                 help="Where the last command file and the logs go."),
 ):
-    """Learning control against the twin: run, measure, ``u + Q[G^-1 e]``, again; prints the
-    contour error of each run."""
+    """Learning control against the twin: run, measure, correct the command by
+    u + Q[G^-1 e], and again; prints the contour error of each run."""
     _check_choice("--retime", retime, RETIME_CHOICES)
     _check_choice("--start", start, COMPENSATE_CHOICES)
     if iterations < 1:
@@ -450,6 +521,101 @@ def _parse_pairs(items: list[str], option: str, form: str = "NAME=NUMBER") -> di
         except ValueError:
             raise typer.BadParameter(f"{option} {item!r}: expected {form}") from None
     return out
+
+
+def _check_numbers(**values) -> None:
+    """Usage errors for numbers out of range: ``--period`` > 0, tolerances >= 0, counts >= 1."""
+    for name, value in values.items():
+        if value is None:
+            continue
+        option = "--" + name.replace("_", "-")
+        if name == "period" and not (math.isfinite(value) and value > 0):
+            raise typer.BadParameter(f"{option} {value:g}: must be a number of seconds > 0")
+        if name.endswith("tol") or name.endswith("tol_rot"):
+            if not (math.isfinite(value) and value >= 0):
+                raise typer.BadParameter(f"{option} {value:g}: must be >= 0")
+        if name == "max_samples" and value < 1:
+            raise typer.BadParameter(f"{option} {value}: must be >= 1")
+
+
+def _machine_with_limits(mach, limits: dict, items: list[str]):
+    """The machine with the ``--limit`` overrides; a bad value is the option's usage error,
+    not the machine file's."""
+    if not limits:
+        return mach
+    from trajgen.errors import MachineConfigError
+
+    try:
+        return mach.with_limits(limits)
+    except MachineConfigError as exc:
+        field = exc.field[len("axes."):] if exc.field.startswith("axes.") else exc.field
+        given = next((i for i in items if i.partition("=")[0].strip() == field), None)
+        if given is None:
+            given = next((i for i in items if i.startswith(field.split(".")[0] + ".")), field)
+        msg = exc.msg.replace(" (in --limit)", "")
+        if msg == "no such axis":
+            msg = f"no such axis (the machine has {', '.join(mach.axis_names)})"
+        raise typer.BadParameter(f"--limit {given}: {msg}") from None
+
+
+OUTPUT_EXTENSIONS = {".csv": "csv", ".npz": "npz", ".ngc": "gcode", ".nc": "gcode",
+                     ".gcode": "gcode", ".stream": "halstreamer"}
+
+
+def _output_target(output: Path, fmt: Optional[str], n_inputs: int):
+    """``(file or None, format)`` from ``-o`` and ``--format``: a name with a known extension is
+    the file to write (one program only), anything else a folder."""
+    if fmt is not None:
+        _check_choice("--format", fmt, FORMAT_CHOICES)
+    implied = OUTPUT_EXTENSIONS.get(output.suffix.lower())
+    if implied is None or output.is_dir():
+        return None, fmt or "csv"
+    if n_inputs > 1:
+        raise typer.BadParameter(f"-o {output}: names one file, but there are {n_inputs} "
+                                 "programs (give a folder)")
+    if fmt is not None and fmt != implied:
+        raise typer.BadParameter(f"-o {output}: the extension {output.suffix} is {implied}, "
+                                 f"not --format {fmt}")
+    return output, implied
+
+
+def _check_outdir(outdir: Path) -> bool:
+    """Create the output folder (True if it did not exist) or exit 2 with one line."""
+    if outdir.exists() and not outdir.is_dir():
+        _err(f"{outdir}: exists and is not a folder (choose another -o)")
+        raise typer.Exit(2)
+    existed = outdir.exists()
+    try:
+        outdir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        _err(f"{outdir}: cannot create the output folder: {exc.strerror or exc}")
+        raise typer.Exit(2)
+    if not os.access(outdir, os.W_OK | os.X_OK):
+        _err(f"{outdir}: the output folder is not writable")
+        raise typer.Exit(2)
+    return not existed
+
+
+@contextmanager
+def _removed_if_empty(folder: Optional[Path]):
+    """Remove ``folder`` (made by this run) when the run leaves it empty."""
+    try:
+        yield
+    finally:
+        if folder is not None:
+            try:
+                folder.rmdir()          # only succeeds when empty
+            except OSError:
+                pass
+
+
+def _naming(path, exc) -> str:
+    """The error's line, led by the input it is about when it does not name it already."""
+    text = str(exc)
+    name = str(path)
+    if text.startswith(name) or text.startswith(Path(name).name):
+        return text
+    return f"{name}: {text}"
 
 
 def _print_metrics(report, m: dict) -> None:

@@ -108,10 +108,12 @@ class InputFileError(TrajgenError, OSError):
 class ProgramTooLongError(TrajgenError, ValueError):
     """A command file that would be longer than the ``max_samples`` the caller allows."""
 
-    def __init__(self, source: str, samples: int, duration: float, period: float, limit: int):
+    def __init__(self, source: str, samples: int, duration: float, period: float, limit: int,
+                 at_least: bool = False):
         self.samples = samples
         super().__init__(
-            f"{source}: the command would have {samples:,} samples ({duration / 3600:.3g} h at "
+            f"{source}: the command would have {'at least ' if at_least else ''}{samples:,} "
+            f"samples ({duration / 3600:.3g} h at "
             f"{period * 1e3:g} ms), more than max_samples {limit:,} (raise it with "
             "--max-samples, or use a longer --period)")
 

@@ -195,9 +195,10 @@ def _check_length(geometry: Path, prog: Program, period: float, max_samples: int
     first (a 1e9 mm arc is one line of G-code)."""
     moving = np.isfinite(geometry.feed) & (geometry.feed > 0)
     least = float(np.sum(geometry.length[moving] / geometry.feed[moving]))
-    if least / period > max_samples:
-        raise ProgramTooLongError(prog.source or "<program>", int(least / period), least,
-                                  period, max_samples)
+    samples = int(np.ceil(least / period - 1e-9)) + 1     # as TimeLaw.n_samples counts
+    if samples > max_samples:
+        raise ProgramTooLongError(prog.source or "<program>", samples, least, period,
+                                  max_samples, at_least=True)
 
 
 def _check_path_stroke(geometry: Path, mach: Machine) -> None:
@@ -292,7 +293,7 @@ def convert(program, machine=None, *, period: float = 1e-3, retime: str = "feed"
             max_samples: int = MAX_SAMPLES, compensate_options: dict | None = None,
             run_log=None, learn_from=None, allow_limit_scale: bool = False,
             smooth: bool | None = None, timing_limits: dict | None = None,
-            **retime_options) -> ConvertResult:
+            progress=None, **retime_options) -> ConvertResult:
     """Convert a program into machine-axis commands at the servo period.
 
     Parameters
@@ -342,6 +343,9 @@ def convert(program, machine=None, *, period: float = 1e-3, retime: str = "feed"
         overrides the program's G64 P. Without one, corners are exact stops.
     max_samples : int
         Refuse programs whose command file would have more samples than this.
+    progress : callable, optional
+        ``progress(stage, done, total)`` (:mod:`trajgen.progress`), called at the start and
+        the end of the retiming and the compensation.
 
     Returns
     -------
@@ -380,12 +384,15 @@ def convert(program, machine=None, *, period: float = 1e-3, retime: str = "feed"
         raise GCodeError(1, 1, "the program has no motion", prog.source)
     _check_path_stroke(geometry, mach)
     _check_length(geometry, prog, period, max_samples)
+    report = progress or (lambda stage, done, total: None)
+    report("retime", 0, 1)
     t0 = time.perf_counter()
     if retime != "feed":
         retime_options.update(blend_tol=blend_tol, blend_tol_rot=blend_tol_rot,
                               max_samples=max_samples)
     law = run_retime(geometry, timing, period, retime, **retime_options)
     solve_s = time.perf_counter() - t0
+    report("retime", 1, 1)
     geometry = law.info.get("path", geometry)  # the blended path when corners were blended
     if smooth is not False:
         law = _smoothed_law(law, mach, period, smooth)
@@ -409,7 +416,8 @@ def convert(program, machine=None, *, period: float = 1e-3, retime: str = "feed"
         "compensate": compensate,
         "limits": mach.describe_limits(),
         "samples": law.n_samples,
-        "duration_s": round(float(law.duration), 9),
+        # the file's own duration, that of its last sample (the law ends at or before it)
+        "duration_s": round((law.n_samples - 1) * float(period), 9),
     }
     if smooth is not False:      # recorded only when used: plain outputs keep their header
         meta["smooth"] = ",".join(f"{w:g}" for w in law.info.get("smoothing_widths_s", [])) \
@@ -423,8 +431,10 @@ def convert(program, machine=None, *, period: float = 1e-3, retime: str = "feed"
         if compensating:
             from .retime.core import violation_error
 
+            report("compensate", 0, 1)
             values, worst = _compensated(whole, geometry, law, mach, period, compensate,
                                          compensate_options or {}, run_log, learn_from, retime)
+            report("compensate", 1, 1)
             if worst is not None:
                 what = "learned commands" if learn_from is not None else \
                     f"{compensate} compensation"
@@ -440,7 +450,7 @@ def convert(program, machine=None, *, period: float = 1e-3, retime: str = "feed"
                                blend_tol=blend_tol, blend_tol_rot=blend_tol_rot,
                                max_samples=max_samples, compensate_options=compensate_options,
                                run_log=run_log, learn_from=learn_from, smooth=smooth,
-                               allow_limit_scale=True,
+                               allow_limit_scale=True, progress=progress,
                                timing_limits=_tightened(timing, worst, timing_limits),
                                _tries=tries + 1, **retime_options)
             meta["compensate"] = compensate if learn_from is None else "learned"

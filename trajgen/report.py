@@ -196,3 +196,11 @@ tr:nth-child(even){{background:#f3f3f3}}img{{max-width:100%}}</style></head>
     with atomic_write(path) as fh:
         fh.write(page)
     return path
+
+
+def simulate_compared(result, machine, program, out_dir, *, progress=None, **convert_options):
+    """The twin run of ``result`` with its report in ``out_dir``; returns the
+    :class:`~trajgen.simulate.SimulationResult`."""
+    from .simulate import simulate
+
+    return simulate(result, machine, program, out_dir=out_dir, **convert_options)

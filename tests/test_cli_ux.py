@@ -1,0 +1,165 @@
+"""The command line as a new user meets it: one-line errors with exit 2 and no traceback,
+output naming, the header against the data, --version, help texts, the README's examples."""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import MACHINES, ROOT, TOOLPATHS
+
+EXE = shutil.which("trajgen") or str(Path(sys.executable).parent / "trajgen")
+SHORT = "G21 G90\nG0 X0 Y0 Z0 C0\nG1 X10 Y5 F600\nG1 X20 C30\nM2\n"
+
+
+def run(*args, cwd=None, env=None):
+    return subprocess.run([EXE, *map(str, args)], capture_output=True, text=True, cwd=cwd,
+                          timeout=300, env=env)
+
+
+def one_line_error(r, code: int = 2) -> str:
+    """The single stderr line of a failed run (asserting the exit code and no traceback)."""
+    assert r.returncode == code, (r.returncode, r.stdout, r.stderr)
+    assert "Traceback" not in r.stderr and "internal error" not in r.stderr, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1, r.stderr
+    assert not re.search(r"[╭╰│─]", lines[0]), lines[0]
+    return lines[0]
+
+
+@pytest.fixture
+def short(tmp_path) -> Path:
+    p = tmp_path / "short.nc"
+    p.write_text(SHORT)
+    return p
+
+
+def test_batch_output_folder_that_cannot_be_made_is_one_line(tmp_path, short):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    line = one_line_error(run("batch", short, "-o", blocker / "sub", "-q"))
+    assert line.startswith(str(blocker / "sub") + ": cannot create the output folder")
+    line = one_line_error(run("batch", short, "-o", blocker, "-q"))
+    assert line == f"{blocker}: exists and is not a folder (choose another -o)"
+    assert blocker.read_text() == "x"
+
+
+def test_a_stroke_error_names_its_input(tmp_path, short):
+    far = tmp_path / "far.nc"
+    far.write_text("G21 G90\nG1 X0 Y0 F600\nG1 X900 F600\nM2\n")
+    r = run("convert", far, short, "-o", tmp_path / "out", "--period", "0.01")
+    line = one_line_error(r)
+    assert line.startswith(f"{far}: axis X: position 900 mm exceeds the limit 200 mm")
+    assert (tmp_path / "out" / "short.csv").exists()      # the other input went on
+    assert not (tmp_path / "out" / "far.csv").exists()
+
+
+@pytest.mark.parametrize("args,expected", [
+    (["--blend-tol", "-1"], "trajgen convert: --blend-tol -1: must be >= 0"),
+    (["--blend-tol-rot", "-0.5"], "trajgen convert: --blend-tol-rot -0.5: must be >= 0"),
+    (["--period", "0"], "trajgen convert: --period 0: must be a number of seconds > 0"),
+    (["--period", "nan"], "trajgen convert: --period nan: must be a number of seconds > 0"),
+    (["--retime", "toppa"], "trajgen convert: --retime 'toppa': choose one of feed, sato, "
+                            "toppra, jerk-optimal"),
+    (["--limit", "C.j_max=-5"], "trajgen convert: --limit C.j_max=-5: must be > 0"),
+    (["--limit", "Q.j_max=5"], "trajgen convert: --limit Q.j_max=5: no such axis (the machine "
+                               "has X, Y, Z, C)"),
+    (["--limit", "C.j_max=fast"], "trajgen convert: --limit 'C.j_max=fast': expected "
+                                  "AXIS.QUANTITY=NUMBER"),
+    (["--no-such-option"], "trajgen convert: No such option: --no-such-option"),
+])
+def test_usage_errors_are_one_line_exit_2(tmp_path, short, args, expected):
+    line = one_line_error(run("convert", short, "-o", tmp_path / "out", *args))
+    assert line.startswith(expected), line
+    assert "machine" not in line.split(":")[0]          # never blamed on the machine file
+    assert not (tmp_path / "out").exists()
+
+
+def test_missing_argument_is_one_line():
+    line = one_line_error(run("convert"))
+    assert line.startswith("trajgen convert: Missing argument 'PROGRAM'")
+
+
+def test_convert_to_a_file_name_writes_that_file(tmp_path, short):
+    for name, head in (("new.csv", b"# format"), ("new.npz", b"PK"), ("new.ngc", b"(format")):
+        r = run("convert", short, "-o", tmp_path / name, "--period", "0.01", "-q")
+        assert r.returncode == 0, r.stderr
+        target = tmp_path / name
+        assert target.is_file() and target.read_bytes().startswith(head)
+    line = one_line_error(run("convert", short, short, "-o", tmp_path / "two.csv"))
+    assert "names one file, but there are 2 programs" in line
+    line = one_line_error(run("convert", short, "-o", tmp_path / "x.csv", "--format", "npz"))
+    assert "the extension .csv is csv, not --format npz" in line
+    r = run("convert", short, "-o", tmp_path / "folder", "--period", "0.01", "-q")
+    assert (tmp_path / "folder" / "short.csv").is_file()
+
+
+def test_no_empty_output_folder_after_an_input_error(tmp_path):
+    out = tmp_path / "out"
+    line = one_line_error(run("batch", tmp_path / "missing.nc", "-o", out, "-q"))
+    assert line.startswith(str(tmp_path / "missing.nc"))
+    assert not out.exists()
+    one_line_error(run("convert", tmp_path / "missing.nc", "-o", out))
+    assert not out.exists()
+    out.mkdir()                                         # a folder the user made stays
+    one_line_error(run("convert", tmp_path / "missing.nc", "-o", out))
+    assert out.is_dir()
+
+
+def test_header_duration_and_samples_match_the_data(tmp_path):
+    import trajgen
+
+    out = tmp_path / "c.csv"
+    r = run("convert", TOOLPATHS / "sato_xc_circle.nc", "-o", out, "-q")
+    assert r.returncode == 0, r.stderr
+    traj = trajgen.read(out)
+    assert int(traj.metadata["samples"]) == traj.t.size
+    assert float(traj.metadata["duration_s"]) == pytest.approx(traj.t[-1], abs=1e-9)
+    period = float(traj.metadata["period_s"])
+    assert np.allclose(np.diff(traj.t), period)
+
+
+def test_max_samples_counts_what_the_file_would_have(tmp_path):
+    out = tmp_path / "c.csv"
+    assert run("convert", TOOLPATHS / "sato_xc_circle.nc", "-o", out, "-q").returncode == 0
+    n = sum(1 for line in out.read_text().splitlines()
+            if line and not line.startswith(("#", "t,")))
+    line = one_line_error(run("convert", TOOLPATHS / "sato_xc_circle.nc", "-o", tmp_path / "o",
+                              "--max-samples", "1000"))
+    assert f"would have at least {n:,} samples" in line, (n, line)
+    assert run("convert", TOOLPATHS / "sato_xc_circle.nc", "-o", tmp_path / "ok.csv",
+               "--max-samples", str(n), "-q").returncode == 0
+
+
+def test_version():
+    import trajgen
+
+    r = run("--version")
+    assert r.returncode == 0 and r.stdout.strip() == f"trajgen {trajgen.__version__}"
+
+
+COMMANDS = ["convert", "check", "simulate", "tune", "batch", "identify", "learn"]
+
+
+def test_help_texts_are_clean():
+    env = {**os.environ, "COLUMNS": "100"}
+    top = run("--help", env=env)
+    assert top.returncode == 0
+    for cmd in COMMANDS:
+        line = next(x for x in top.stdout.splitlines() if x.strip().startswith(cmd + " "))
+        assert not line.rstrip().endswith("..."), line        # no sentence cut short
+    for cmd in COMMANDS:
+        r = run(cmd, "--help", env=env)
+        assert r.returncode == 0, r.stderr
+        text = r.stdout
+        assert "<bool>" not in text, (cmd, text)                # flags take no value
+        assert "``" not in text and "[bold" not in text and "╭" not in text, (cmd, text)
+        usage = text.splitlines()[0]
+        assert re.fullmatch(r"Usage: trajgen \w+ \[OPTIONS\]( \{[A-Z]+\}(\.\.\.)?)+", usage), usage
