@@ -38,8 +38,8 @@ __all__ = ["write", "write_csv", "write_npz", "write_gcode", "read", "read_csv",
            "atomic_write", "FORMATS", "WriteError"]
 
 FORMAT_LINE = "trajgen-commands 1"
-FORMATS = ("csv", "npz", "gcode")
-_EXT = {"csv": ".csv", "npz": ".npz", "gcode": ".ngc"}
+FORMATS = ("csv", "npz", "gcode", "halstreamer")
+_EXT = {"csv": ".csv", "npz": ".npz", "gcode": ".ngc", "halstreamer": ".stream"}
 _DEG = 180.0 / np.pi
 
 
@@ -274,10 +274,14 @@ def write_gcode(traj, path, *, tolerance: float = 0.0) -> FsPath:
 def write(traj, path, format: str | None = None, **options) -> FsPath:
     """Write ``traj`` to ``path`` in ``format`` (from the extension when None)."""
     fmt = format or {".csv": "csv", ".npz": "npz", ".ngc": "gcode", ".nc": "gcode",
-                     ".gcode": "gcode"}.get(FsPath(path).suffix.lower(), "csv")
+                     ".gcode": "gcode", ".stream": "halstreamer"}.get(FsPath(path).suffix.lower(),
+                                                                      "csv")
     if fmt not in FORMATS:
         raise WriteError(path, f"unknown format {fmt!r} (known: {', '.join(FORMATS)})")
-    writer = {"csv": write_csv, "npz": write_npz, "gcode": write_gcode}[fmt]
+    if fmt == "halstreamer":                    # LinuxCNC streamer: trajgen/halstreamer.py
+        from .halstreamer import write_halstreamer as writer
+    else:
+        writer = {"csv": write_csv, "npz": write_npz, "gcode": write_gcode}[fmt]
     return writer(traj, path, **options)
 
 
