@@ -234,7 +234,8 @@ def _convert_each(inputs, mach, outdir, target_file, fmt, quiet, simulate_, opti
                                             blend_tol=options["blend_tol"],
                                             blend_tol_rot=options["blend_tol_rot"])
                     if not quiet:
-                        _print_metrics(report, sim.metrics)
+                        base = getattr(sim, "baseline", None)
+                        _print_metrics(report, sim.metrics, base and base.metrics)
         except _user_errors() as exc:
             failures += 1
             _err(_naming(path, exc))
@@ -618,13 +619,21 @@ def _naming(path, exc) -> str:
     return f"{name}: {text}"
 
 
-def _print_metrics(report, m: dict) -> None:
-    typer.echo(f"{report}: contour error max {m['contour_error_max_um']:.4g} um, rms "
-               f"{m['contour_error_rms_um']:.4g} um (Wen's estimate max "
-               f"{m['contour_error_wen_max_um']:.4g} um); tool tracking error max "
-               f"{m['tcp_tracking_error_max_um']:.4g} um")
+def _print_metrics(report, m: dict, baseline: Optional[dict] = None) -> None:
+    line = (f"{report}: contour error max {m['contour_error_max_um']:.4g} um, rms "
+            f"{m['contour_error_rms_um']:.4g} um (Wen's estimate max "
+            f"{m['contour_error_wen_max_um']:.4g} um); tool tracking error max "
+            f"{m['tcp_tracking_error_max_um']:.4g} um")
+    if baseline:
+        cut = [100 * (1 - m[k] / baseline[k]) if baseline[k] else 0.0
+               for k in ("contour_error_max_um", "contour_error_rms_um")]
+        line += (f"; uncompensated max {baseline['contour_error_max_um']:.4g} um, rms "
+                 f"{baseline['contour_error_rms_um']:.4g} um (cut {cut[0]:.1f} % / "
+                 f"{cut[1]:.1f} %)")
+    typer.echo(line)
     for name, a in m["axes"].items():
         typer.echo(f"  {name}: tracking error max {a['tracking_error_max']:.4g} {a['unit']}")
+    typer.echo(f"  report: {Path(report) / 'index.html'}")
 
 
 def _print_summary(path: Path, result) -> None:
