@@ -220,22 +220,23 @@ def _convert_each(inputs, mach, outdir, target_file, fmt, quiet, simulate_, opti
             with conversion_progress(path.name, enabled=not quiet) as progress:
                 result = trajgen.convert(path, mach, progress=progress, **options)
                 out = target_file or outdir / (path.stem + trajgen.io.extension(fmt))
+                progress("write", 0, 1)
                 written = result.write(out, fmt, **write_options)
-                if not quiet:
-                    s = result.summary
-                    typer.echo(f"{written}: {s['samples']} samples, {s['duration_s']:.3f} s, "
-                               f"{s['moves']} moves ({options['retime']}, "
-                               f"{options['compensate']})")
-                if simulate_:
-                    from trajgen.report import simulate_compared
+            if not quiet:
+                s = result.summary
+                typer.echo(f"{written}: {s['samples']} samples, {s['duration_s']:.3f} s, "
+                           f"{s['moves']} moves ({options['retime']}, {options['compensate']})")
+            if simulate_:
+                from trajgen.report import simulate_compared
 
-                    report = written.with_name(written.stem + "_report")
+                report = written.with_name(written.stem + "_report")
+                with conversion_progress(path.name, enabled=not quiet) as progress:
                     sim = simulate_compared(result, mach, path, report, progress=progress,
                                             blend_tol=options["blend_tol"],
                                             blend_tol_rot=options["blend_tol_rot"])
-                    if not quiet:
-                        base = getattr(sim, "baseline", None)
-                        _print_metrics(report, sim.metrics, base and base.metrics)
+                if not quiet:
+                    base = getattr(sim, "baseline", None)
+                    _print_metrics(report, sim.metrics, base and base.metrics)
         except _user_errors() as exc:
             failures += 1
             _err(_naming(path, exc))
@@ -270,10 +271,14 @@ def check(
         import trajgen
 
         mach = _machine_with_limits(trajgen.pipeline.resolve_machine(machine), limits, limit)
+    from trajgen.progress import conversion_progress
+
     for path in inputs:
         try:
-            result = trajgen.convert(path, mach, period=period, retime=retime,
-                                     max_samples=max_samples, **_blend(blend_tol, blend_tol_rot))
+            with conversion_progress(path.name, enabled=not (quiet or as_json)) as progress:
+                result = trajgen.convert(path, mach, period=period, retime=retime,
+                                         max_samples=max_samples, progress=progress,
+                                         **_blend(blend_tol, blend_tol_rot))
         except _user_errors() as exc:
             failures += 1
             if as_json:

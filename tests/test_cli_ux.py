@@ -163,3 +163,103 @@ def test_help_texts_are_clean():
         assert "``" not in text and "[bold" not in text and "╭" not in text, (cmd, text)
         usage = text.splitlines()[0]
         assert re.fullmatch(r"Usage: trajgen \w+ \[OPTIONS\]( \{[A-Z]+\}(\.\.\.)?)+", usage), usage
+
+
+# -- progress ---------------------------------------------------------------------------------
+
+class _Tty:
+    """A text stream that says it is a terminal."""
+
+    def __init__(self):
+        import io
+
+        self.buffer = io.StringIO()
+
+    def write(self, text):
+        return self.buffer.write(text)
+
+    def flush(self):
+        pass
+
+    def isatty(self):
+        return True
+
+    def fileno(self):
+        raise OSError("not a real terminal")
+
+
+def test_progress_bar_appears_only_after_the_delay_on_a_terminal():
+    import time
+
+    from trajgen.progress import conversion_progress, null_progress
+
+    tty = _Tty()
+    with conversion_progress("part.nc", stream=tty, delay=0.05) as progress:
+        progress("retime", 0, 1)
+        time.sleep(0.5)
+        progress("compensate", 3, 10)
+        time.sleep(0.3)
+        assert progress.shown
+    assert "part.nc: compensate" in tty.buffer.getvalue()
+    quick = _Tty()
+    with conversion_progress("part.nc", stream=quick, delay=30) as progress:
+        progress("retime", 1, 1)
+    assert not progress.shown and quick.buffer.getvalue() == ""
+    with conversion_progress("part.nc", stream=_Tty(), enabled=False) as progress:
+        assert progress is null_progress
+    import io
+
+    with conversion_progress("part.nc", stream=io.StringIO()) as progress:
+        assert progress is null_progress                    # not a terminal
+
+
+def test_convert_reports_its_stages():
+    import trajgen
+
+    calls = []
+    trajgen.convert(SHORT, period=0.01, progress=lambda *a: calls.append(a))
+    assert calls[0] == ("retime", 0, 1) and ("retime", 1, 1) in calls
+    calls.clear()
+    trajgen.convert(SHORT, period=0.002, retime="toppra", compensate="static",
+                    allow_limit_scale=True, progress=lambda *a: calls.append(a))
+    stages = [c[0] for c in calls]
+    assert "compensate" in stages and stages.index("retime") < stages.index("compensate")
+
+
+def _run_on_a_terminal(*args, delay="0"):
+    """stderr on a pseudo-terminal (as a user's shell has it), stdout piped."""
+    import pty
+
+    master, slave = pty.openpty()
+    env = {**os.environ, "TRAJGEN_PROGRESS_DELAY": delay, "COLUMNS": "100"}
+    proc = subprocess.Popen([EXE, *map(str, args)], stdout=subprocess.PIPE, stderr=slave,
+                            env=env)
+    os.close(slave)
+    chunks = []
+    while True:
+        try:
+            data = os.read(master, 65536)
+        except OSError:
+            break
+        if not data:
+            break
+        chunks.append(data)
+    out = proc.stdout.read().decode()
+    proc.wait(timeout=300)
+    os.close(master)
+    return proc.returncode, out, b"".join(chunks).decode(errors="replace")
+
+
+def test_cli_shows_the_bar_on_a_terminal_only(tmp_path, short):
+    code, out, err = _run_on_a_terminal("convert", TOOLPATHS / "sato_ellipse.nc", "-o",
+                                        tmp_path, "--retime", "toppra", "--period", "0.005")
+    assert code == 0, err
+    assert "sato_ellipse.nc: retime" in err               # the bar, on the terminal
+    assert out.startswith(str(tmp_path / "sato_ellipse.csv"))   # stdout untouched
+    code, out, err = _run_on_a_terminal("convert", TOOLPATHS / "sato_ellipse.nc", "-o",
+                                        tmp_path, "--retime", "toppra", "--period", "0.005",
+                                        "-q")
+    assert code == 0 and out == "" and err == ""
+    r = run("convert", short, "-o", tmp_path, "--period", "0.01",
+            env={**os.environ, "TRAJGEN_PROGRESS_DELAY": "0"})
+    assert r.returncode == 0 and r.stderr == ""            # piped stderr: no bar

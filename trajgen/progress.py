@@ -13,16 +13,16 @@ appears only on a terminal and only when the conversion has run for more than
 
 from __future__ import annotations
 
+import os
 import sys
 import threading
-import time
 from contextlib import contextmanager
 from typing import Protocol
 
 __all__ = ["ProgressCallback", "null_progress", "conversion_progress", "DELAY_S"]
 
 #: s: a conversion shorter than this shows no bar
-DELAY_S = 2.0
+DELAY_S = float(os.environ.get("TRAJGEN_PROGRESS_DELAY", "2.0"))
 
 
 class ProgressCallback(Protocol):
@@ -46,10 +46,12 @@ class _Bar:
         self.label = label
         self._progress = Progress(SpinnerColumn(), TextColumn("{task.description}"),
                                   BarColumn(), TaskProgressColumn(), TimeElapsedColumn(),
-                                  console=Console(file=stream), transient=True)
+                                  console=Console(file=stream), transient=True,
+                                  redirect_stdout=False, redirect_stderr=False)
         self._task = self._progress.add_task(label, total=None)
         self._lock = threading.Lock()
-        self._started = False
+        self.calls = 0
+        self.shown = False
         self._closed = False
         self._timer = threading.Timer(delay, self._start)
         self._timer.daemon = True
@@ -59,24 +61,30 @@ class _Bar:
         with self._lock:
             if not self._closed:
                 self._progress.start()
-                self._started = True
+                self.shown = True
 
     def __call__(self, stage: str, done: int, total: int) -> None:
-        total = max(int(total), 1)
-        self._progress.update(self._task, description=f"{self.label}: {stage}",
+        self.calls += 1
+        description = f"{self.label}: {stage}"
+        if int(total) <= 1:         # a stage that cannot count: a pulsing bar while it runs
+            self._progress.update(self._task, description=description,
+                                  total=None if done < 1 else 1, completed=min(done, 1))
+            return
+        total = int(total)
+        self._progress.update(self._task, description=description,
                               completed=min(int(done), total), total=total)
 
     def close(self) -> None:
         self._timer.cancel()
         with self._lock:
             self._closed = True
-            if self._started:
+            if self.shown:
                 self._progress.stop()
 
 
 @contextmanager
 def conversion_progress(label: str, *, enabled: bool = True, stream=None,
-                        delay: float = DELAY_S):
+                        delay: float | None = None):
     """A progress callback for one conversion: a rich bar on ``stream`` (default stderr) when
     it is a terminal and ``enabled``, shown from ``delay`` s on; otherwise :func:`null_progress`.
 
@@ -88,18 +96,17 @@ def conversion_progress(label: str, *, enabled: bool = True, stream=None,
         False (``-q``) reports nothing.
     stream : file, optional
         Where the bar goes (default ``sys.stderr``); only a tty gets one.
-    delay : float
-        s before the bar appears.
+    delay : float, optional
+        s before the bar appears (default ``DELAY_S``, or the environment's
+        ``TRAJGEN_PROGRESS_DELAY``).
     """
     stream = sys.stderr if stream is None else stream
     isatty = getattr(stream, "isatty", None)
     if not enabled or not (isatty and isatty()):
         yield null_progress
         return
-    bar = _Bar(label, delay, stream)
-    started = time.perf_counter()
+    bar = _Bar(label, DELAY_S if delay is None else delay, stream)
     try:
         yield bar
     finally:
         bar.close()
-        bar.elapsed = time.perf_counter() - started
