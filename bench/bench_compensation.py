@@ -82,7 +82,7 @@ def measure(program, compensator, twin, strategy, common, label, base):
 
 def toolpath(name: str, machine_name: str) -> None:
     machine = trajgen.load_machine(ROOT / "data" / "machines" / f"{machine_name}.toml")
-    program = ROOT / "data" / "toolpaths" / f"{name}.nc"
+    program = ROOT / "data" / "toolpaths" / machine_name / f"{name}.nc"
     half = {f"{n}.j_max": machine.axes[n].in_file_units()["j_max"] * 0.5
             for n in machine.axis_names}
     t0 = time.perf_counter()

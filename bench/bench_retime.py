@@ -92,7 +92,7 @@ def run(program, machine, method):
 
 
 def main() -> None:
-    cases = [(ROOT / "data" / "toolpaths" / f"{name}.nc",
+    cases = [(ROOT / "data" / "toolpaths" / machine / f"{name}.nc",
               ROOT / "data" / "machines" / f"{machine}.toml", name) for name, machine in CASES]
     cases.append((cam_polyline(10_000), None, "cam_polyline_10k"))
     print(f"{'toolpath':24s} {'method':13s} {'cycle s':>9s} {'violations':>10s} {'solve s':>8s}"

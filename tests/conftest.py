@@ -18,6 +18,15 @@ settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 ROOT = Path(__file__).resolve().parent.parent
 DATA = ROOT / "data"
 TOOLPATHS = DATA / "toolpaths"
+#: the shipped toolpaths live in one folder per machine
+TOOLPATH_MACHINE_DIRS = {"sato": "sato_xyc", "pmm": "pmm"}
+
+
+def toolpath(name: str) -> Path:
+    """A shipped toolpath by name (``"sato_xc_circle"`` or ``"sato_xc_circle.nc"``), in its
+    machine's folder: ``data/toolpaths/sato_xyc/sato_xc_circle.nc``."""
+    stem = name[:-3] if name.endswith(".nc") else name
+    return TOOLPATHS / TOOLPATH_MACHINE_DIRS[stem.split("_", 1)[0]] / f"{stem}.nc"
 MACHINES = DATA / "machines"
 GOLDEN = DATA / "golden"
 

@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 import trajgen
-from conftest import TOOLPATHS
+from conftest import toolpath
 
 EXE = shutil.which("trajgen") or str(Path(sys.executable).parent / "trajgen")
 BAD = "G21 G90\nG1 X10 Y10 F100\nG1 X20 Q\n"
@@ -23,9 +23,9 @@ BAD = "G21 G90\nG1 X10 Y10 F100\nG1 X20 Q\n"
 def library(root: Path, copies: int = 2) -> Path:
     lib = root / "lib"
     (lib / "sub").mkdir(parents=True)
-    shutil.copy(TOOLPATHS / "sato_ellipse.nc", lib / "ellipse.nc")
+    shutil.copy(toolpath("sato_ellipse"), lib / "ellipse.nc")
     for k in range(copies):
-        shutil.copy(TOOLPATHS / "sato_xc_circle.nc", lib / "sub" / f"circle{k}.ngc")
+        shutil.copy(toolpath("sato_xc_circle"), lib / "sub" / f"circle{k}.ngc")
     (lib / "sub" / "bad.nc").write_text(BAD)
     (lib / "notes.md").write_text("not a program")
     return lib
@@ -75,7 +75,7 @@ def test_resume_skips_what_is_done_and_redoes_what_changed(tmp_path):
     again = trajgen.batch([lib], None, out, workers=1, period=0.01, resume=True)
     assert again.skipped == 3 and again.ok == 3          # the failure is tried again
     (out / "ellipse.csv").write_text("edited")            # a damaged output is redone
-    shutil.copy(TOOLPATHS / "sato_ellipse.nc", lib / "sub" / "circle0.ngc")  # a new input
+    shutil.copy(toolpath("sato_ellipse"), lib / "sub" / "circle0.ngc")  # a new input
     third = trajgen.batch([lib], None, out, workers=1, period=0.01, resume=True)
     assert third.skipped == 1
     assert (out / "ellipse.csv").read_text().startswith("#")
@@ -113,7 +113,7 @@ def test_an_interrupted_batch_resumes_without_redoing_or_half_files(tmp_path):
     lib = tmp_path / "lib"
     lib.mkdir()
     for k in range(8):
-        shutil.copy(TOOLPATHS / "sato_ellipse.nc", lib / f"p{k}.nc")
+        shutil.copy(toolpath("sato_ellipse"), lib / f"p{k}.nc")
     out = tmp_path / "out"
     cmd = [EXE, "batch", str(lib), "-o", str(out), "--workers", "1", "--retime", "toppra",
            "-q"]

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import TOOLPATHS
+from conftest import toolpath
 
 EXE = shutil.which("trajgen") or str(Path(sys.executable).parent / "trajgen")
 
@@ -27,7 +27,7 @@ def test_help_lists_the_commands():
 
 
 def test_convert_writes_a_command_file(tmp_path):
-    r = run("convert", TOOLPATHS / "sato_xc_circle.nc", "-o", tmp_path, "--period", "0.01")
+    r = run("convert", toolpath("sato_xc_circle"), "-o", tmp_path, "--period", "0.01")
     assert r.returncode == 0, r.stderr
     out = tmp_path / "sato_xc_circle.csv"
     assert out.exists()
@@ -37,7 +37,7 @@ def test_convert_writes_a_command_file(tmp_path):
 
 @pytest.mark.parametrize("fmt,ext", [("npz", ".npz"), ("gcode", ".ngc")])
 def test_convert_formats(tmp_path, fmt, ext):
-    r = run("convert", TOOLPATHS / "sato_ellipse.nc", "-o", tmp_path, "--format", fmt,
+    r = run("convert", toolpath("sato_ellipse"), "-o", tmp_path, "--format", fmt,
             "--period", "0.01", "-q")
     assert r.returncode == 0, r.stderr
     assert (tmp_path / f"sato_ellipse{ext}").exists()
@@ -58,7 +58,7 @@ def test_bad_program_one_line_error_exit_2_no_output(tmp_path):
 def test_bad_machine_file_one_line(tmp_path):
     m = tmp_path / "m.toml"
     m.write_text('name = "x"\n[kinematics]\ntype = "xyc"\n[axes.X]\nunits = "mm"\n')
-    r = run("convert", TOOLPATHS / "sato_ellipse.nc", "-m", m, "-o", tmp_path)
+    r = run("convert", toolpath("sato_ellipse"), "-m", m, "-o", tmp_path)
     assert r.returncode == 2
     assert r.stderr.strip() == "m.toml: axes.X.v_max: missing (required)"
 
@@ -72,7 +72,7 @@ def test_missing_input_file(tmp_path):
 def test_check_json_and_good_and_bad_inputs(tmp_path):
     bad = tmp_path / "bad.nc"
     bad.write_text("G1 X1 X2 F10\n")
-    r = run("check", TOOLPATHS / "sato_xc_circle.nc", bad, "--json")
+    r = run("check", toolpath("sato_xc_circle"), bad, "--json")
     assert r.returncode == 2
     lines = [json.loads(x) for x in r.stdout.splitlines()]
     assert lines[0]["status"] == "ok" and lines[0]["moves"] > 1000
@@ -81,16 +81,16 @@ def test_check_json_and_good_and_bad_inputs(tmp_path):
 
 
 def test_unknown_option_value_is_a_usage_error():
-    r = run("convert", TOOLPATHS / "sato_xc_circle.nc", "--retime", "magic")
+    r = run("convert", toolpath("sato_xc_circle"), "--retime", "magic")
     assert r.returncode == 2 and "magic" in r.stderr
 
 
 def test_limit_override_parsing(tmp_path):
-    r = run("convert", TOOLPATHS / "sato_ellipse.nc", "-o", tmp_path, "--limit", "C.j_max=100",
+    r = run("convert", toolpath("sato_ellipse"), "-o", tmp_path, "--limit", "C.j_max=100",
             "--period", "0.01", "-q")
     assert r.returncode == 0, r.stderr
     assert "C v=180 a=360 j=100 deg/s^k" in (tmp_path / "sato_ellipse.csv").read_text()
-    r = run("convert", TOOLPATHS / "sato_ellipse.nc", "--limit", "C.j_max")
+    r = run("convert", toolpath("sato_ellipse"), "--limit", "C.j_max")
     assert r.returncode == 2
 
 
@@ -118,17 +118,17 @@ def test_identify_prints_kpp_and_writes_it(tmp_path):
 
 
 def test_convert_with_a_compensation_records_it(tmp_path):
-    r = run("convert", TOOLPATHS / "sato_ellipse.nc", "-o", tmp_path, "--period", "0.01",
+    r = run("convert", toolpath("sato_ellipse"), "-o", tmp_path, "--period", "0.01",
             "--compensate", "static")
     assert r.returncode == 0, r.stderr
     header = (tmp_path / "sato_ellipse.csv").read_text().split("\n", 40)
     assert "# compensate: static" in header and any(h.startswith("# smooth: ") for h in header)
-    bad = run("convert", TOOLPATHS / "sato_ellipse.nc", "-o", tmp_path, "--compensate", "magic")
+    bad = run("convert", toolpath("sato_ellipse"), "-o", tmp_path, "--compensate", "magic")
     assert bad.returncode == 2 and "magic" in bad.stderr
 
 
 def test_learn_prints_each_run_and_writes_the_next_commands(tmp_path):
-    r = run("learn", TOOLPATHS / "sato_ellipse.nc", "--retime", "toppra", "--iterations", "2",
+    r = run("learn", toolpath("sato_ellipse"), "--retime", "toppra", "--iterations", "2",
             "-o", tmp_path)
     assert r.returncode == 0, r.stderr
     errors = [float(line.split("max ")[1].split()[0]) for line in r.stdout.splitlines()

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import MACHINES, ROOT, TOOLPATHS
+from conftest import MACHINES, ROOT, toolpath
 
 EXE = shutil.which("trajgen") or str(Path(sys.executable).parent / "trajgen")
 SHORT = "G21 G90\nG0 X0 Y0 Z0 C0\nG1 X10 Y5 F600\nG1 X20 C30\nM2\n"
@@ -117,7 +117,7 @@ def test_header_duration_and_samples_match_the_data(tmp_path):
     import trajgen
 
     out = tmp_path / "c.csv"
-    r = run("convert", TOOLPATHS / "sato_xc_circle.nc", "-o", out, "-q")
+    r = run("convert", toolpath("sato_xc_circle"), "-o", out, "-q")
     assert r.returncode == 0, r.stderr
     traj = trajgen.read(out)
     assert int(traj.metadata["samples"]) == traj.t.size
@@ -128,13 +128,13 @@ def test_header_duration_and_samples_match_the_data(tmp_path):
 
 def test_max_samples_counts_what_the_file_would_have(tmp_path):
     out = tmp_path / "c.csv"
-    assert run("convert", TOOLPATHS / "sato_xc_circle.nc", "-o", out, "-q").returncode == 0
+    assert run("convert", toolpath("sato_xc_circle"), "-o", out, "-q").returncode == 0
     n = sum(1 for line in out.read_text().splitlines()
             if line and not line.startswith(("#", "t,")))
-    line = one_line_error(run("convert", TOOLPATHS / "sato_xc_circle.nc", "-o", tmp_path / "o",
+    line = one_line_error(run("convert", toolpath("sato_xc_circle"), "-o", tmp_path / "o",
                               "--max-samples", "1000"))
     assert f"would have at least {n:,} samples" in line, (n, line)
-    assert run("convert", TOOLPATHS / "sato_xc_circle.nc", "-o", tmp_path / "ok.csv",
+    assert run("convert", toolpath("sato_xc_circle"), "-o", tmp_path / "ok.csv",
                "--max-samples", str(n), "-q").returncode == 0
 
 
@@ -251,15 +251,114 @@ def _run_on_a_terminal(*args, delay="0"):
 
 
 def test_cli_shows_the_bar_on_a_terminal_only(tmp_path, short):
-    code, out, err = _run_on_a_terminal("convert", TOOLPATHS / "sato_ellipse.nc", "-o",
+    code, out, err = _run_on_a_terminal("convert", toolpath("sato_ellipse"), "-o",
                                         tmp_path, "--retime", "toppra", "--period", "0.005")
     assert code == 0, err
     assert "sato_ellipse.nc: retime" in err               # the bar, on the terminal
     assert out.startswith(str(tmp_path / "sato_ellipse.csv"))   # stdout untouched
-    code, out, err = _run_on_a_terminal("convert", TOOLPATHS / "sato_ellipse.nc", "-o",
+    code, out, err = _run_on_a_terminal("convert", toolpath("sato_ellipse"), "-o",
                                         tmp_path, "--retime", "toppra", "--period", "0.005",
                                         "-q")
     assert code == 0 and out == "" and err == ""
     r = run("convert", short, "-o", tmp_path, "--period", "0.01",
             env={**os.environ, "TRAJGEN_PROGRESS_DELAY": "0"})
     assert r.returncode == 0 and r.stderr == ""            # piped stderr: no bar
+
+
+# -- the README's examples ------------------------------------------------------------------
+
+#: the README's Python API example (README.md, "Python API"), run as written from a clone's
+#: root: keep the two the same
+README_EXAMPLE = '''\
+import trajgen
+
+
+def main():
+    program = trajgen.parse("data/toolpaths/sato_xyc/sato_ellipse.nc")   # one row a move
+    machine = trajgen.load_machine("data/machines/sato_xyc.toml")  # or default_machine()
+    result = trajgen.convert(program, machine, period=1e-3, retime="toppra",
+                             compensate="none")
+    print(result.summary["duration_s"], result.summary["axes"]["C"]["a_peak"])
+    result.write("out/sato_ellipse.csv")    # or "out/" (named after the source), .npz, .stream
+    commands = result.trajectory             # t[n], values[n, m] in mm and rad, names, units
+    print(commands.names, commands.values.shape)
+
+    # pre-warped for the machine's servo models, checked against the limits the time law
+    # keeps, and run through the machine's digital twin
+    inv = trajgen.convert(program, machine, retime="toppra", compensate="inverse",
+                          allow_limit_scale=True)
+    sim = trajgen.simulate(inv, machine, program, out_dir="out/ellipse_report")
+    print(sim.metrics["contour_error_max_um"], "um")
+
+    # servo parameters from a run log: here the twin's log of a constant-velocity X move
+    ramp = "G21 G90 G0 X0 Y0 Z0 C0\\nG1 X100 F3000\\nM2\\n"
+    trajgen.simulate(trajgen.convert(ramp, machine), machine, ramp, log="out/run.csv")
+    est = trajgen.identify("out/run.csv", "X", "ramp", machine)     # {"Kpp": Estimate}
+    print(est["Kpp"].value, machine.servo["X"]["Kpp"])
+
+    try:                                     # every user error is a TrajgenError: one line
+        trajgen.convert("G21 G90 G1 X0 Y0 F600\\nG1 X900\\n", machine)
+    except trajgen.TrajgenError as err:
+        print(err)
+
+    summary = trajgen.batch(["data/toolpaths/sato_xyc"], machine, "out/batch", workers=2,
+                            retime="toppra")
+    print(summary.ok, "converted,", len(summary.failed), "failed")
+
+
+if __name__ == "__main__":    # batch starts worker processes (spawn): work under this guard
+    main()
+'''
+
+
+def _clone(tmp_path) -> Path:
+    """The data a fresh clone has, in a folder of its own."""
+    for sub in ("machines", "toolpaths"):
+        shutil.copytree(ROOT / "data" / sub, tmp_path / "data" / sub)
+    return tmp_path
+
+
+@pytest.mark.slow
+def test_readme_python_example_runs_as_written(tmp_path):
+    folder = _clone(tmp_path)
+    (folder / "example.py").write_text(README_EXAMPLE)
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    r = subprocess.run([sys.executable, "example.py"], cwd=folder, capture_output=True,
+                       text=True, timeout=600, env=env)
+    assert r.returncode == 0, r.stderr
+    assert "Traceback" not in r.stderr
+    lines = r.stdout.splitlines()
+    assert len(lines) == 6, r.stdout
+    kpp, kpp_set = map(float, lines[3].split())
+    assert kpp == pytest.approx(kpp_set, rel=1e-3)            # the twin's own loop gain
+    assert lines[4].startswith("axis X: position 900 mm exceeds the limit 200 mm")
+    assert lines[5] == "3 converted, 0 failed"
+    assert (folder / "out" / "sato_ellipse.csv").is_file()
+    assert (folder / "out" / "ellipse_report" / "index.html").is_file()
+
+
+def _cli(*args, cwd):
+    """The console script as pip installs it (``python -m cli.main`` has the same
+    ``__main__`` guard, which batch's spawned workers need)."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    return subprocess.run([sys.executable, "-m", "cli.main", *map(str, args)], cwd=cwd,
+                          capture_output=True, text=True, timeout=600, env=env)
+
+
+@pytest.mark.slow
+def test_readme_command_line_examples(tmp_path):
+    folder = _clone(tmp_path)
+    r = _cli("convert", "data/toolpaths/sato_xyc/sato_xc_circle.nc", "-o", "out/", cwd=folder)
+    assert r.returncode == 0, r.stderr
+    assert (folder / "out" / "sato_xc_circle.csv").is_file()
+    for machine in ("sato_xyc", "pmm"):
+        r = _cli("batch", f"data/toolpaths/{machine}", "-m", f"data/machines/{machine}.toml",
+                 "-o", f"out/{machine}", "--period", "0.01", cwd=folder)
+        assert r.returncode == 0, r.stdout + r.stderr
+        assert " 0 failed" in r.stdout
+    r = _cli("convert", "data/toolpaths/pmm/pmm_rabbit.nc", "-m", "data/machines/pmm.toml",
+             "-o", "out/rabbit.stream", "-q", cwd=folder)
+    assert r.returncode == 0, r.stderr
+    assert {p.name for p in (folder / "out").glob("rabbit.*")} == {
+        "rabbit.stream", "rabbit.hal", "rabbit.json"}
+    assert "cfg=fffff" in (folder / "out" / "rabbit.hal").read_text()     # five limbs

@@ -11,7 +11,7 @@ import pytest
 
 import trajgen
 
-from conftest import GOLDEN, TOOLPATHS, compare_golden  # noqa: E402
+from conftest import GOLDEN, TOOLPATHS, toolpath, compare_golden  # noqa: E402
 
 from conftest import MACHINES
 
@@ -30,7 +30,7 @@ GOLDEN_PERIOD = 0.01
 @pytest.mark.parametrize("name", sorted(TOOLPATH_MACHINES))
 def test_golden(name, method, tmp_path, update_golden):
     machine = TOOLPATH_MACHINES[name]
-    result = trajgen.convert(TOOLPATHS / f"{name}.nc", machine and MACHINES / machine,
+    result = trajgen.convert(toolpath(name), machine and MACHINES / machine,
                              period=GOLDEN_PERIOD, retime=method)
     out = result.write(tmp_path / f"{name}.csv")
     compare_golden(GOLDEN / f"{name}.{method}.csv", out.read_text(), update_golden)

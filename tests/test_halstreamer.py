@@ -18,14 +18,14 @@ import trajgen
 from trajgen.halstreamer import MAX_PINS, fifo_depth, write_halstreamer
 from trajgen.io import WriteError
 
-from conftest import TOOLPATHS
+from conftest import toolpath
 
 EXE = shutil.which("trajgen") or str(Path(sys.executable).parent / "trajgen")
 
 
 @pytest.fixture(scope="module")
 def circle():
-    return trajgen.convert(TOOLPATHS / "sato_xc_circle.nc", period=0.002)
+    return trajgen.convert(toolpath("sato_xc_circle"), period=0.002)
 
 
 def test_one_line_per_sample_in_file_units_no_header(circle, tmp_path):
@@ -94,7 +94,7 @@ def test_too_many_joints_is_refused(tmp_path):
 
 
 def test_cli_format_and_extension(tmp_path):
-    r = subprocess.run([EXE, "convert", TOOLPATHS / "sato_ellipse.nc", "-o", tmp_path,
+    r = subprocess.run([EXE, "convert", toolpath("sato_ellipse"), "-o", tmp_path,
                         "--format", "halstreamer", "--period", "0.01", "-q"],
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr

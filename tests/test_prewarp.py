@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import trajgen
-from conftest import MACHINES, TOOLPATHS
+from conftest import MACHINES, toolpath
 from compensation.inversion import stable_inverse
 from compensation.learning import aligned_error, learn_step
 from compensation.sato import s1_delay_backlash, s2_fluctuation, smooth_direction
@@ -80,7 +80,7 @@ def xc():
     machine = trajgen.load_machine(MACHINES / "sato_xyc.toml")
     headroom = {f"{n}.j_max": machine.axes[n].in_file_units()["j_max"] * 0.5
                 for n in machine.axis_names}
-    return machine, TOOLPATHS / "sato_xc_circle.nc", headroom
+    return machine, toolpath("sato_xc_circle"), headroom
 
 
 def _check_within_limits(result):
@@ -143,7 +143,7 @@ def test_a_compensation_over_a_limit_is_refused_or_slowed(xc):
 
 def test_unknown_strategy_names_the_known_ones():
     with pytest.raises(ValueError, match="static, corrected, inverse, optimal"):
-        trajgen.convert(TOOLPATHS / "sato_xc_circle.nc", compensate="magic")
+        trajgen.convert(toolpath("sato_xc_circle"), compensate="magic")
 
 
 def test_learning_from_twin_runs_with_a_model_off_cuts_the_error(xc, tmp_path):
@@ -228,7 +228,7 @@ def test_the_optimal_measure_is_the_simulated_contour_error(machine_name, progra
     from trajgen.simulate import _instant_points, reference_polyline
 
     machine = trajgen.load_machine(MACHINES / f"{machine_name}.toml")
-    program = TOOLPATHS / f"{program_name}.nc"
+    program = toolpath(program_name)
     options = {}
     if machine_name == "sato_xyc":
         options = dict(retime="jerk-optimal", timing_limits={

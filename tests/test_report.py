@@ -18,7 +18,7 @@ import pytest
 import trajgen
 from trajgen.report import OVER, peak_rows, simulate_compared
 
-from conftest import TOOLPATHS
+from conftest import toolpath
 
 CIRCLE = "G21 G90\nG0 X20 Y0 Z0 C0\nG2 X20 Y0 I-10 J0 F1200\nM2\n"
 CHROMIUM = shutil.which("chromium") or ("/usr/bin/chromium" if Path("/usr/bin/chromium").exists()
@@ -157,8 +157,8 @@ def test_plots_have_titles(compared):
 def test_peaks_beside_limits_over_limit_marked(tmp_path):
     """Feed on the X-C circle drives C over its velocity limit: the page marks it, with the
     peak measured independently by differences of the written file."""
-    result = trajgen.convert(TOOLPATHS / "sato_xc_circle.nc", period=0.005)
-    sim = simulate_compared(result, result.machine, TOOLPATHS / "sato_xc_circle.nc",
+    result = trajgen.convert(toolpath("sato_xc_circle"), period=0.005)
+    sim = simulate_compared(result, result.machine, toolpath("sato_xc_circle"),
                             tmp_path / "r")
     assert sim.baseline is None                   # not compensated: one run
     written = trajgen.read(result.write(tmp_path / "c.csv"))

@@ -15,7 +15,7 @@ from trajgen import LimitError
 from trajgen.retime import METHODS
 from trajgen.retime.core import check_limits
 
-from conftest import MACHINES, TOOLPATHS
+from conftest import MACHINES, toolpath
 
 TOOLPATHS_AND_MACHINES = {
     "sato_3axis_nonuniform": "sato_xyc",
@@ -31,7 +31,7 @@ PERIOD = 1e-3
 @functools.lru_cache(maxsize=None)
 def converted(name: str, method: str, period: float = PERIOD):
     machine = MACHINES / f"{TOOLPATHS_AND_MACHINES[name]}.toml"
-    return trajgen.convert(TOOLPATHS / f"{name}.nc", machine, retime=method, period=period)
+    return trajgen.convert(toolpath(name), machine, retime=method, period=period)
 
 
 def promised(result, method):
@@ -190,7 +190,7 @@ def test_too_long_rapid_or_span_is_refused_before_it_is_sampled(method):
 
 
 def test_limit_overrides_change_the_result():
-    slow = trajgen.convert(TOOLPATHS / "sato_ellipse.nc", retime="toppra",
+    slow = trajgen.convert(toolpath("sato_ellipse"), retime="toppra",
                            limits={"C.a_max": 90.0})
     fast = converted("sato_ellipse", "toppra")
     assert slow.summary["duration_s"] > fast.summary["duration_s"]

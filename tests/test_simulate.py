@@ -12,7 +12,7 @@ from typer.testing import CliRunner
 
 import trajgen
 from cli.main import app
-from conftest import GOLDEN, MACHINES, TOOLPATHS
+from conftest import GOLDEN, MACHINES, toolpath
 
 CASES = {"sato_3axis_nonuniform": "sato_xyc", "sato_xc_circle": "sato_xyc",
          "sato_ellipse": "sato_xyc", "pmm_rtcp_sweep": "pmm", "pmm_rabbit": "pmm"}
@@ -20,7 +20,7 @@ CASES = {"sato_3axis_nonuniform": "sato_xyc", "sato_xc_circle": "sato_xyc",
 
 @functools.lru_cache(maxsize=None)
 def simulated(name: str):
-    program = TOOLPATHS / f"{name}.nc"
+    program = toolpath(name)
     result = trajgen.convert(program, MACHINES / f"{CASES[name]}.toml")
     return result, trajgen.simulate(result, result.machine, program)
 
@@ -81,7 +81,7 @@ def test_contour_error_is_what_the_servo_lag_predicts_on_the_xc_circle():
 
 def test_simulate_cli_writes_report_and_log(tmp_path):
     runner = CliRunner()
-    program = TOOLPATHS / "sato_xc_circle.nc"
+    program = toolpath("sato_xc_circle")
     res = runner.invoke(app, ["convert", str(program), "-o", str(tmp_path), "-q"])
     assert res.exit_code == 0, res.output
     cmd = tmp_path / "sato_xc_circle.csv"
@@ -117,7 +117,7 @@ def test_simulate_cli_writes_report_and_log(tmp_path):
 
 
 def test_convert_simulate_flag(tmp_path):
-    res = CliRunner().invoke(app, ["convert", str(TOOLPATHS / "pmm_rabbit.nc"), "-m",
+    res = CliRunner().invoke(app, ["convert", str(toolpath("pmm_rabbit")), "-m",
                                    str(MACHINES / "pmm.toml"), "-o", str(tmp_path),
                                    "--simulate"])
     assert res.exit_code == 0, res.output
@@ -127,12 +127,12 @@ def test_convert_simulate_flag(tmp_path):
 
 def test_simulate_errors_are_one_line_and_leave_no_report(tmp_path):
     runner = CliRunner()
-    res = runner.invoke(app, ["convert", str(TOOLPATHS / "sato_xc_circle.nc"), "-o",
+    res = runner.invoke(app, ["convert", str(toolpath("sato_xc_circle")), "-o",
                               str(tmp_path), "-q"])
     cmd = tmp_path / "sato_xc_circle.csv"
     report = tmp_path / "report"
     res = runner.invoke(app, ["simulate", str(cmd), "--reference",
-                              str(TOOLPATHS / "sato_ellipse.nc"), "-o", str(report)])
+                              str(toolpath("sato_ellipse")), "-o", str(report)])
     assert res.exit_code == 2
     assert "samples" in res.output and "Traceback" not in res.output
     assert len(res.output.strip().splitlines()) == 1
@@ -141,6 +141,6 @@ def test_simulate_errors_are_one_line_and_leave_no_report(tmp_path):
     text = (MACHINES / "sato_xyc.toml").read_text()
     bare.write_text(text[:text.index("[servo.X]")])
     res = runner.invoke(app, ["simulate", str(cmd), "-m", str(bare), "--reference",
-                              str(TOOLPATHS / "sato_xc_circle.nc"), "-o", str(report)])
+                              str(toolpath("sato_xc_circle")), "-o", str(report)])
     assert res.exit_code == 2 and "servo" in res.output
     assert not report.exists()

@@ -221,18 +221,21 @@ def pmm_rabbit() -> str:
     return "\n".join(lines) + "\n"
 
 
+#: one folder per machine (``trajgen batch data/toolpaths/sato_xyc -m
+#: data/machines/sato_xyc.toml`` converts a folder on its machine)
 PROGRAMS = {
-    "sato_3axis_nonuniform.nc": sato_3axis_nonuniform,
-    "sato_xc_circle.nc": sato_xc_circle,
-    "sato_ellipse.nc": sato_ellipse,
-    "pmm_rtcp_sweep.nc": pmm_rtcp_sweep,
-    "pmm_rabbit.nc": pmm_rabbit,
+    "sato_xyc/sato_3axis_nonuniform.nc": sato_3axis_nonuniform,
+    "sato_xyc/sato_xc_circle.nc": sato_xc_circle,
+    "sato_xyc/sato_ellipse.nc": sato_ellipse,
+    "pmm/pmm_rtcp_sweep.nc": pmm_rtcp_sweep,
+    "pmm/pmm_rabbit.nc": pmm_rabbit,
 }
 
 
 def main() -> None:
     for name, make in PROGRAMS.items():
         text = make()
+        (HERE / name).parent.mkdir(exist_ok=True)
         (HERE / name).write_text(text)
         print(f"{name}: {text.count(chr(10))} lines")
 
