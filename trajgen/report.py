@@ -418,7 +418,8 @@ def simulate_compared(result, machine, program, out_dir, *, progress=None, plots
         ``uncompensated`` and ``contour_error_cut_percent`` when there are two runs), PNG plots
         and ``index.html``.
     progress : callable, optional
-        ``progress("twin", done, total)`` (:mod:`trajgen.progress`).
+        ``progress(stage, done, total)`` (:mod:`trajgen.progress`): ``"twin"`` per run,
+        then ``"report"``.
     plots : bool
         Draw the plots and the page (``metrics.json`` is always written).
     **convert_options
@@ -460,6 +461,7 @@ def simulate_compared(result, machine, program, out_dir, *, progress=None, plots
     with atomic_write(folder / "metrics.json") as fh:
         fh.write(json.dumps(metrics, indent=2, sort_keys=True) + "\n")
     if plots:
+        report("report", 0, 1)
         title = None if strategy == "none" else f"{strategy} compensation"
         write_report(folder, sim, result.trajectory.units, baseline=baseline, title=title)
     sim.report_dir = folder
