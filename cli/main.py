@@ -301,7 +301,7 @@ def check(
 
 @app.command(short_help="Run a command file through the machine's digital twin.")
 def simulate(
-    commands: Path = typer.Argument(..., metavar="COMMANDS", help="Command file (CSV or NPZ written by trajgen)."),
+    commands: Path = typer.Argument(..., metavar="COMMANDS", help="Command file written by trajgen (.csv, .npz or .stream)."),
     machine: Optional[Path] = typer.Option(None, "-m", "--machine", help="Machine file."),
     reference: Path = typer.Option(..., "--reference",
                                    help="The program the command file was made from."),

@@ -156,3 +156,20 @@ loadusr -w halsampler -n 200 {recorded}
     played = got[start:start + len(want)]
     assert played.shape == want.shape
     assert np.max(np.abs(played - want)) < 1e-6          # halsampler prints 6 decimals
+
+
+def test_read_back_and_simulate_the_stream(circle, tmp_path):
+    out = circle.write(tmp_path / "c.stream")
+    back = trajgen.read(out)
+    traj = circle.trajectory
+    assert back.names == traj.names and back.units == traj.units
+    assert np.max(np.abs(back.t - traj.t)) < 1e-12
+    assert np.max(np.abs(back.values[:, :3] - traj.values[:, :3])) < 1e-9          # mm
+    assert np.max(np.abs(back.values[:, 3] - traj.values[:, 3])) < 1e-9 * np.pi / 180
+    from_stream = trajgen.simulate(out, circle.machine, toolpath("sato_xc_circle"))
+    from_memory = trajgen.simulate(circle, circle.machine, toolpath("sato_xc_circle"))
+    assert from_stream.metrics["contour_error_max_um"] == pytest.approx(
+        from_memory.metrics["contour_error_max_um"], rel=1e-6)
+    (tmp_path / "c.json").unlink()
+    with pytest.raises(trajgen.InputFileError, match="needs its sidecar"):
+        trajgen.read(out)

@@ -23,7 +23,8 @@ So the format is, for ``NAME.stream``:
   order and units.
 
 The three files are written atomically (the stream first; the snippet and the sidecar only when
-it is complete); a non-finite value writes nothing.
+it is complete); a non-finite value writes nothing. :func:`read_halstreamer` (``trajgen.read``
+of a ``.stream``) reads a stream and its sidecar back, so ``trajgen simulate`` takes it.
 """
 
 from __future__ import annotations
@@ -35,8 +36,8 @@ import numpy as np
 
 from .io import _check_finite, _file_units, _fixed, _meta_text, atomic_write
 
-__all__ = ["write_halstreamer", "hal_snippet", "sidecar", "fifo_depth", "EXTENSION",
-           "MAX_PINS"]
+__all__ = ["write_halstreamer", "read_halstreamer", "hal_snippet", "sidecar", "fifo_depth",
+           "EXTENSION", "MAX_PINS"]
 
 EXTENSION = ".stream"
 #: pins one streamer FIFO can carry (streamer.h)
@@ -161,3 +162,39 @@ def write_halstreamer(traj, path, *, chunk_rows: int = 20000) -> FsPath:
             f.unlink(missing_ok=True)
         raise
     return path
+
+
+def read_halstreamer(path):
+    """Read a stream written by :func:`write_halstreamer` back into a Trajectory (mm and rad),
+    with the names, units, period and metadata of its sidecar JSON.
+
+    Raises
+    ------
+    InputFileError
+        The stream or its sidecar is missing or does not match.
+    """
+    from .errors import InputFileError
+    from .trajectory import Trajectory
+
+    path = FsPath(path)
+    _, side_path = _names(path)
+    try:
+        side = json.loads(side_path.read_text(encoding="utf-8"))
+        data = np.loadtxt(path, ndmin=2) if path.stat().st_size else np.zeros((0, 0))
+    except FileNotFoundError as exc:
+        raise InputFileError(str(exc.filename or path), "no such file (a halstreamer stream "
+                             "needs its sidecar .json beside it)") from None
+    except (OSError, ValueError) as exc:
+        raise InputFileError(str(path), f"not a trajgen halstreamer stream: {exc}") from None
+    names = tuple(side.get("columns", ()))
+    if data.shape != (int(side.get("samples", -1)), len(names)):
+        raise InputFileError(str(path), f"{data.shape[0]} rows of {data.shape[1]} values, the "
+                             f"sidecar says {side.get('samples')} rows of {len(names)}")
+    units = [side["units"][n] for n in names]
+    scale = np.array([np.pi / 180.0 if u == "deg" else 1.0 for u in units])
+    meta = {k: str(v) for k, v in side.get("metadata", {}).items()}
+    meta.pop("units", None)
+    meta.pop("format", None)
+    period = float(meta.get("period_s", 1e-3))
+    return Trajectory(t=np.arange(data.shape[0]) * period, values=data * scale, names=names,
+                      units=tuple("rad" if u == "deg" else u for u in units), metadata=meta)

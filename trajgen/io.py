@@ -341,5 +341,10 @@ def read_npz(path) -> Trajectory:
 
 
 def read(path) -> Trajectory:
-    """Read a CSV or NPZ command file (by extension)."""
-    return read_npz(path) if FsPath(path).suffix.lower() == ".npz" else read_csv(path)
+    """Read a CSV, NPZ or halstreamer command file (by extension)."""
+    suffix = FsPath(path).suffix.lower()
+    if suffix == ".stream":                     # with its sidecar JSON: trajgen/halstreamer.py
+        from .halstreamer import read_halstreamer
+
+        return read_halstreamer(path)
+    return read_npz(path) if suffix == ".npz" else read_csv(path)
