@@ -301,7 +301,9 @@ def check(
 
 @app.command(short_help="Run a command file through the machine's digital twin.")
 def simulate(
-    commands: Path = typer.Argument(..., metavar="COMMANDS", help="Command file written by trajgen (.csv, .npz or .stream)."),
+    commands: Path = typer.Argument(..., metavar="COMMANDS",
+                                    help="Command file written by trajgen (.csv, .npz or "
+                                         ".stream)."),
     machine: Optional[Path] = typer.Option(None, "-m", "--machine", help="Machine file."),
     reference: Path = typer.Option(..., "--reference",
                                    help="The program the command file was made from."),
@@ -441,8 +443,9 @@ IDENTIFY_TESTS = ["ramp", "accel", "delay", "fit"]
 
 @app.command(short_help="Servo parameters from a run log.")
 def identify(
-    log: Path = typer.Argument(..., metavar="LOG", help="Run log CSV (t, <axis>_command, <axis>_feedback, "
-                                         "optionally _fe_controller, _fe_drive)."),
+    log: Path = typer.Argument(..., metavar="LOG",
+                               help="Run log CSV (t, <axis>_command, <axis>_feedback, "
+                                    "optionally _fe_controller, _fe_drive)."),
     axis: str = typer.Option(..., "--axis", help="The axis to identify."),
     test: str = typer.Option(..., "--test", help="ramp, accel, delay or fit."),
     machine: Optional[Path] = typer.Option(

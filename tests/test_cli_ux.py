@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import MACHINES, ROOT, toolpath
+from conftest import ROOT, toolpath
 
 EXE = shutil.which("trajgen") or str(Path(sys.executable).parent / "trajgen")
 SHORT = "G21 G90\nG0 X0 Y0 Z0 C0\nG1 X10 Y5 F600\nG1 X20 C30\nM2\n"

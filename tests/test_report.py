@@ -5,10 +5,8 @@ that a real browser renders."""
 from __future__ import annotations
 
 import json
-import re
 import shutil
 import subprocess
-import sys
 from html.parser import HTMLParser
 from pathlib import Path
 

@@ -327,7 +327,8 @@ def _index(folder: FsPath, runs, images: list[str], title: str | None) -> FsPath
         if len(runs) == 2:
             c = row["change"]
             cells += f"<td>{'' if c is None else f'{c:+.1f} %'}</td>"
-        body.append(f"<tr data-key=\"{esc(row['key'])}\"><td>{esc(row['label'])}</td><td>{esc(row['unit'])}</td>{cells}</tr>")
+        body.append(f"<tr data-key=\"{esc(row['key'])}\"><td>{esc(row['label'])}</td>"
+                    f"<td>{esc(row['unit'])}</td>{cells}</tr>")
     metrics_table = (f"<table id=\"metrics\"><tr><th>quantity</th><th>unit</th>{heads}"
                      f"{change_head}</tr>\n" + "\n".join(body) + "\n</table>")
     prow = []
