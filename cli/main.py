@@ -315,15 +315,21 @@ def simulate(
     quiet: bool = typer.Option(False, "-q", "--quiet", help="Only errors."),
 ):
     """Run a command file through the machine's digital twin; report contour and tracking
-    errors against the reference program."""
+    errors against the reference program (a compensated file: against the same time law
+    uncompensated, too)."""
     report = outdir if outdir is not None else commands.with_name(commands.stem + "_report")
     with _guarded():
         import trajgen
+        from trajgen.progress import conversion_progress
+        from trajgen.report import simulate_compared
 
-        sim = trajgen.simulate(commands, machine, reference, out_dir=report, log=log,
-                               plots=not no_plots)
+        with conversion_progress(commands.name, enabled=not quiet) as progress:
+            sim = simulate_compared(commands, trajgen.pipeline.resolve_machine(machine),
+                                    reference, report, progress=progress, log=log,
+                                    plots=not no_plots)
     if not quiet:
-        _print_metrics(report, sim.metrics)
+        base = getattr(sim, "baseline", None)
+        _print_metrics(report, sim.metrics, base and base.metrics)
         if log is not None:
             typer.echo(f"  log: {log}")
 
@@ -641,7 +647,8 @@ def _print_metrics(report, m: dict, baseline: Optional[dict] = None) -> None:
     typer.echo(line)
     for name, a in m["axes"].items():
         typer.echo(f"  {name}: tracking error max {a['tracking_error_max']:.4g} {a['unit']}")
-    typer.echo(f"  report: {Path(report) / 'index.html'}")
+    if (Path(report) / "index.html").exists():
+        typer.echo(f"  report: {Path(report) / 'index.html'}")
 
 
 def _print_summary(path: Path, result) -> None:

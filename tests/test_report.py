@@ -199,3 +199,40 @@ def test_page_renders_in_headless_chromium(compared, tmp_path):
     blue = (rgb[..., 2] > 0.6) & (rgb[..., 0] < 0.3)          # the compensated lines
     red = (rgb[..., 0] > 0.7) & (rgb[..., 1] < 0.3)           # the uncompensated lines
     assert blue.sum() > 200 and red.sum() > 200
+
+
+def test_simulate_command_on_a_compensated_file_compares_too(tmp_path):
+    """``convert --simulate`` and ``simulate`` of the file it wrote give the same two runs."""
+    from conftest import ROOT
+
+    prog = tmp_path / "circle.nc"
+    prog.write_text(CIRCLE)
+    env = {**__import__("os").environ, "PYTHONPATH": str(ROOT)}
+
+    def cli(*args):
+        import sys
+
+        r = subprocess.run([sys.executable, "-m", "cli.main", *map(str, args)],
+                           capture_output=True, text=True, timeout=600, env=env)
+        assert r.returncode == 0, r.stderr
+        return r
+
+    r = cli("convert", prog, "-o", tmp_path / "c.csv", "--retime", "toppra", "--compensate",
+            "inverse", "--allow-limit-scale", "--period", "0.002", "--simulate")
+    assert "uncompensated max" in r.stdout
+    cli("simulate", tmp_path / "c.csv", "--reference", prog, "-o", tmp_path / "again", "-q")
+    first = json.loads((tmp_path / "c_report" / "metrics.json").read_text())
+    again = json.loads((tmp_path / "again" / "metrics.json").read_text())
+    def close(a, b, where="metrics"):      # the file holds 9 decimals: jerk peaks move a bit
+        if isinstance(a, dict):
+            assert a.keys() == b.keys(), where
+            for k in a:
+                close(a[k], b[k], f"{where}.{k}")
+        elif isinstance(a, (int, float)) and not isinstance(a, bool):
+            assert b == pytest.approx(a, rel=1e-3, abs=1e-6), where
+        else:
+            assert a == b, where
+
+    close(first, again)
+    assert first["compensate"] == "inverse" and "uncompensated" in first
+    assert (tmp_path / "again" / "index.html").is_file()

@@ -401,21 +401,21 @@ def _measure(traj, reference, machine, program_result):
                             machine=machine)
 
 
-def simulate_compared(result, machine, program, out_dir, *, progress=None, plots: bool = True,
-                      **convert_options):
-    """Run ``result``'s commands and, when they are compensated, the same time law without
-    compensation through the machine's twin; write one report comparing them.
+def simulate_compared(commands, machine, program, out_dir, *, progress=None,
+                      plots: bool = True, log=None, **convert_options):
+    """Run the commands and, when they are compensated, the same time law without compensation
+    through the machine's twin; write one report comparing them.
 
     Parameters
     ----------
-    result : ConvertResult
-        The converted program (compensated or not).
+    commands : ConvertResult, Trajectory or path
+        The converted program (compensated or not), or a command file written by trajgen.
     machine : Machine or path
         The machine (with servo models).
     program : Program, path or str
-        The program ``result`` was made from.
+        The program the commands were made from.
     out_dir : path
-        The report folder: ``metrics.json`` (the compensated run's metrics, with
+        The report folder: ``metrics.json`` (the run's metrics, with ``compensate``,
         ``uncompensated`` and ``contour_error_cut_percent`` when there are two runs), PNG plots
         and ``index.html``.
     progress : callable, optional
@@ -423,31 +423,40 @@ def simulate_compared(result, machine, program, out_dir, *, progress=None, plots
         then ``"report"``.
     plots : bool
         Draw the plots and the page (``metrics.json`` is always written).
+    log : path, optional
+        The controller's log of the commands' run (:func:`trajgen.simulate`).
     **convert_options
         Passed to :func:`trajgen.simulate` (``blend_tol``, ...).
 
     Returns
     -------
     SimulationResult
-        The run of ``result``'s commands; ``.baseline`` holds the uncompensated run (None
-        when ``result`` is not compensated).
+        The run of the commands; ``.baseline`` holds the uncompensated run (None when the
+        commands are not compensated).
     """
+    from .io import read
     from .pipeline import resolve_machine
     from .sampling import stream
     from .simulate import simulate
 
     report = progress or (lambda stage, done, total: None)
     mach = resolve_machine(machine)
-    strategy = str(result.metadata.get("compensate", "none"))
+    converted = hasattr(commands, "time_law") and hasattr(commands, "trajectory")
+    traj = commands.trajectory if converted else (
+        commands if hasattr(commands, "metadata") else read(commands))
+    strategy = str((traj.metadata or {}).get("compensate", "none"))
     total = 1 if strategy == "none" else 2
     report("twin", 0, total)
-    sim = simulate(result, mach, program, plots=False, **convert_options)
+    sim = simulate(traj, mach, program, plots=False, log=log, **convert_options)
     report("twin", 1, total)
     baseline = None
     if strategy != "none":
-        meta = dict(result.metadata, compensate="none")
-        plain = stream(result.path, result.time_law, result.machine, meta).materialise()
-        baseline = _measure(plain, sim, mach, result)
+        # the same path and time law (the reference conversion's, which simulate checked
+        # has the commands' samples), sampled without the pre-warp
+        law_of = commands if converted else sim.reference
+        meta = dict(traj.metadata, compensate="none")
+        plain = stream(law_of.path, law_of.time_law, law_of.machine, meta).materialise()
+        baseline = _measure(plain, sim, mach, law_of)
         report("twin", 2, total)
     sim.baseline = baseline
     metrics = dict(sim.metrics)
@@ -464,6 +473,6 @@ def simulate_compared(result, machine, program, out_dir, *, progress=None, plots
     if plots:
         report("report", 0, 1)
         title = None if strategy == "none" else f"{strategy} compensation"
-        write_report(folder, sim, result.trajectory.units, baseline=baseline, title=title)
+        write_report(folder, sim, traj.units, baseline=baseline, title=title)
     sim.report_dir = folder
     return sim

@@ -53,6 +53,7 @@ class SimulationResult:
     machine: Machine
     report_dir: FsPath | None = None
     log: FsPath | None = None
+    reference: object = None          # the ConvertResult of the reference program (its law)
 
 
 def reference_polyline(path: Path, machine: Machine, tol: float = POLYLINE_TOL,
@@ -184,7 +185,7 @@ def simulate(commands, machine, reference, *, out_dir=None, log=None, plots: boo
     metrics = _metrics(traj, run, exact, wen, tcp_tracking, mach, ref)
     result = SimulationResult(metrics=metrics, twin=run, time=traj.t, reference_points=target,
                               actual_points=actual, contour=exact, contour_wen=wen,
-                              polyline=polyline, machine=mach)
+                              polyline=polyline, machine=mach, reference=ref)
     if log is not None:
         result.log = write_log(log, run, traj.units, mach)
     if out_dir is not None:
