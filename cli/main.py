@@ -235,8 +235,7 @@ def _convert_each(inputs, mach, outdir, target_file, fmt, quiet, simulate_, opti
                                             blend_tol=options["blend_tol"],
                                             blend_tol_rot=options["blend_tol_rot"])
                 if not quiet:
-                    base = getattr(sim, "baseline", None)
-                    _print_metrics(report, sim.metrics, base and base.metrics)
+                    _print_metrics(report, sim)
         except _user_errors() as exc:
             failures += 1
             _err(_naming(path, exc))
@@ -328,8 +327,7 @@ def simulate(
                                     reference, report, progress=progress, log=log,
                                     plots=not no_plots)
     if not quiet:
-        base = getattr(sim, "baseline", None)
-        _print_metrics(report, sim.metrics, base and base.metrics)
+        _print_metrics(report, sim)
         if log is not None:
             typer.echo(f"  log: {log}")
 
@@ -633,20 +631,34 @@ def _naming(path, exc) -> str:
     return f"{name}: {text}"
 
 
-def _print_metrics(report, m: dict, baseline: Optional[dict] = None) -> None:
+def _print_metrics(report, sim) -> None:
+    """The twin run's figures; with a baseline, the uncompensated run's beside them."""
+    from trajgen.report import metric_rows
+
+    m = sim.metrics
+    base = getattr(sim, "baseline", None)
     line = (f"{report}: contour error max {m['contour_error_max_um']:.4g} um, rms "
             f"{m['contour_error_rms_um']:.4g} um (Wen's estimate max "
             f"{m['contour_error_wen_max_um']:.4g} um); tool tracking error max "
             f"{m['tcp_tracking_error_max_um']:.4g} um")
-    if baseline:
-        cut = [100 * (1 - m[k] / baseline[k]) if baseline[k] else 0.0
+    runs = [("commands", sim)]
+    if base is not None:
+        b = base.metrics
+        cut = [100 * (1 - m[k] / b[k]) if b[k] else 0.0
                for k in ("contour_error_max_um", "contour_error_rms_um")]
-        line += (f"; uncompensated max {baseline['contour_error_max_um']:.4g} um, rms "
-                 f"{baseline['contour_error_rms_um']:.4g} um (cut {cut[0]:.1f} % / "
-                 f"{cut[1]:.1f} %)")
+        line += (f"; uncompensated max {b['contour_error_max_um']:.4g} um, rms "
+                 f"{b['contour_error_rms_um']:.4g} um (cut {cut[0]:.1f} % / {cut[1]:.1f} %)")
+        runs = [("uncompensated", base), ("compensated", sim)]
     typer.echo(line)
-    for name, a in m["axes"].items():
-        typer.echo(f"  {name}: tracking error max {a['tracking_error_max']:.4g} {a['unit']}")
+    for row in metric_rows(runs):
+        if not row["key"].endswith("_tracking_error_max") or row["key"].startswith("tcp"):
+            continue
+        axis = row["key"].split("_", 1)[0]
+        unit = "um" if row["unit"] == "µm" else row["unit"]
+        text = f"  {axis}: tracking error max {row['values'][-1]:.4g} {unit}"
+        if len(row["values"]) == 2:
+            text += f" (uncompensated {row['values'][0]:.4g} {unit})"
+        typer.echo(text)
     if (Path(report) / "index.html").exists():
         typer.echo(f"  report: {Path(report) / 'index.html'}")
 
