@@ -690,8 +690,22 @@ def _check_choice(option: str, value: str, choices: list[str]) -> None:
         raise typer.BadParameter(f"{option} {value!r}: choose one of {', '.join(choices)}")
 
 
+def _spawn_safe_main() -> None:
+    """Let batch's spawned workers start under any launcher: a worker re-runs the parent's
+    ``__main__``, and a launcher script without an ``if __name__ == "__main__"`` guard would
+    run the command again inside every worker. With a module name to go by, a worker imports
+    this module instead (whose guard holds)."""
+    launcher = sys.modules.get("__main__")
+    if launcher is not None and getattr(launcher, "__spec__", None) is None \
+            and getattr(launcher, "__file__", None):
+        import importlib.util
+
+        launcher.__spec__ = importlib.util.find_spec(__name__)
+
+
 def main() -> None:
     """Console-script entry point."""
+    _spawn_safe_main()
     try:
         app()
     except KeyboardInterrupt:

@@ -362,3 +362,17 @@ def test_readme_command_line_examples(tmp_path):
     assert {p.name for p in (folder / "out").glob("rabbit.*")} == {
         "rabbit.stream", "rabbit.hal", "rabbit.json"}
     assert "cfg=fffff" in (folder / "out" / "rabbit.hal").read_text()     # five limbs
+
+
+def test_batch_workers_start_under_a_launcher_without_a_main_guard(tmp_path):
+    """A launcher script that calls main() at top level (no ``__name__`` guard) must not make
+    batch's spawned workers run the command again."""
+    launcher = tmp_path / "launcher.py"
+    launcher.write_text("import sys\nfrom cli.main import main\nsys.exit(main())\n")
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    r = subprocess.run([sys.executable, launcher, "batch", toolpath("sato_ellipse"),
+                        toolpath("sato_xc_circle"), "-o", tmp_path / "out", "--workers", "2",
+                        "--period", "0.01"], capture_output=True, text=True, timeout=300,
+                       env=env)
+    assert r.returncode == 0, r.stderr
+    assert "2 inputs: 2 ok" in r.stdout and r.stderr == ""
