@@ -76,7 +76,7 @@ def cli(program: Path, machine_file: Path, out: Path, *extra: str):
 def toolpath(name: str, machine_name: str, extra=(), label="defaults") -> None:
     machine_file = ROOT / "data" / "machines" / f"{machine_name}.toml"
     machine = trajgen.load_machine(machine_file)
-    program = ROOT / "data" / "toolpaths" / f"{name}.nc"
+    program = ROOT / "data" / "toolpaths" / machine_name / f"{name}.nc"
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp)
         proc, wall = cli(program, machine_file, out, *extra)
@@ -120,7 +120,7 @@ def toolpath(name: str, machine_name: str, extra=(), label="defaults") -> None:
 def strategies(name: str, machine_name: str) -> None:
     """Every strategy on the default law of the toolpath (the law of the default run)."""
     machine = trajgen.load_machine(ROOT / "data" / "machines" / f"{machine_name}.toml")
-    program = ROOT / "data" / "toolpaths" / f"{name}.nc"
+    program = ROOT / "data" / "toolpaths" / machine_name / f"{name}.nc"
     first = trajgen.convert(program, machine)
     base = None
     from compensation.strategies import STRATEGIES

@@ -8,6 +8,7 @@ the commands so that ``trajgen --help`` stays fast.
 from __future__ import annotations
 
 import json
+import math
 import os
 import sys
 from contextlib import contextmanager
@@ -16,12 +17,71 @@ from typing import List, Optional
 
 import typer
 
+try:                       # typer >= 0.29 carries its own click
+    from typer._click import exceptions as click
+except ImportError:        # pragma: no cover
+    from click import exceptions as click
+from typer.core import TyperGroup
+
+
+class _OneLineErrors(TyperGroup):
+    """Usage errors as one line on stderr (``trajgen convert: --period must be > 0``), exit 2,
+    instead of click's usage block or rich's box."""
+
+    def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True,
+             **extra):
+        if not standalone_mode:
+            return super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
+        try:
+            code = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
+        except click.NoArgsIsHelpError as exc:
+            click.echo(exc.ctx.get_help() if exc.ctx else str(exc), err=True)
+            sys.exit(2)
+        except click.ClickException as exc:
+            _err(_usage_line(exc))
+            sys.exit(exc.exit_code)
+        except click.Abort:
+            _err("trajgen: aborted")
+            sys.exit(1)
+        sys.exit(code if isinstance(code, int) else 0)
+
+
+def _usage_line(exc: click.ClickException) -> str:
+    """``trajgen convert: message (trajgen convert --help)``: one line."""
+    ctx = getattr(exc, "ctx", None)
+    where = ctx.command_path if ctx is not None else "trajgen"
+    msg = exc.format_message()
+    if isinstance(exc, click.BadParameter) and exc.param is None:
+        msg = exc.message         # ours name their option already ("--period must be > 0")
+    msg = " ".join(str(msg).split())
+    hint = f" (see {where} --help)" if isinstance(exc, click.UsageError) else ""
+    return f"{where}: {msg}{hint}"
+
+
+def _version(value: bool) -> None:
+    if value:
+        from trajgen import __version__
+
+        typer.echo(f"trajgen {__version__}")
+        raise typer.Exit(0)
+
+
 app = typer.Typer(
+    cls=_OneLineErrors,
     add_completion=False,
     pretty_exceptions_enable=False,
     no_args_is_help=True,
+    rich_markup_mode=None,
     help="Retime, map and pre-warp G-code toolpaths into servo command files.",
 )
+
+
+@app.callback()
+def _main(version: bool = typer.Option(False, "--version", is_eager=True, callback=_version,
+                                       help="Print the version and exit.")):
+    """Retime, map and pre-warp G-code toolpaths into servo command files."""
+
+
 
 from compensation.strategies import DEFAULT_STRATEGY, STRATEGIES  # noqa: E402
 from trajgen.retime import DEFAULT_METHOD, METHODS  # noqa: E402
@@ -29,31 +89,40 @@ from trajgen.retime import DEFAULT_METHOD, METHODS  # noqa: E402
 # the choices are the registries' names
 RETIME_CHOICES = list(METHODS)
 COMPENSATE_CHOICES = ["auto", *STRATEGIES]
-FORMAT_CHOICES = ["csv", "npz", "gcode"]
+FORMAT_CHOICES = ["csv", "npz", "gcode", "halstreamer"]
 
 # options that convert and batch share
 OUTDIR_OPTION = typer.Option(Path("out"), "-o", "--outdir", help="Output folder.")
 PERIOD_OPTION = typer.Option(1e-3, "--period", help="Servo period, s.")
-FORMAT_OPTION = typer.Option("csv", "--format", help="csv, npz or gcode.")
+FORMAT_HELP = "csv, npz, gcode or halstreamer"
+FORMAT_OPTION = typer.Option("csv", "--format", help=FORMAT_HELP + ".")
+LIMIT_HELP = "Override a machine limit for this run, e.g. C.j_max=3600 (repeatable)."
+BLEND_TOL_OPTION = typer.Option(None, "--blend-tol",
+                                help="Blend corners within this many mm (default: G64 P).")
+BLEND_TOL_ROT_OPTION = typer.Option(None, "--blend-tol-rot",
+                                    help="Rotary blending tolerance, deg (default 0.0057).")
 RETIME_OPTION = typer.Option(DEFAULT_METHOD, "--retime",
                              help="Time law: " + ", ".join(RETIME_CHOICES) + ".")
 COMPENSATE_OPTION = typer.Option(
     "auto", "--compensate", help="Pre-warp: " + ", ".join(COMPENSATE_CHOICES)
     + f" (auto: {DEFAULT_STRATEGY} with the machine's servo models, none without).")
-LIMIT_OPTION = typer.Option([], "--limit", help="Override a limit: C.j_max=3600.")
+LIMIT_OPTION = typer.Option([], "--limit", help=LIMIT_HELP)
 TIMING_LIMIT_OPTION = typer.Option(
-    [], "--timing-limit", help="A limit for the retimer only: C.j_max=1800 (the commands are "
-                               "still checked against the machine's).")
+    [], "--timing-limit", help="A limit for the retimer only, e.g. C.j_max=1800 (the commands "
+                               "are still checked against the machine's).")
 ALLOW_EXCEED_OPTION = typer.Option(
     False, "--allow-limit-exceed",
     help="Write a file that exceeds a limit the time law does not keep, with a warning and "
          "the exceeded limits in its header.")
-BLEND_TOL_OPTION = typer.Option(None, "--blend-tol",
-                                help="Blend corners within this many mm (default: G64 P).")
-BLEND_TOL_ROT_OPTION = typer.Option(None, "--blend-tol-rot",
-                                    help="Rotary blending tolerance, deg (default 0.0057).")
 MAX_SAMPLES_OPTION = typer.Option(100_000_000, "--max-samples",
                                   help="Refuse command files longer than this.")
+VAR_FILE_OPTION = typer.Option(
+    None, "--var-file", help="LinuxCNC parameter file (.var, mm): work offsets, G28/G30.")
+TOOL_TABLE_OPTION = typer.Option(
+    None, "--tool-table", help="LinuxCNC tool table (.tbl, mm): tool lengths for G43.")
+INTERPRETER_OPTION = typer.Option(
+    "trajgen", "--interpreter",
+    help="G-code interpreter: trajgen, or linuxcnc (LinuxCNC's rs274, when installed).")
 
 
 def _err(line: str) -> None:
@@ -117,14 +186,18 @@ def _program(path: Path, var_file: Optional[Path], tool_table: Optional[Path],
     return trajgen.parse(path, var_file=var_file, tool_table=tool_table, interpreter=interpreter)
 
 
-@app.command()
+@app.command(short_help="Convert programs into command files.")
 def convert(
-    inputs: List[Path] = typer.Argument(..., help="G-code programs to convert."),
+    inputs: List[Path] = typer.Argument(..., metavar="PROGRAM",
+                                        help="G-code programs to convert."),
     machine: Optional[Path] = typer.Option(None, "-m", "--machine",
                                            help="Machine file (default: the Sato XYC apparatus)."),
-    outdir: Path = OUTDIR_OPTION,
+    outdir: Path = typer.Option(Path("out"), "-o", "--outdir",
+                                help="Output folder, or with one program a file name ending "
+                                     "in .csv, .npz, .ngc or .stream (the format follows it)."),
     period: float = PERIOD_OPTION,
-    fmt: str = FORMAT_OPTION,
+    fmt: Optional[str] = typer.Option(None, "--format", help=FORMAT_HELP + " (default: from "
+                                      "the -o file name, else csv)."),
     retime: str = RETIME_OPTION,
     compensate: str = COMPENSATE_OPTION,
     limit: List[str] = LIMIT_OPTION,
@@ -145,75 +218,79 @@ def convert(
                                    "of learning control instead."),
     simulate_: bool = typer.Option(False, "--simulate",
                                    help="Also run each command file through the machine's "
-                                        "digital twin: report in OUTDIR/<name>_report/."),
-    var_file: Optional[Path] = typer.Option(
-        None, "--var-file", help="LinuxCNC parameter file (.var, mm): work offsets, G28/G30."),
-    tool_table: Optional[Path] = typer.Option(
-        None, "--tool-table", help="LinuxCNC tool table (.tbl, mm): tool lengths for G43."),
-    interpreter: str = typer.Option(
-        "trajgen", "--interpreter",
-        help="G-code interpreter: trajgen, or linuxcnc (LinuxCNC's rs274, when installed)."),
+                                        "digital twin: report in <name>_report/ beside it."),
+    var_file: Optional[Path] = VAR_FILE_OPTION,
+    tool_table: Optional[Path] = TOOL_TABLE_OPTION,
+    interpreter: str = INTERPRETER_OPTION,
     quiet: bool = typer.Option(False, "-q", "--quiet", help="No progress, no summary lines."),
 ):
-    """Convert programs into command files (one per input, written atomically)."""
+    """Convert programs into command files, one per program, each written atomically."""
+    target_file, fmt = _output_target(outdir, fmt, len(inputs))
     _check_choice("--interpreter", interpreter, ("trajgen", "linuxcnc"))
-    _check_choice("--format", fmt, FORMAT_CHOICES)
+    _check_numbers(period=period, blend_tol=blend_tol, blend_tol_rot=blend_tol_rot,
+                   gcode_tol=gcode_tol, max_samples=max_samples)
+    limits = _parse_limits(limit)
     options = _convert_options(period=period, retime=retime, compensate=compensate,
                                limit=limit, timing_limit=timing_limit,
                                allow_limit_exceed=allow_limit_exceed, blend_tol=blend_tol,
                                blend_tol_rot=blend_tol_rot, max_samples=max_samples)
-    failures = 0
     with _guarded():
         import trajgen
 
-        mach = trajgen.resolve.resolve_machine(machine)
-        if options.limits:
-            mach.with_limits(options.limits)     # a bad --limit fails here, once
-    bar = _progress(quiet, len(inputs))
-    task = bar.add_task("converting", total=len(inputs)) if bar else None
-    if bar:
-        bar.start()
-    try:
-        for path in inputs:
-            if bar:
-                bar.update(task, description=f"converting {path.name}")
-            try:
-                program = _program(path, var_file, tool_table, interpreter)
-                result = trajgen.convert(program, mach, options, run_log=run_log,
-                                         learn_from=learn_from)
-                for w in result.warnings:
-                    if w.startswith("limit exceeded"):
-                        _err(f"{path}: warning: {w}")
-                options = {"tolerance": gcode_tol} if fmt == "gcode" else {}
-                written = result.write(outdir / (path.stem + trajgen.io.extension(fmt)), fmt,
-                                       **options)
-                if not quiet:
-                    s = result.summary
-                    typer.echo(f"{written}: {s['samples']} samples, {s['duration_s']:.3f} s, "
-                               f"{s['moves']} moves ({s['retime']}, {_compensated(s)})")
-                if simulate_:
-                    report = outdir / f"{path.stem}_report"
-                    sim = trajgen.simulate(result, mach, program, out_dir=report)
-                    if not quiet:
-                        _print_metrics(report, sim.metrics)
-            except _user_errors() as exc:
-                failures += 1
-                _err(str(exc))
-            except Exception as exc:  # noqa: BLE001
-                _fail_internal(exc)
-                raise typer.Exit(1)
-            if bar:
-                bar.advance(task)
-    finally:
-        if bar:
-            bar.stop()
+        mach = _machine_with_limits(trajgen.pipeline.resolve_machine(machine), limits, limit)
+    created = _check_outdir(outdir) if target_file is None else False
+    with _removed_if_empty(outdir if created else None):
+        failures = _convert_each(inputs, mach, outdir, target_file, fmt, quiet, simulate_,
+                                 options, dict(run_log=run_log, learn_from=learn_from),
+                                 lambda path: _program(path, var_file, tool_table, interpreter),
+                                 {"tolerance": gcode_tol} if fmt == "gcode" else {})
     if failures:
         raise typer.Exit(2)
 
 
-@app.command()
+def _convert_each(inputs, mach, outdir, target_file, fmt, quiet, simulate_, options, runs,
+                  read_program, write_options) -> int:
+    """Convert (and simulate) each input; returns the number that failed."""
+    import trajgen
+    from trajgen.progress import conversion_progress
+
+    failures = 0
+    for path in inputs:
+        try:
+            with conversion_progress(path.name, enabled=not quiet) as progress:
+                program = read_program(path)
+                result = trajgen.convert(program, mach, options, progress=progress, **runs)
+                out = target_file or outdir / (path.stem + trajgen.io.extension(fmt))
+                progress("write", 0, 1)
+                written = result.write(out, fmt, **write_options)
+            for w in result.warnings:
+                if w.startswith("limit exceeded") or not quiet:
+                    _err(f"{path}: warning: {w}")
+            if not quiet:
+                s = result.summary
+                typer.echo(f"{written}: {s['samples']} samples, {s['duration_s']:.3f} s, "
+                           f"{s['moves']} moves ({s['retime']}, {_compensated(s)})")
+            if simulate_:
+                from trajgen.report import simulate_compared
+
+                report = written.with_name(written.stem + "_report")
+                with conversion_progress(path.name, enabled=not quiet) as progress:
+                    sim = simulate_compared(result, mach, program, report, progress=progress)
+                if not quiet:
+                    _print_metrics(report, sim)
+        except _user_errors() as exc:
+            failures += 1
+            _err(_naming(path, exc))
+        except Exception as exc:  # noqa: BLE001
+            _fail_internal(exc)
+            raise typer.Exit(1)
+    return failures
+
+
+@app.command(short_help="Check programs against a machine and print their summary.")
 def check(
-    inputs: List[Path] = typer.Argument(..., help="G-code programs to check."),
+    inputs: List[Path] = typer.Argument(..., metavar="PROGRAM",
+                                        help="G-code programs to check."),
     machine: Optional[Path] = typer.Option(None, "-m", "--machine", help="Machine file."),
     retime: str = RETIME_OPTION,
     compensate: str = COMPENSATE_OPTION,
@@ -223,19 +300,18 @@ def check(
     blend_tol: Optional[float] = BLEND_TOL_OPTION,
     blend_tol_rot: Optional[float] = BLEND_TOL_ROT_OPTION,
     max_samples: int = MAX_SAMPLES_OPTION,
-    var_file: Optional[Path] = typer.Option(
-        None, "--var-file", help="LinuxCNC parameter file (.var, mm): work offsets, G28/G30."),
-    tool_table: Optional[Path] = typer.Option(
-        None, "--tool-table", help="LinuxCNC tool table (.tbl, mm): tool lengths for G43."),
-    interpreter: str = typer.Option(
-        "trajgen", "--interpreter",
-        help="G-code interpreter: trajgen, or linuxcnc (LinuxCNC's rs274, when installed)."),
+    var_file: Optional[Path] = VAR_FILE_OPTION,
+    tool_table: Optional[Path] = TOOL_TABLE_OPTION,
+    interpreter: str = INTERPRETER_OPTION,
     as_json: bool = typer.Option(False, "--json", help="One JSON object per input."),
     quiet: bool = typer.Option(False, "-q", "--quiet", help="Only errors."),
 ):
     """Convert programs as convert would (without writing) and check every axis's limits:
     every exceeded limit is listed; exit 2 when there is one or an input fails."""
     _check_choice("--interpreter", interpreter, ("trajgen", "linuxcnc"))
+    _check_numbers(period=period, blend_tol=blend_tol, blend_tol_rot=blend_tol_rot,
+                   max_samples=max_samples)
+    limits = _parse_limits(limit)
     options = _convert_options(period=period, retime=retime, compensate=compensate,
                                limit=limit, timing_limit=timing_limit, allow_limit_exceed=True,
                                blend_tol=blend_tol, blend_tol_rot=blend_tol_rot,
@@ -244,19 +320,21 @@ def check(
     with _guarded():
         import trajgen
 
-        mach = trajgen.resolve.resolve_machine(machine)
-        if options.limits:
-            mach.with_limits(options.limits)
+        mach = _machine_with_limits(trajgen.pipeline.resolve_machine(machine), limits, limit)
+    from trajgen.progress import conversion_progress
+
     for path in inputs:
         try:
-            program = _program(path, var_file, tool_table, interpreter)
-            result = trajgen.convert(program, mach, options)
+            with conversion_progress(path.name, enabled=not (quiet or as_json)) as progress:
+                program = _program(path, var_file, tool_table, interpreter)
+                result = trajgen.convert(program, mach, options, progress=progress)
         except _user_errors() as exc:
             failures += 1
             if as_json:
-                typer.echo(json.dumps({"input": str(path), "status": "error", "error": str(exc)}))
+                typer.echo(json.dumps({"input": str(path), "status": "error",
+                                       "error": _naming(path, exc)}))
             else:
-                _err(str(exc))
+                _err(_naming(path, exc))
             continue
         except Exception as exc:  # noqa: BLE001
             _fail_internal(exc)
@@ -275,9 +353,11 @@ def check(
         raise typer.Exit(2)
 
 
-@app.command()
+@app.command(short_help="Run a command file through the machine's digital twin.")
 def simulate(
-    commands: Path = typer.Argument(..., help="Command file (CSV or NPZ written by trajgen)."),
+    commands: Path = typer.Argument(..., metavar="COMMANDS",
+                                    help="Command file written by trajgen (.csv, .npz or "
+                                         ".stream)."),
     machine: Optional[Path] = typer.Option(None, "-m", "--machine", help="Machine file."),
     reference: Path = typer.Option(..., "--reference",
                                    help="The program the command file was made from."),
@@ -289,22 +369,27 @@ def simulate(
     quiet: bool = typer.Option(False, "-q", "--quiet", help="Only errors."),
 ):
     """Run a command file through the machine's digital twin; report contour and tracking
-    errors against the reference program."""
+    errors against the reference program (a compensated file: against the same time law
+    uncompensated, too)."""
     report = outdir if outdir is not None else commands.with_name(commands.stem + "_report")
     with _guarded():
         import trajgen
+        from trajgen.progress import conversion_progress
+        from trajgen.report import simulate_compared
 
-        sim = trajgen.simulate(commands, machine, reference, out_dir=report, log=log,
-                               plots=not no_plots)
+        with conversion_progress(commands.name, enabled=not quiet) as progress:
+            sim = simulate_compared(commands, trajgen.pipeline.resolve_machine(machine),
+                                    reference, report, progress=progress, log=log,
+                                    plots=not no_plots)
     if not quiet:
-        _print_metrics(report, sim.metrics)
+        _print_metrics(report, sim)
         if log is not None:
             typer.echo(f"  log: {log}")
 
 
-@app.command()
+@app.command(short_help="Sato's matched servo gains for a machine.")
 def tune(
-    machine: Path = typer.Argument(..., help="Machine file."),
+    machine: Path = typer.Argument(..., metavar="MACHINE", help="Machine file."),
     wn: float = typer.Option(..., "--wn", help="Common velocity-loop response, rad/s."),
     axis: List[str] = typer.Option([], "--axis", help="Only these axes (repeatable)."),
     write: bool = typer.Option(False, "--write", help="Write the gains into the machine file."),
@@ -332,10 +417,11 @@ def tune(
             typer.echo(f"wrote {machine}")
 
 
-@app.command()
+@app.command(short_help="Convert a library of programs in parallel, with a manifest.")
 def batch(
-    inputs: List[Path] = typer.Argument(..., help="Programs, folders (recursive) or text "
-                                                  "files listing programs."),
+    inputs: List[Path] = typer.Argument(..., metavar="INPUT",
+                                        help="Programs, folders (recursive) or text files "
+                                             "listing programs."),
     machine: Optional[Path] = typer.Option(None, "-m", "--machine", help="Machine file."),
     outdir: Path = OUTDIR_OPTION,
     period: float = PERIOD_OPTION,
@@ -363,8 +449,8 @@ def batch(
     _check_choice("--executor", executor, ["process", "dask"])
     if workers is not None and workers < 1:
         raise typer.BadParameter("--workers must be >= 1")
-    if not period > 0:
-        raise typer.BadParameter("--period must be > 0")
+    _check_numbers(period=period)
+    created = _check_outdir(outdir)
     import time
 
     bar = None if json_lines else _progress(quiet, 0)
@@ -380,9 +466,9 @@ def batch(
             bar.update(task, completed=done, total=total,
                        description=f"{Path(rec['input']).name} ({rate:.2g} files/s)")
         if rec["status"] != "ok" and not json_lines:
-            _err(f"{rec['error']}")
+            _err(_naming(rec["input"], rec["error"]))
 
-    with _guarded():
+    with _guarded(), _removed_if_empty(outdir if created else None):
         import trajgen
 
         if bar:
@@ -408,7 +494,7 @@ def batch(
     else:
         typer.echo(line)
         for rec in failed:
-            typer.echo(f"  failed: {rec['input']}: {rec['error']}")
+            typer.echo(f"  failed: {_naming(rec['input'], rec['error'])}")
     if failed:
         raise typer.Exit(2)
 
@@ -416,10 +502,11 @@ def batch(
 IDENTIFY_TESTS = ["ramp", "accel", "delay", "fit"]
 
 
-@app.command()
+@app.command(short_help="Servo parameters from a run log.")
 def identify(
-    log: Path = typer.Argument(..., help="Run log CSV (t, <axis>_command, <axis>_feedback, "
-                                         "optionally _fe_controller, _fe_drive)."),
+    log: Path = typer.Argument(..., metavar="LOG",
+                               help="Run log CSV (t, <axis>_command, <axis>_feedback, "
+                                    "optionally _fe_controller, _fe_drive)."),
     axis: str = typer.Option(..., "--axis", help="The axis to identify."),
     test: str = typer.Option(..., "--test", help="ramp, accel, delay or fit."),
     machine: Optional[Path] = typer.Option(
@@ -457,9 +544,9 @@ def identify(
             typer.echo(f"wrote {machine}")
 
 
-@app.command()
+@app.command(short_help="Learning control against the digital twin.")
 def learn(
-    program: Path = typer.Argument(..., help="G-code program."),
+    program: Path = typer.Argument(..., metavar="PROGRAM", help="G-code program."),
     machine: Optional[Path] = typer.Option(None, "-m", "--machine",
                                            help="The compensator's machine file."),
     twin: Optional[Path] = typer.Option(
@@ -479,8 +566,8 @@ def learn(
     outdir: Path = typer.Option(Path("out"), "-o", "--outdir",
                                 help="Where the last command file and the logs go."),
 ):
-    """Learning control against the twin: run, measure, ``u + Q[G^-1 e]``, again; prints the
-    contour error of each run."""
+    """Learning control against the twin: run, measure, correct the command by
+    u + Q[G^-1 e], and again; prints the contour error of each run."""
     options = _convert_options(period=period, retime=retime, compensate=start,
                                limit=limit, timing_limit=timing_limit,
                                allow_limit_exceed=allow_limit_exceed, blend_tol=blend_tol,
@@ -517,13 +604,131 @@ def _parse_pairs(items: list[str], option: str, form: str = "NAME=NUMBER") -> di
     return out
 
 
-def _print_metrics(report, m: dict) -> None:
-    typer.echo(f"{report}: contour error max {m['contour_error_max_um']:.4g} um, rms "
-               f"{m['contour_error_rms_um']:.4g} um (Wen's estimate max "
-               f"{m['contour_error_wen_max_um']:.4g} um); tool tracking error max "
-               f"{m['tcp_tracking_error_max_um']:.4g} um")
-    for name, a in m["axes"].items():
-        typer.echo(f"  {name}: tracking error max {a['tracking_error_max']:.4g} {a['unit']}")
+def _check_numbers(**values) -> None:
+    """Usage errors for numbers out of range: ``--period`` > 0, tolerances >= 0, counts >= 1."""
+    for name, value in values.items():
+        if value is None:
+            continue
+        option = "--" + name.replace("_", "-")
+        if name == "period" and not (math.isfinite(value) and value > 0):
+            raise typer.BadParameter(f"{option} {value:g}: must be a number of seconds > 0")
+        if name.endswith("tol") or name.endswith("tol_rot"):
+            if not (math.isfinite(value) and value >= 0):
+                raise typer.BadParameter(f"{option} {value:g}: must be >= 0")
+        if name == "max_samples" and value < 1:
+            raise typer.BadParameter(f"{option} {value}: must be >= 1")
+
+
+def _machine_with_limits(mach, limits: dict, items: list[str]):
+    """The machine with the ``--limit`` overrides; a bad value is the option's usage error,
+    not the machine file's."""
+    if not limits:
+        return mach
+    from trajgen.errors import MachineConfigError
+
+    try:
+        return mach.with_limits(limits)
+    except MachineConfigError as exc:
+        field = exc.field[len("axes."):] if exc.field.startswith("axes.") else exc.field
+        given = next((i for i in items if i.partition("=")[0].strip() == field), None)
+        if given is None:
+            given = next((i for i in items if i.startswith(field.split(".")[0] + ".")), field)
+        msg = exc.msg.replace(" (in --limit)", "")
+        if msg == "no such axis":
+            msg = f"no such axis (the machine has {', '.join(mach.axis_names)})"
+        raise typer.BadParameter(f"--limit {given}: {msg}") from None
+
+
+OUTPUT_EXTENSIONS = {".csv": "csv", ".npz": "npz", ".ngc": "gcode", ".nc": "gcode",
+                     ".gcode": "gcode", ".stream": "halstreamer"}
+
+
+def _output_target(output: Path, fmt: Optional[str], n_inputs: int):
+    """``(file or None, format)`` from ``-o`` and ``--format``: a name with a known extension is
+    the file to write (one program only), anything else a folder."""
+    if fmt is not None:
+        _check_choice("--format", fmt, FORMAT_CHOICES)
+    implied = OUTPUT_EXTENSIONS.get(output.suffix.lower())
+    if implied is None or output.is_dir():
+        return None, fmt or "csv"
+    if n_inputs > 1:
+        raise typer.BadParameter(f"-o {output}: names one file, but there are {n_inputs} "
+                                 "programs (give a folder)")
+    if fmt is not None and fmt != implied:
+        raise typer.BadParameter(f"-o {output}: the extension {output.suffix} is {implied}, "
+                                 f"not --format {fmt}")
+    return output, implied
+
+
+def _check_outdir(outdir: Path) -> bool:
+    """Create the output folder (True if it did not exist) or exit 2 with one line."""
+    if outdir.exists() and not outdir.is_dir():
+        _err(f"{outdir}: exists and is not a folder (choose another -o)")
+        raise typer.Exit(2)
+    existed = outdir.exists()
+    try:
+        outdir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        _err(f"{outdir}: cannot create the output folder: {exc.strerror or exc}")
+        raise typer.Exit(2)
+    if not os.access(outdir, os.W_OK | os.X_OK):
+        _err(f"{outdir}: the output folder is not writable")
+        raise typer.Exit(2)
+    return not existed
+
+
+@contextmanager
+def _removed_if_empty(folder: Optional[Path]):
+    """Remove ``folder`` (made by this run) when the run leaves it empty."""
+    try:
+        yield
+    finally:
+        if folder is not None:
+            try:
+                folder.rmdir()          # only succeeds when empty
+            except OSError:
+                pass
+
+
+def _naming(path, exc) -> str:
+    """The error's line, led by the input it is about when it does not name it already."""
+    text = str(exc)
+    name = str(path)
+    if text.startswith(name) or text.startswith(Path(name).name):
+        return text
+    return f"{name}: {text}"
+
+
+def _print_metrics(report, sim) -> None:
+    """The twin run's figures; with a baseline, the uncompensated run's beside them."""
+    from trajgen.report import metric_rows
+
+    m = sim.metrics
+    base = getattr(sim, "baseline", None)
+    line = (f"{report}: contour error max {m['contour_error_max_um']:.4g} um, rms "
+            f"{m['contour_error_rms_um']:.4g} um (Wen's estimate max "
+            f"{m['contour_error_wen_max_um']:.4g} um); tool tracking error max "
+            f"{m['tcp_tracking_error_max_um']:.4g} um")
+    runs = [("commands", sim)]
+    if base is not None:
+        b = base.metrics
+        cut = [100 * (1 - m[k] / b[k]) if b[k] else 0.0
+               for k in ("contour_error_max_um", "contour_error_rms_um")]
+        line += (f"; uncompensated max {b['contour_error_max_um']:.4g} um, rms "
+                 f"{b['contour_error_rms_um']:.4g} um (cut {cut[0]:.1f} % / {cut[1]:.1f} %)")
+        runs = [("uncompensated", base), ("compensated", sim)]
+    typer.echo(line)
+    for row in metric_rows(runs):
+        if not row["key"].endswith("_tracking_error_max") or row["key"].startswith("tcp"):
+            continue
+        axis = row["key"].split("_", 1)[0]
+        unit = "um" if row["unit"] == "µm" else row["unit"]
+        text = f"  {axis}: tracking error max {row['values'][-1]:.4g} {unit}"
+        if len(row["values"]) == 2:
+            text += f" (uncompensated {row['values'][0]:.4g} {unit})"
+        typer.echo(text)
+    if (Path(report) / "index.html").exists():
+        typer.echo(f"  report: {Path(report) / 'index.html'}")
 
 
 def _print_summary(path: Path, result) -> None:
@@ -581,8 +786,22 @@ from cli.machine_cmd import machine_app  # noqa: E402
 app.add_typer(machine_app, name="machine")
 
 
+def _spawn_safe_main() -> None:
+    """Let batch's spawned workers start under any launcher: a worker re-runs the parent's
+    ``__main__``, and a launcher script without an ``if __name__ == "__main__"`` guard would
+    run the command again inside every worker. With a module name to go by, a worker imports
+    this module instead (whose guard holds)."""
+    launcher = sys.modules.get("__main__")
+    if launcher is not None and getattr(launcher, "__spec__", None) is None \
+            and getattr(launcher, "__file__", None):
+        import importlib.util
+
+        launcher.__spec__ = importlib.util.find_spec(__name__)
+
+
 def main() -> None:
     """Console-script entry point."""
+    _spawn_safe_main()
     try:
         app()
     except KeyboardInterrupt:

@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 
 import trajgen
-from conftest import TOOLPATHS
+from conftest import TOOLPATHS, toolpath
 
 EXE = shutil.which("trajgen") or str(Path(sys.executable).parent / "trajgen")
 BAD = "G21 G90\nG1 X10 Y10 F100\nG1 X20 Q\n"
@@ -57,7 +57,7 @@ def test_a_killed_worker_fails_nothing_and_resume_skips_all(tmp_path):
     lib = tmp_path / "lib"
     lib.mkdir()
     for k in range(6):
-        shutil.copy(TOOLPATHS / "sato_ellipse.nc", lib / f"p{k}.nc")
+        shutil.copy(toolpath("sato_ellipse"), lib / f"p{k}.nc")
     out = tmp_path / "out"
     # through the API in a fresh interpreter: the venv's ``trajgen`` wrapper script calls
     # main() without an ``if __name__ == "__main__"`` guard, which spawned workers re-run
@@ -99,9 +99,9 @@ def test_a_killed_worker_fails_nothing_and_resume_skips_all(tmp_path):
 def _library(root: Path) -> Path:
     lib = root / "lib"
     lib.mkdir()
-    shutil.copy(TOOLPATHS / "sato_ellipse.nc", lib / "a.nc")
+    shutil.copy(toolpath("sato_ellipse"), lib / "a.nc")
     (lib / "b.nc").write_text(BAD)
-    shutil.copy(TOOLPATHS / "sato_xc_circle.nc", lib / "c.nc")
+    shutil.copy(toolpath("sato_xc_circle"), lib / "c.nc")
     return lib
 
 
@@ -128,7 +128,7 @@ def test_cli_fail_fast_stops_at_the_first_failure(tmp_path):
 def test_cli_batch_with_compensate_writes_what_convert_writes(tmp_path):
     lib = tmp_path / "lib"
     lib.mkdir()
-    shutil.copy(TOOLPATHS / "sato_ellipse.nc", lib / "a.nc")
+    shutil.copy(toolpath("sato_ellipse"), lib / "a.nc")
     options = ["--period", "0.01", "--retime", "feed", "--compensate", "static"]
     r = subprocess.run([EXE, "batch", str(lib), "-o", str(tmp_path / "b"), "--workers", "1",
                         *options, "-q"], capture_output=True, text=True, timeout=300)

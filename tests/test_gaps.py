@@ -19,7 +19,7 @@ import pytest
 import trajgen
 
 import oracles
-from conftest import MACHINES, ROOT, TOOLPATHS
+from conftest import MACHINES, ROOT, TOOLPATHS, toolpath
 
 EXE = shutil.which("trajgen") or str(Path(sys.executable).parent / "trajgen")
 
@@ -82,7 +82,7 @@ def test_cli_internal_error_exit_1_and_traceback_only_with_debug(debug, tmp_path
     env.pop("TRAJGEN_DEBUG", None)
     if debug:
         env["TRAJGEN_DEBUG"] = "1"
-    r = subprocess.run([sys.executable, "-c", SCRIPT, str(TOOLPATHS / "sato_ellipse.nc"),
+    r = subprocess.run([sys.executable, "-c", SCRIPT, str(toolpath("sato_ellipse")),
                         str(tmp_path / "out")], capture_output=True, text=True, env=env,
                        timeout=120)
     assert r.returncode == 1, r.stderr
@@ -118,7 +118,7 @@ def _read_ngc(path):
 
 
 def test_gcode_tol_merges_blocks_within_the_tolerance(tmp_path):
-    args = ["convert", TOOLPATHS / "sato_xc_circle.nc", "--format", "gcode", "--period", "0.01",
+    args = ["convert", toolpath("sato_xc_circle"), "--format", "gcode", "--period", "0.01",
             "--retime", "feed", "--compensate", "none", "-q"]
     assert cli(*args, "-o", tmp_path / "fine").returncode == 0
     r = cli(*args, "-o", tmp_path / "merged", "--gcode-tol", "0.01")

@@ -16,7 +16,7 @@ import pytest
 
 import trajgen
 from compensation.servo import from_config
-from conftest import MACHINES
+from conftest import MACHINES, toolpath
 
 EXE = shutil.which("trajgen") or str(Path(sys.executable).parent / "trajgen")
 PERIOD = 1e-3
@@ -176,13 +176,13 @@ def test_report_folder_is_not_left_half_written(tmp_path, monkeypatch):
     from conftest import TOOLPATHS
 
     runner = CliRunner()
-    res = runner.invoke(app, ["convert", str(TOOLPATHS / "sato_xc_circle.nc"), "-o",
+    res = runner.invoke(app, ["convert", str(toolpath("sato_xc_circle")), "-o",
                               str(tmp_path), "-q", "--period", "0.01", "--retime", "feed",
                               "--compensate", "none"])
     assert res.exit_code == 0, res.output
     report = tmp_path / "report"
     args = ["simulate", str(tmp_path / "sato_xc_circle.csv"), "--reference",
-            str(TOOLPATHS / "sato_xc_circle.nc"), "-o", str(report), "-q"]
+            str(toolpath("sato_xc_circle")), "-o", str(report), "-q"]
     assert runner.invoke(app, args).exit_code == 0
     good = {p.name: p.read_bytes() for p in report.iterdir()}
     _failing_replace(monkeypatch)

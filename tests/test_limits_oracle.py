@@ -17,7 +17,7 @@ from trajgen import LimitError
 from trajgen.retime.core import LIMIT_MARGIN, check_limits, check_stroke, violation_error
 
 import oracles
-from conftest import MACHINES
+from conftest import MACHINES, toolpath
 
 SATO = MACHINES / "sato_xyc.toml"
 PERIOD = 1e-3
@@ -166,7 +166,7 @@ def test_convert_refuses_a_compensation_beyond_a_limit_with_the_fields():
     from conftest import TOOLPATHS
 
     with pytest.raises(LimitError) as info:
-        trajgen.convert(TOOLPATHS / "sato_ellipse.nc", SATO, retime="toppra",
+        trajgen.convert(toolpath("sato_ellipse"), SATO, retime="toppra",
                         compensate="static", smooth=False, period=0.01)
     err = info.value
     assert err.quantity in ("velocity", "acceleration") and err.sample is not None

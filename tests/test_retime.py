@@ -16,7 +16,7 @@ from trajgen import LimitError
 from trajgen.retime import METHODS
 
 import oracles
-from conftest import MACHINES, TOOLPATHS
+from conftest import MACHINES, toolpath
 
 
 def convert_plain(*args, **kwargs):
@@ -41,7 +41,7 @@ PERIOD = 1e-3
 @functools.lru_cache(maxsize=None)
 def converted(name: str, method: str, period: float = PERIOD):
     machine = MACHINES / f"{TOOLPATHS_AND_MACHINES[name]}.toml"
-    return convert_plain(TOOLPATHS / f"{name}.nc", machine, retime=method, compensate="none",
+    return convert_plain(toolpath(name), machine, retime=method, compensate="none",
                            period=period)
 
 
@@ -132,7 +132,7 @@ def test_sato_limits_c_only_and_leaves_the_others(tmp_path):
     c = oracles.peaks(oracles.read_commands(path))["C"]
     assert c[3] > 0.95 * oracles.machine_limits(machine_file("sato_xc_circle"))["C"]["j_max"]
     # and no other axis is asked about: a limit on X that sato does not promise is not kept
-    slow_x = convert_plain(TOOLPATHS / "sato_xc_circle.nc", machine_file("sato_xc_circle"),
+    slow_x = convert_plain(toolpath("sato_xc_circle"), machine_file("sato_xc_circle"),
                              retime="sato", compensate="none", limits={"X.j_max": 100.0})
     assert oracles.violations(slow_x.write(tmp_path / "x.csv"), machine_file("sato_xc_circle"),
                               axes=["X"], orders=(3,), overrides={"X.j_max": 100.0})
@@ -229,7 +229,7 @@ def test_too_long_rapid_or_span_is_refused_before_it_is_sampled(method):
 
 
 def test_limit_overrides_change_the_result(tmp_path):
-    slow = convert_plain(TOOLPATHS / "sato_ellipse.nc", retime="toppra", compensate="none",
+    slow = convert_plain(toolpath("sato_ellipse"), retime="toppra", compensate="none",
                            limits={"C.a_max": 90.0})
     fast = converted("sato_ellipse", "toppra")
     assert slow.summary["duration_s"] > fast.summary["duration_s"]

@@ -12,7 +12,7 @@ import trajgen
 from trajgen.retime import stretched
 from trajgen.stages.headroom import MARGIN, MAX_ROUNDS, peak_ratios, reserve
 
-from conftest import ROOT, TOOLPATHS
+from conftest import ROOT, TOOLPATHS, toolpath
 
 
 def test_stretch_scales_the_derivatives():
@@ -32,7 +32,7 @@ def test_stretch_scales_the_derivatives():
 def test_headroom_converges_on_the_xc_circle():
     """The X-C circle pre-warped on the full limits exceeds C's jerk; the loop's second round
     is within every limit (the ratio falls at least as the law's own jerk, c^-3)."""
-    r = trajgen.convert(TOOLPATHS / "sato_xc_circle.nc", compensate="inverse", period=0.002)
+    r = trajgen.convert(toolpath("sato_xc_circle"), compensate="inverse", period=0.002)
     rounds = r.summary["headroom_rounds"]
     assert 1 <= rounds <= MAX_ROUNDS
     machine = r.machine
@@ -44,7 +44,7 @@ def test_headroom_converges_on_the_xc_circle():
     from trajgen.stages.sample import sample
 
     options = r.options.model_copy(update={"time_scale": 1.0})
-    ref = reference(TOOLPATHS / "sato_xc_circle.nc", machine, options, compensating=True)
+    ref = reference(toolpath("sato_xc_circle"), machine, options, compensating=True)
 
     def run(law):
         whole = sample(ref.path, law, machine, {}, whole=True)

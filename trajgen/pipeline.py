@@ -149,13 +149,14 @@ def _header(prog: Program, mach: Machine, options: ConvertOptions, law: TimeLaw)
         **first,
         "limits": mach.describe_limits(),
         "samples": law.n_samples,
-        "duration_s": round(float(law.duration), 9),
+        # the file's own duration, that of its last sample (the law ends at or before it)
+        "duration_s": round((law.n_samples - 1) * float(law.period), 9),
         **recorded,
     }
 
 
 def convert(program, machine=None, options: ConvertOptions | None = None, *, run_log=None,
-            learn_from=None, **kwargs) -> ConvertResult:
+            learn_from=None, progress=None, **kwargs) -> ConvertResult:
     """Convert a program into machine-axis commands at the servo period.
 
     By default the program is retimed by ``trajgen.retime.DEFAULT_METHOD`` (jerk-limited,
@@ -213,6 +214,9 @@ def convert(program, machine=None, options: ConvertOptions | None = None, *, run
         Refuse programs whose command file would have more samples than this.
     allow_limit_scale : bool
         Deprecated and without effect: the headroom is always reserved.
+    progress : callable, optional
+        ``progress(stage, done, total)`` (:mod:`trajgen.progress`), called at the start and
+        the end of the retiming and of the compensation.
 
     Returns
     -------
@@ -238,7 +242,10 @@ def convert(program, machine=None, options: ConvertOptions | None = None, *, run
 
         opts = build(**{**opts.model_dump(), "compensate": strategy,
                         "compensate_options": {**DEFAULT_OPTIONS, **opts.compensate_options}})
+    report = progress or (lambda stage, done, total: None)
+    report("retime", 0, 1)
     ref = reference(program, mach, opts, compensating)
+    report("retime", 1, 1)
     geometry, prog = ref.path, ref.program
     promised = ref.method.keeps(mach, ref.method.options.model_validate(opts.retime_options))
     rounds = []
@@ -256,6 +263,8 @@ def convert(program, machine=None, options: ConvertOptions | None = None, *, run
         return meta, final
 
     if compensating:
+        report("compensate", 0, 1)
+
         def one_round(current: TimeLaw, name: str = strategy):
             whole = sample(geometry, current, mach, {}, whole=True)
             if learn_from is not None:
@@ -272,6 +281,7 @@ def convert(program, machine=None, options: ConvertOptions | None = None, *, run
             scale, rounds = first.scale, first.rounds
         room = reserve(ref.law_at, mach, promised, one_round, scale=scale, adjust=adjust)
         law, scale, rounds = room.law, room.scale, rounds + room.rounds
+        report("compensate", 1, 1)
         meta, final = header(law)
         commands = Trajectory(t=room.whole.t, values=room.values, names=room.whole.names,
                               units=room.whole.units, metadata=meta)

@@ -35,9 +35,10 @@ def _check_length(geometry: Path, prog: Program, period: float, max_samples: int
     first (a 1e9 mm arc is one line of G-code)."""
     moving = np.isfinite(geometry.feed) & (geometry.feed > 0)
     least = float(np.sum(geometry.length[moving] / geometry.feed[moving]))
-    if least / period > max_samples:
-        raise ProgramTooLongError(prog.source or "<program>", int(least / period), least,
-                                  period, max_samples)
+    samples = int(np.ceil(least / period - 1e-9)) + 1     # as TimeLaw.n_samples counts
+    if samples > max_samples:
+        raise ProgramTooLongError(prog.source or "<program>", samples, least, period,
+                                  max_samples, at_least=True)
 
 
 def _check_path_stroke(geometry: Path, machine: Machine) -> None:
