@@ -117,38 +117,155 @@ def test_failure_midway_of_a_new_file_leaves_nothing(tmp_path):
     assert os.listdir(tmp_path) == []
 
 
-def test_kill_midway_leaves_no_partial_target(tmp_path):
-    """A writer killed mid-file (SIGKILL) leaves at most its hidden temporary file."""
-    import signal
+def _killed_writer(target, flag, unnamed=True):
+    """Start a child writing a 400 000-row CSV to ``target`` slowly; it creates ``flag`` when
+    its first chunk is being written. Returns the process."""
     import subprocess
     import sys
-    import time
 
-    target = tmp_path / "killed.csv"
     code = (
         "import numpy as np, time\n"
         "from trajgen import io as tio\n"
         "from trajgen.trajectory import Trajectory\n"
+        + ("" if unnamed else "tio._unnamed = lambda folder: None\n") +
         "n = 400000\n"
         "t = Trajectory(t=np.arange(n) * 1e-3, values=np.zeros((n, 3)), names=('X','Y','Z'),"
         " units=('mm',)*3)\n"
         "orig = tio._fixed\n"
         "def slow(v, d):\n"
+        f"    open({str(flag)!r}, 'a').close()\n"
         "    time.sleep(0.05)\n"
         "    return orig(v, d)\n"
         "tio._fixed = slow\n"
         f"tio.write_csv(t, {str(target)!r}, chunk_rows=1000)\n"
     )
-    proc = subprocess.Popen([sys.executable, "-c", code])
-    deadline = time.time() + 60
-    while time.time() < deadline and not any(p.name.endswith(".part") for p in tmp_path.iterdir()):
-        time.sleep(0.05)
-    time.sleep(0.3)
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
-    assert not target.exists()
-    leftovers = [p.name for p in tmp_path.iterdir()]
-    assert all(name.startswith(".killed.csv.") and name.endswith(".part") for name in leftovers)
+    return subprocess.Popen([sys.executable, "-c", code])
+
+
+def _wait_for(flag, proc, seconds=60.0):
+    import time
+
+    deadline = time.time() + seconds
+    while time.time() < deadline and not flag.exists():
+        assert proc.poll() is None, f"the writer exited with {proc.returncode} before writing"
+        time.sleep(0.02)
+    assert flag.exists(), "the writer never started writing"
+    time.sleep(0.3)                       # a few chunks into the file
+
+
+def _open_files_in(pid: int, folder) -> list[str]:
+    out = []
+    for fd in os.listdir(f"/proc/{pid}/fd"):
+        try:
+            target = os.readlink(f"/proc/{pid}/fd/{fd}")
+        except OSError:
+            continue
+        if target.startswith(str(folder) + "/"):
+            out.append(target)
+    return out
+
+
+@pytest.mark.skipif(not hasattr(os, "O_TMPFILE"), reason="O_TMPFILE is Linux only")
+def test_sigkill_midway_leaves_nothing_in_the_folder(tmp_path):
+    """SIGKILL during a write: the unnamed temporary file goes with the process."""
+    import signal
+
+    folder = tmp_path / "out"
+    folder.mkdir()
+    proc = _killed_writer(folder / "killed.csv", tmp_path / "writing")
+    try:
+        _wait_for(tmp_path / "writing", proc)
+        # the write is in progress: an unnamed (deleted) file in the folder is open, none named
+        open_here = _open_files_in(proc.pid, folder)
+        assert open_here and all(t.endswith("(deleted)") for t in open_here), open_here
+        assert os.listdir(folder) == []
+        proc.send_signal(signal.SIGKILL)
+    finally:
+        proc.kill()
+        proc.wait()
+    assert proc.returncode == -signal.SIGKILL
+    assert os.listdir(folder) == []
+
+
+def test_sigkill_midway_without_o_tmpfile_leaves_a_part_the_next_write_removes(tmp_path):
+    import signal
+
+    folder = tmp_path / "out"
+    folder.mkdir()
+    proc = _killed_writer(folder / "killed.csv", tmp_path / "writing", unnamed=False)
+    try:
+        _wait_for(tmp_path / "writing", proc)
+        parts = [p.name for p in folder.iterdir()]
+        assert len(parts) == 1 and parts[0].startswith(".killed.csv.") and \
+            parts[0].endswith(".part") and (folder / parts[0]).stat().st_size > 0
+        proc.send_signal(signal.SIGKILL)
+    finally:
+        proc.kill()
+        proc.wait()
+    assert proc.returncode == -signal.SIGKILL
+    assert [p.name for p in folder.iterdir()] == parts      # the kill left it, hidden
+    tio.write_csv(traj(10), folder / "fresh.csv")
+    assert sorted(p.name for p in folder.iterdir()) == parts + ["fresh.csv"]  # too young
+    old = os.stat(folder / parts[0]).st_mtime - 2 * tio.STALE_PART_S
+    os.utime(folder / parts[0], (old, old))
+    tio.write_csv(traj(10), folder / "next.csv")
+    assert sorted(p.name for p in folder.iterdir()) == ["fresh.csv", "next.csv"]
+
+
+def test_a_live_writers_part_file_is_not_removed(tmp_path):
+    import fcntl
+
+    part = tmp_path / ".busy.csv.abc.part"
+    with open(part, "w") as fh:
+        fcntl.flock(fh.fileno(), fcntl.LOCK_EX)
+        old = os.stat(part).st_mtime - 2 * tio.STALE_PART_S
+        os.utime(part, (old, old))
+        assert tio.remove_stale_parts(tmp_path) == []
+        tio.write_csv(traj(10), tmp_path / "other.csv")
+        assert part.exists()
+    assert tio.remove_stale_parts(tmp_path) == [part.name]
+
+
+def test_overwrite_replaces_atomically_and_keeps_the_umask_mode(tmp_path):
+    target = tmp_path / "a.csv"
+    tio.write_csv(traj(10), target)
+    tio.write_csv(traj(20, seed=3), target)
+    assert tio.read_csv(target).t.size == 20 and os.listdir(tmp_path) == ["a.csv"]
+    umask = os.umask(0)
+    os.umask(umask)
+    assert os.stat(target).st_mode & 0o777 == 0o666 & ~umask
+
+
+@pytest.mark.parametrize("fmt", ["csv", "npz", "gcode"])
+def test_fsspec_memory_target_round_trip_and_same_bytes(tmp_path, fmt):
+    import fsspec
+
+    fs = fsspec.filesystem("memory")
+    a = traj(300)
+    url = f"memory://io-test/{fmt}/sub/a.{fmt}"
+    assert tio.write(a, url, fmt) == url
+    local = tio.write(a, tmp_path / f"a.{fmt}", fmt)
+    assert fs.cat_file(url) == local.read_bytes()
+    assert fs.ls(f"/io-test/{fmt}/sub", detail=False) == [f"/io-test/{fmt}/sub/a.{fmt}"]
+    fs.rm(f"/io-test/{fmt}", recursive=True)
+
+
+def test_fsspec_failed_write_leaves_no_key_and_keeps_the_old_one():
+    import fsspec
+
+    fs = fsspec.filesystem("memory")
+    url = "memory://io-fail/keep.csv"
+    tio.write_csv(traj(100), url)
+    before = fs.cat_file(url)
+    with pytest.raises(OSError, match="simulated failure"):
+        tio.write_csv(traj(50000, seed=1), url, chunk_rows=1000, _fail_after=20000)
+    assert fs.cat_file(url) == before and fs.ls("/io-fail", detail=False) == ["/io-fail/keep.csv"]
+    with pytest.raises(tio.WriteError):
+        bad = traj(20)
+        bad.values[3, 0] = np.nan
+        tio.write_csv(bad, "memory://io-fail/new.csv")
+    assert fs.ls("/io-fail", detail=False) == ["/io-fail/keep.csv"]
+    fs.rm("/io-fail", recursive=True)
 
 
 def test_write_to_folder_names_the_file_after_the_source(tmp_path):

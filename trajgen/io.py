@@ -1,8 +1,8 @@
 """Command files: CSV with a metadata header, NPZ, and G-code (G93 inverse-time blocks).
 
-Every writer writes to a temporary file in the target folder and renames it over the target
-when it is complete, so an error or a kill midway never leaves a partial file and never
-replaces a good file with a bad one. Files are deterministic: the same trajectory gives the same
+Every writer writes through :func:`atomic_write`: the file appears at its name complete or
+not at all, so an error or a kill midway never leaves a partial file and never replaces a good
+file with a bad one. Targets may be local paths or fsspec URLs (``s3://``, ``memory://``). Files are deterministic: the same trajectory gives the same
 bytes (NPZ entries carry a fixed timestamp).
 
 CSV layout::
@@ -35,7 +35,7 @@ from .errors import InputFileError, TrajgenError
 from .trajectory import Trajectory
 
 __all__ = ["write", "write_csv", "write_npz", "write_gcode", "read", "read_csv", "read_npz",
-           "atomic_write", "FORMATS", "WriteError"]
+           "atomic_write", "remove_stale_parts", "is_url", "url_join", "FORMATS", "WriteError"]
 
 FORMAT_LINE = "trajgen-commands 1"
 FORMATS = ("csv", "npz", "gcode")
@@ -51,33 +51,261 @@ class WriteError(TrajgenError, ValueError):
         super().__init__(f"{path}: {msg}")
 
 
+#: fsspec protocols whose ``open(..., "wb")`` publishes the object only when it is closed
+#: (S3 multipart upload: complete-multipart-upload; GCS: the resumable upload's last chunk;
+#: Azure: the block-list commit): written once under the final key, aborted on error
+WRITE_ONCE = ("s3", "s3a", "gs", "gcs", "az", "abfs", "abfss")
+#: a hidden ``.NAME.*.part`` file older than this and not locked by a live writer is stale
+STALE_PART_S = 10.0
+_CHUNK = 8 << 20
+
+
+def is_url(path) -> bool:
+    """True for an fsspec URL (``memory://``, ``s3://``, ``file://``, ...)."""
+    return isinstance(path, str) and "://" in path
+
+
+def url_join(base, *parts):
+    """``base / parts`` for a local path (a Path) or a URL (a str with ``/``)."""
+    if not is_url(base):
+        return FsPath(base).joinpath(*parts)
+    return "/".join([str(base).rstrip("/"), *(str(p).strip("/") for p in parts)])
+
+
+def filesystem(url):
+    """``(fsspec filesystem, path within it)`` of a URL; a local folder for a plain path."""
+    try:
+        from fsspec.core import url_to_fs
+    except ImportError:
+        raise InputFileError(str(url), "needs fsspec: pip install fsspec") from None
+    try:
+        return url_to_fs(str(url))
+    except (ImportError, ValueError) as exc:
+        raise InputFileError(str(url), f"cannot open: {exc}") from None
+
+
+def local_path(path):
+    """The local path of ``path`` (a plain path or a ``file://`` URL), else None."""
+    if not is_url(path):
+        return FsPath(path)
+    if str(path).startswith(("file://", "local://")):
+        return FsPath(filesystem(path)[1])
+    return None
+
+
 @contextmanager
 def atomic_write(path, binary: bool = False):
-    """Open a temporary file beside ``path``; rename it to ``path`` only on success."""
-    path = FsPath(path)
+    """Open a file that appears at ``path`` complete, or not at all.
+
+    Local files (a path or ``file://``) on Linux are written to an unnamed temporary file
+    (``O_TMPFILE`` in the target folder) that is linked into place once complete: a kill
+    (even SIGKILL) during the write leaves nothing in the folder. Where ``O_TMPFILE`` is not
+    available a hidden ``.NAME.XXXX.part`` file is used instead and renamed; one left behind by
+    a killed writer (not locked by a live writer, older than ``STALE_PART_S``) is removed by
+    the next write in that folder. The rename (``os.replace``) is atomic on POSIX and NTFS.
+
+    Other fsspec URLs are spooled to an unnamed local temporary file, then streamed to the
+    store in 8 MB chunks (the command file is never held in memory): under the final key for
+    ``WRITE_ONCE`` stores (S3, GCS, Azure: the object appears when the upload completes, an
+    error aborts it), elsewhere under a hidden temporary key that is then moved onto the
+    final one (``memory://``: a copy into the store in one step, then the key removed;
+    sftp, hdfs: a rename).
+    """
+    local = local_path(path)
+    if local is None:
+        fs, key = filesystem(path)
+        with _spooled(binary) as (spool, handle):
+            yield handle
+            handle.flush()
+            _upload(fs, key, spool)
+        return
+    with _local_atomic(local, binary) as handle:
+        yield handle
+
+
+def _text(spool, binary: bool):
+    return spool if binary else io.TextIOWrapper(spool, encoding="utf-8", newline="\n")
+
+
+@contextmanager
+def _spooled(binary: bool):
+    with tempfile.TemporaryFile() as spool:
+        handle = _text(spool, binary)
+        yield spool, handle
+        if not binary:
+            handle.detach()
+
+
+def _upload(fs, key: str, spool) -> None:
+    """Stream ``spool`` to ``key`` on ``fs`` atomically (see :func:`atomic_write`)."""
+    import shutil
+    import uuid
+
+    spool.flush()
+    spool.seek(0)
+    protocol = fs.protocol if isinstance(fs.protocol, str) else fs.protocol[0]
+    parent = fs._parent(key)
+    try:
+        fs.makedirs(parent, exist_ok=True)
+        if protocol in WRITE_ONCE:
+            out = fs.open(key, "wb")
+            try:
+                shutil.copyfileobj(spool, out, _CHUNK)
+            except BaseException:
+                out.discard()         # abort the multipart upload: nothing appears
+                out.closed = True
+                raise
+            out.close()
+            return
+        tmp = f"{parent}/.{key.rsplit('/', 1)[-1]}.{uuid.uuid4().hex[:12]}.part"
+        try:
+            with fs.open(tmp, "wb") as out:
+                shutil.copyfileobj(spool, out, _CHUNK)
+            fs.mv(tmp, key)
+        except BaseException:
+            try:
+                fs.rm(tmp)
+            except (OSError, FileNotFoundError):
+                pass
+            raise
+    except OSError as exc:
+        raise InputFileError(f"{protocol}://{key}", f"cannot write: {exc}") from None
+
+
+def _lock(fd: int) -> None:
+    """Mark the temporary file as written by a live process (released when it dies)."""
+    try:
+        import fcntl
+
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except (ImportError, OSError):
+        pass
+
+
+def remove_stale_parts(folder) -> list:
+    """Remove the hidden ``.NAME.*.part`` files of killed writers from ``folder``; returns
+    their names. A file is stale when no live process holds its lock (where ``fcntl``
+    exists; elsewhere when it is an hour old) and it is older than ``STALE_PART_S``."""
+    import time
+
+    removed = []
+    try:
+        names = [n for n in os.listdir(folder) if n.startswith(".") and n.endswith(".part")]
+    except OSError:
+        return removed
+    now = time.time()
+    for name in names:
+        path = os.path.join(folder, name)
+        try:
+            fd = os.open(path, os.O_RDONLY)
+        except OSError:
+            continue
+        try:
+            age = now - os.fstat(fd).st_mtime
+            if age < STALE_PART_S:
+                continue
+            try:
+                import fcntl
+
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)   # fails while a writer lives
+            except ImportError:
+                if age < 3600:
+                    continue
+            except OSError:
+                continue
+            os.unlink(path)
+            removed.append(name)
+        except OSError:
+            pass
+        finally:
+            os.close(fd)
+    return removed
+
+
+def _unnamed(folder: FsPath):
+    """A file descriptor of an unnamed file in ``folder`` (``O_TMPFILE``), or None."""
+    flag = getattr(os, "O_TMPFILE", None)
+    if flag is None or not os.path.isdir("/proc/self/fd"):
+        return None
+    try:
+        return os.open(folder, flag | os.O_WRONLY | getattr(os, "O_CLOEXEC", 0), 0o666)
+    except OSError:        # EOPNOTSUPP, EISDIR, EINVAL: a file system without O_TMPFILE
+        return None
+
+
+def _hidden_name(path: FsPath) -> FsPath:
+    import uuid
+
+    return path.with_name(f".{path.name}.{uuid.uuid4().hex[:12]}.part")
+
+
+def _link(fd: int, name) -> None:
+    """linkat(/proc/self/fd, "fd", AT_FDCWD, name, AT_SYMLINK_FOLLOW): a name for an unnamed
+    file (``os.link`` calls plain ``link()`` unless it is given a directory fd)."""
+    procfd = os.open("/proc/self/fd", os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
+    try:
+        os.link(str(fd), name, src_dir_fd=procfd, follow_symlinks=True)
+    finally:
+        os.close(procfd)
+
+
+def _link_into_place(fd: int, path: FsPath) -> None:
+    """Give the unnamed file ``fd`` the name ``path`` (replacing a file there)."""
+    try:
+        _link(fd, path)               # appears complete, in one step, where nothing was
+        return
+    except FileExistsError:
+        pass
+    # a file is there: link under a hidden name (locked, as the fd is) and rename over it
+    tmp = _hidden_name(path)
+    _link(fd, tmp)
+    try:
+        os.replace(tmp, path)
+    except BaseException:
+        os.unlink(tmp)
+        raise
+
+
+@contextmanager
+def _local_atomic(path: FsPath, binary: bool):
     folder = path.parent if str(path.parent) else FsPath(".")
     try:
         folder.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=folder)
+        remove_stale_parts(folder)
+        fd = _unnamed(folder)
+        tmp = None
+        if fd is None:
+            fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=folder)
     except OSError as exc:
         raise InputFileError(str(path), f"cannot write: {exc.strerror or exc}") from None
+    _lock(fd)
     try:
         mode = "wb" if binary else "w"
         kwargs = {} if binary else {"encoding": "utf-8", "newline": "\n"}
-        with os.fdopen(fd, mode, **kwargs) as handle:
+        with os.fdopen(fd, mode, closefd=False, **kwargs) as handle:
             yield handle
             handle.flush()
-            os.fsync(handle.fileno())
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
+            os.fsync(fd)
+        if tmp is None:
+            _link_into_place(fd, path)       # created with mode 0o666 & ~umask
+        else:
+            umask = os.umask(0)
+            os.umask(umask)
+            os.chmod(tmp, 0o666 & ~umask)
+            os.replace(tmp, path)
     except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
+        if tmp is not None:
+            try:
+                os.unlink(tmp)
+            except OSError:
+                pass
         raise
+    finally:
+        os.close(fd)
+
+
+def _written(path):
+    return path if is_url(path) else FsPath(path)
 
 
 def _file_units(traj) -> tuple[np.ndarray, list[str]]:
@@ -156,7 +384,7 @@ def write_csv(traj, path, *, chunk_rows: int = 20000, _fail_after=None) -> FsPat
             done += len(t)
             if _fail_after is not None and done >= _fail_after:
                 raise OSError("simulated failure while writing")
-    return FsPath(path)
+    return _written(path)
 
 
 def write_npz(traj, path) -> FsPath:
@@ -198,7 +426,7 @@ def write_npz(traj, path) -> FsPath:
             for name, arr in small.items():
                 with entry(zf, name) as out:
                     np.lib.format.write_array(out, arr, allow_pickle=False)
-    return FsPath(path)
+    return _written(path)
 
 
 def _merge_blocks(values: np.ndarray, tol: float) -> np.ndarray:
@@ -268,7 +496,7 @@ def write_gcode(traj, path, *, tolerance: float = 0.0) -> FsPath:
             rows.append(f"G1 {words} F{60.0 / d:.9g}")
         handle.write("\n".join(rows))
         handle.write("\nG94\nM2\n")
-    return FsPath(path)
+    return _written(path)
 
 
 def write(traj, path, format: str | None = None, **options) -> FsPath:
