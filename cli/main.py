@@ -282,10 +282,12 @@ def tune(
 
 @app.command()
 def batch(
-    inputs: List[Path] = typer.Argument(..., help="Programs, folders (recursive) or text "
-                                                  "files listing programs."),
+    inputs: List[str] = typer.Argument(..., help="Programs, folders (recursive) or text "
+                                                 "files listing programs; or fsspec URLs "
+                                                 "(s3://bucket/cam/)."),
     machine: Optional[Path] = typer.Option(None, "-m", "--machine", help="Machine file."),
-    outdir: Path = OUTDIR_OPTION,
+    outdir: str = typer.Option("out", "-o", "--outdir",
+                               help="Output folder or fsspec URL (s3://bucket/out/)."),
     period: float = PERIOD_OPTION,
     fmt: str = FORMAT_OPTION,
     retime: str = RETIME_OPTION,
@@ -328,9 +330,14 @@ def batch(
         if rec["status"] != "ok" and not json_lines:
             _err(f"{rec['error']}")
 
+    # the workers need nothing from the script that started this command: spawn must not
+    # run it again (a wrapper without an ``if __name__ == "__main__"`` guard would)
+    vars(sys.modules["__main__"]).pop("__file__", None)
     with _guarded():
         import trajgen
+        from trajgen.io import url_join
 
+        manifest = url_join(outdir, "manifest.jsonl")
         if bar:
             bar.start()
         try:
@@ -338,6 +345,10 @@ def batch(
                                     scheduler=scheduler, resume=resume, fail_fast=fail_fast,
                                     on_record=on_record, retime=retime, compensate=compensate,
                                     period=period, format=fmt)
+        except KeyboardInterrupt:
+            _err(f"trajgen: interrupted; {manifest} keeps what was done: run again with "
+                 "--resume to go on")
+            raise typer.Exit(2)
         finally:
             if bar:
                 bar.stop()
@@ -345,7 +356,7 @@ def batch(
     line = (f"{len(summary.records)} inputs: {summary.ok} ok ({summary.skipped} skipped as "
             f"done), {len(failed)} failed, {summary.seconds:.1f} s"
             + ("; stopped at the first failure" if summary.stopped else "")
-            + f"; manifest {outdir / 'manifest.jsonl'}")
+            + f"; manifest {manifest}")
     if json_lines:
         typer.echo(json.dumps({"event": "summary", "inputs": len(summary.records),
                                "ok": summary.ok, "skipped": summary.skipped,

@@ -125,9 +125,11 @@ def test_an_interrupted_batch_resumes_without_redoing_or_half_files(tmp_path):
             break
         time.sleep(0.05)
     proc.send_signal(signal.SIGINT)
-    proc.communicate(timeout=120)
-    assert proc.returncode in (130, 2, 1) or proc.returncode < 0
-    assert not list(out.rglob("*.part"))
+    _, stderr = proc.communicate(timeout=120)
+    # a user's stop: exit 2 and one line that says how to go on (1 is an internal error)
+    assert proc.returncode == 2, stderr
+    assert "Traceback" not in stderr and "--resume" in stderr.strip().splitlines()[-1]
+    assert not [p for p in out.rglob("*") if p.name.startswith(".")]
     done = [json.loads(line) for line in (out / "manifest.jsonl").read_text().splitlines()
             if line.strip()]
     assert 2 <= len(done) < 8
