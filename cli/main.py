@@ -28,7 +28,8 @@ COMPENSATE_CHOICES = ["none", "static", "corrected", "inverse", "optimal"]  # = 
 FORMAT_CHOICES = ["csv", "npz", "gcode"]
 
 # options that convert and batch share
-OUTDIR_OPTION = typer.Option(Path("out"), "-o", "--outdir", help="Output folder.")
+OUTDIR_OPTION = typer.Option("out", "-o", "--outdir",
+                             help="Output folder or fsspec URL (s3://bucket/out/).")
 PERIOD_OPTION = typer.Option(1e-3, "--period", help="Servo period, s.")
 FORMAT_OPTION = typer.Option("csv", "--format", help="csv, npz or gcode.")
 RETIME_OPTION = typer.Option("feed", "--retime", help="Time law: " + ", ".join(RETIME_CHOICES))
@@ -91,7 +92,7 @@ def convert(
     inputs: List[Path] = typer.Argument(..., help="G-code programs to convert."),
     machine: Optional[Path] = typer.Option(None, "-m", "--machine",
                                            help="Machine file (default: the Sato XYC apparatus)."),
-    outdir: Path = OUTDIR_OPTION,
+    outdir: str = OUTDIR_OPTION,
     period: float = PERIOD_OPTION,
     fmt: str = FORMAT_OPTION,
     retime: str = RETIME_OPTION,
@@ -147,14 +148,15 @@ def convert(
                                          run_log=run_log, learn_from=learn_from,
                                          **_blend(blend_tol, blend_tol_rot))
                 options = {"tolerance": gcode_tol} if fmt == "gcode" else {}
-                written = result.write(outdir / (path.stem + trajgen.io.extension(fmt)), fmt,
+                written = result.write(trajgen.io.url_join(outdir, path.stem
+                                                           + trajgen.io.extension(fmt)), fmt,
                                        **options)
                 if not quiet:
                     s = result.summary
                     typer.echo(f"{written}: {s['samples']} samples, {s['duration_s']:.3f} s, "
                                f"{s['moves']} moves ({retime}, {compensate})")
                 if simulate_:
-                    report = outdir / f"{path.stem}_report"
+                    report = Path(outdir) / f"{path.stem}_report"
                     sim = trajgen.simulate(result, mach, path, out_dir=report,
                                            **_blend(blend_tol, blend_tol_rot))
                     if not quiet:
@@ -286,8 +288,7 @@ def batch(
                                                  "files listing programs; or fsspec URLs "
                                                  "(s3://bucket/cam/)."),
     machine: Optional[Path] = typer.Option(None, "-m", "--machine", help="Machine file."),
-    outdir: str = typer.Option("out", "-o", "--outdir",
-                               help="Output folder or fsspec URL (s3://bucket/out/)."),
+    outdir: str = OUTDIR_OPTION,
     period: float = PERIOD_OPTION,
     fmt: str = FORMAT_OPTION,
     retime: str = RETIME_OPTION,

@@ -92,12 +92,13 @@ class ConvertResult:
 
         Returns the path of the file written.
         """
-        target = FsPath(path)
+        url = tio.is_url(path)          # an fsspec URL (s3://...) stays a str
+        target = str(path) if url else FsPath(path)
         fmt = format or "csv"
-        if target.is_dir() or str(path).endswith(("/", "\\")):
+        if (not url and target.is_dir()) or str(path).endswith(("/", "\\")):
             source = self.program.source or ""
             stem = "program" if source.startswith("<") or not source else FsPath(source).stem
-            target = target / (stem + tio.extension(fmt))
+            target = tio.url_join(target, stem + tio.extension(fmt))
         elif format is None:
             return tio.write(self.commands, target, None, **options)
         return tio.write(self.commands, target, fmt, **options)
