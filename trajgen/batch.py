@@ -491,17 +491,17 @@ def batch(inputs, machine=None, outdir="out", *, workers: int | None = None,
     threads), which imports the calling script again: call ``batch`` from under
     ``if __name__ == "__main__":`` in a script.
     """
-    from .io import local_path, url_join
+    from .io import is_url, local_path, url_join
     from .pipeline import resolve_machine
 
     if executor not in ("process", "dask"):
         raise ValueError(f"unknown executor {executor!r} (known: process, dask)")
     t0 = time.perf_counter()
-    out = local_path(outdir)
-    if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
-    else:
-        out = str(outdir).rstrip("/")
+    local = local_path(outdir)
+    if local is not None:
+        local.mkdir(parents=True, exist_ok=True)
+    # a URL (file:// too) is written by the workers themselves; a plain path by whoever sees it
+    out = str(outdir).rstrip("/") if is_url(outdir) else local
     mach = resolve_machine(machine)
     spec = machine_spec(machine)
     place = _Placement(executor, scheduler, workers, out, spec, machine)
