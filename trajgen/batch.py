@@ -647,6 +647,11 @@ def _dask_task(task: dict, machine) -> dict:
     return rec
 
 
+#: dask configuration of the LocalCluster batch starts (set it on the workers of a cluster of
+#: your own: ``DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False``)
+NO_PROFILER = {"distributed.worker.profile.enabled": False}
+
+
 def _run_dask(tasks, workers, scheduler, finished, place) -> bool:
     """Tasks on a dask cluster, at most two per worker thread in flight (the programs a
     task carries are read as it is submitted); a task whose worker died more often than
@@ -667,8 +672,14 @@ def _run_dask(tasks, workers, scheduler, finished, place) -> bool:
     elif scheduler:
         client = Client(scheduler)
     else:
-        cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
-                               processes=True, dashboard_address=None)
+        import dask
+
+        # measured: the workers' statistical profiler (a thread sampling the task's stack
+        # every 10 ms under the GIL) costs 15-35 % more CPU per conversion than a pool worker
+        with dask.config.set(NO_PROFILER):
+            cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1,
+                                   threads_per_worker=1, processes=True,
+                                   dashboard_address=None)
         client = Client(cluster)
     futures = {}
     try:
