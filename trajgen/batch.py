@@ -1,20 +1,33 @@
 """batch(): convert a library of programs, in parallel, resumably, one failure at a time.
 
 Inputs are files, folders (searched recursively for ``EXTENSIONS``) or text files listing paths
-(one per line, ``#`` comments, relative to the list). Each input becomes one task: convert it
-with the same machine and options, write its command file under ``outdir`` (the input's path
-below its folder or list, mirrored; a file given alone lands at the top), atomically. Tasks run
-in a local process pool (``executor="process"``, ``workers``) or on a ``dask.distributed``
-cluster (``executor="dask"``); each writes its own output, so the files are byte for byte the
-same whatever runs them.
+(one per line, ``#`` comments, relative to the list), or fsspec URLs of files and folders
+(``s3://bucket/cam/``, ``memory://cam/``). Each input becomes one task: convert it with the same
+machine and options, write its command file under ``outdir`` (a folder or a URL; the input's
+path below its folder or list, mirrored; a file given alone lands at the top), atomically.
+Tasks run in this process (``workers=1``), a local process pool (``executor="process"``) or on
+a ``dask.distributed`` cluster (``executor="dask"``); the files are byte for byte the same
+whatever runs them.
 
-``outdir/manifest.jsonl`` gets one line per finished task as it finishes (flushed), so an
-interrupted batch keeps what it did; at the end it is rewritten in input order, one line per
-input. A line holds the input path and sha256, the machine sha256, the options and their hash,
-``status`` ok or error, the one-line ``error``, the cycle time, the peak axis velocity,
-acceleration and jerk, the output path and sha256 and the seconds taken. ``resume`` skips an
-input whose last line is ok with the same input, machine and options hashes and whose output
-still has the recorded sha256.
+A task carries what it needs, so that workers on other hosts need none of this host's files:
+the program's bytes (or, for a URL the workers can open themselves, the URL: they check its
+sha256), the machine file and the URDF it names by content with their sha256 (sent once to each
+dask worker), the options. Workers that share this filesystem (the pool, a LocalCluster started
+here) read and write paths directly. Otherwise a URL target is written by the workers
+themselves (chunked, see :func:`trajgen.io.atomic_write`), and a local folder (or
+``memory://``, which only this process sees) gets the file sent back: up to ``RETURN_LIMIT``
+in the record, larger ones streamed from the worker's temporary file in ``CHUNK`` pieces, so
+neither the scheduler nor this process ever holds a whole large command file. At most two
+tasks per worker thread are in flight, so a library's programs are not all in memory either.
+
+``outdir/manifest.jsonl`` gets one line per finished task as it finishes (appended and flushed
+for a folder; rewritten atomically every 5 s on a store that cannot append), so an interrupted
+batch keeps what it did; at the end it is rewritten in input order, one line per input. A line
+holds the input path and sha256, the machine sha256, the options and their hash, ``status`` ok
+or error, the one-line ``error``, the cycle time, the peak axis velocity, acceleration and
+jerk, the output path and sha256 and the seconds taken. ``resume`` skips an input whose last
+line is ok with the same input, machine and options hashes and whose output still has the
+recorded sha256 (hashes, never modification times, so it works on any store).
 """
 
 from __future__ import annotations
