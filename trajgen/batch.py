@@ -65,31 +65,27 @@ class BatchSummary:
         return [r for r in self.records if r["status"] != "ok"]
 
 
-def _sha256_file(path) -> str:
-    """sha256 of a local file or of an fsspec URL, read in 1 MB blocks."""
+def _where(path):
+    """``(local Path, None, None)`` or ``(None, fsspec filesystem, key)`` of a path or URL."""
     from .io import filesystem, local_path
 
-    h = hashlib.sha256()
     local = local_path(path)
-    if local is None:
-        fs, key = filesystem(path)
-        opened = fs.open(key, "rb")
-    else:
-        opened = open(local, "rb")
-    with opened as fh:
+    return (local, None, None) if local is not None else (None, *filesystem(path))
+
+
+def _sha256_file(path) -> str:
+    """sha256 of a local file or of an fsspec URL, read in 1 MB blocks."""
+    local, fs, key = _where(path)
+    h = hashlib.sha256()
+    with (open(local, "rb") if local else fs.open(key, "rb")) as fh:
         for block in iter(lambda: fh.read(1 << 20), b""):
             h.update(block)
     return h.hexdigest()
 
 
 def _read_bytes(path) -> bytes:
-    from .io import filesystem, local_path
-
-    local = local_path(path)
-    if local is not None:
-        return local.read_bytes()
-    fs, key = filesystem(path)
-    return fs.cat_file(key)
+    local, fs, key = _where(path)
+    return local.read_bytes() if local else fs.cat_file(key)
 
 
 def _client_only(url) -> bool:
@@ -323,23 +319,12 @@ def run_task(task: dict, machine=_FROM_TASK) -> dict:
 
 
 def _read_text(path) -> str | None:
-    from .io import filesystem, local_path
-
-    local = local_path(path)
-    if local is not None:
-        return local.read_text(encoding="utf-8") if local.exists() else None
-    fs, key = filesystem(path)
-    return fs.cat_file(key).decode("utf-8") if fs.exists(key) else None
+    return _read_bytes(path).decode("utf-8") if _exists(path) else None
 
 
 def _exists(path) -> bool:
-    from .io import filesystem, local_path
-
-    local = local_path(path)
-    if local is not None:
-        return local.is_file()
-    fs, key = filesystem(path)
-    return fs.isfile(key)
+    local, fs, key = _where(path)
+    return local.is_file() if local else fs.isfile(key)
 
 
 def _read_manifest(path) -> dict:
