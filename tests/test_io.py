@@ -204,10 +204,12 @@ def test_sigkill_midway_without_o_tmpfile_leaves_a_part_the_next_write_removes(t
         proc.wait()
     assert proc.returncode == -signal.SIGKILL
     assert [p.name for p in folder.iterdir()] == parts      # the kill left it, hidden
+    tio._SWEPT.clear()                   # the next run: a new process (it sweeps once a minute)
     tio.write_csv(traj(10), folder / "fresh.csv")
     assert sorted(p.name for p in folder.iterdir()) == parts + ["fresh.csv"]  # too young
     old = os.stat(folder / parts[0]).st_mtime - 2 * tio.STALE_PART_S
     os.utime(folder / parts[0], (old, old))
+    tio._SWEPT.clear()
     tio.write_csv(traj(10), folder / "next.csv")
     assert sorted(p.name for p in folder.iterdir()) == ["fresh.csv", "next.csv"]
 

@@ -222,6 +222,20 @@ def remove_stale_parts(folder) -> list:
     return removed
 
 
+_SWEPT: dict = {}
+
+
+def _sweep(folder: FsPath) -> None:
+    """remove_stale_parts once a minute per folder (a batch writes thousands of files into
+    one folder: not one listing per file)."""
+    import time
+
+    key = os.path.abspath(folder)
+    if time.monotonic() - _SWEPT.get(key, -1e9) >= 60.0:
+        remove_stale_parts(folder)
+        _SWEPT[key] = time.monotonic()
+
+
 def _unnamed(folder: FsPath):
     """A file descriptor of an unnamed file in ``folder`` (``O_TMPFILE``), or None."""
     flag = getattr(os, "O_TMPFILE", None)
@@ -271,7 +285,7 @@ def _local_atomic(path: FsPath, binary: bool):
     folder = path.parent if str(path.parent) else FsPath(".")
     try:
         folder.mkdir(parents=True, exist_ok=True)
-        remove_stale_parts(folder)
+        _sweep(folder)
         fd = _unnamed(folder)
         tmp = None
         if fd is None:
