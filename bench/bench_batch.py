@@ -88,13 +88,15 @@ def extrapolate(t_task: float, overhead: float, payload: int, n: int = 200,
     cross a ``link`` (bytes/s, default 100 Mbit/s) of the client, the work is parallel."""
     workers = hosts * per_host
     for programs in (n, 10 * n):
-        serial = programs * (overhead + (payload + output) / link)
-        parallel = programs * t_task / workers
-        wall = max(serial, parallel) + min(serial, parallel) / workers
-        one = programs * t_task
-        print(f"  extrapolation, {programs} programs on {workers} workers ({hosts} hosts): "
-              f"{wall:7.1f} s vs {one:7.1f} s on one worker = {one / wall:4.1f}x "
-              f"(scheduling + transfer {serial:.1f} s, conversion {parallel:.1f} s)")
+        for how, back in (("sent back to the client", output), ("written to a URL", 0)):
+            serial = programs * (overhead + (payload + back) / link)
+            parallel = programs * t_task / workers
+            wall = max(serial, parallel) + min(serial, parallel) / workers
+            one = programs * t_task
+            print(f"  extrapolation, {programs} programs on {workers} workers ({hosts} hosts), "
+                  f"outputs {how}: {wall:7.1f} s vs {one:7.1f} s on one worker = "
+                  f"{one / wall:4.1f}x (scheduling + transfer {serial:.1f} s, conversion "
+                  f"{parallel:.1f} s)")
 
 
 def main(n: int = 200, retime: str = "toppra") -> None:
