@@ -130,7 +130,7 @@ def test_batch_on_a_loopback_cluster_sharing_no_files(cluster, tmp_path):
     lib.mkdir()
     for k in range(6):
         shutil.copy(TOOLPATHS / "sato_ellipse.nc", lib / f"p{k}.nc")
-    (lib / "p3_poison.nc").write_text("(POISON)\nG21 G90 G1 X1 Y1 F600\nM2\n")
+    (lib / "p9_poison.nc").write_text("(POISON)\nG21 G90 G1 X1 Y1 F600\nM2\n")
     out = root / "out"
     cmd = [EXE, "batch", str(lib), "-o", str(out), "-m", str(root / "xyc_urdf.toml"),
            "--executor", "dask", "--scheduler", address, "--retime", "toppra", "--period",
@@ -138,7 +138,6 @@ def test_batch_on_a_loopback_cluster_sharing_no_files(cluster, tmp_path):
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             cwd=root, start_new_session=True)
     try:
-        before = worker_pids(address)
         # kill one worker once two inputs are done: the task it held is run again
         deadline = time.time() + 300
         while time.time() < deadline:
@@ -148,7 +147,8 @@ def test_batch_on_a_loopback_cluster_sharing_no_files(cluster, tmp_path):
                 break
             time.sleep(0.05)
         assert proc.poll() is None, "the batch ended before a worker could be killed"
-        victim = sorted(before.values())[0]
+        # the poison sorts last: it is still queued, so this kill is the only death so far
+        victim = sorted(worker_pids(address).values())[0]
         os.kill(victim, signal.SIGKILL)
         stdout, stderr = proc.communicate(timeout=400)
     finally:
@@ -158,7 +158,7 @@ def test_batch_on_a_loopback_cluster_sharing_no_files(cluster, tmp_path):
     events = [json.loads(line) for line in stdout.splitlines()]
     summary = events[-1]
     assert summary["event"] == "summary" and summary["ok"] == 6
-    assert summary["failed"] == [str(lib / "p3_poison.nc")]
+    assert summary["failed"] == [str(lib / "p9_poison.nc")]
     lines = [json.loads(x) for x in (out / "manifest.jsonl").read_text().splitlines()]
     assert len(lines) == 7
     poison = [r for r in lines if r["input"].endswith("poison.nc")][0]
