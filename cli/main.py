@@ -92,7 +92,8 @@ COMPENSATE_CHOICES = ["auto", *STRATEGIES]
 FORMAT_CHOICES = ["csv", "npz", "gcode", "halstreamer"]
 
 # options that convert and batch share
-OUTDIR_OPTION = typer.Option(Path("out"), "-o", "--outdir", help="Output folder.")
+OUTDIR_OPTION = typer.Option("out", "-o", "--outdir",
+                             help="Output folder or fsspec URL (s3://bucket/out/).")
 PERIOD_OPTION = typer.Option(1e-3, "--period", help="Servo period, s.")
 FORMAT_HELP = "csv, npz, gcode or halstreamer"
 FORMAT_OPTION = typer.Option("csv", "--format", help=FORMAT_HELP + ".")
@@ -192,9 +193,10 @@ def convert(
                                         help="G-code programs to convert."),
     machine: Optional[Path] = typer.Option(None, "-m", "--machine",
                                            help="Machine file (default: the Sato XYC apparatus)."),
-    outdir: Path = typer.Option(Path("out"), "-o", "--outdir",
-                                help="Output folder, or with one program a file name ending "
-                                     "in .csv, .npz, .ngc or .stream (the format follows it)."),
+    outdir: str = typer.Option("out", "-o", "--outdir",
+                               help="Output folder or fsspec URL (s3://bucket/out/), or with "
+                                    "one program a file name ending in .csv, .npz, .ngc or "
+                                    ".stream (the format follows it)."),
     period: float = PERIOD_OPTION,
     fmt: Optional[str] = typer.Option(None, "--format", help=FORMAT_HELP + " (default: from "
                                       "the -o file name, else csv)."),
@@ -225,7 +227,18 @@ def convert(
     quiet: bool = typer.Option(False, "-q", "--quiet", help="No progress, no summary lines."),
 ):
     """Convert programs into command files, one per program, each written atomically."""
-    target_file, fmt = _output_target(outdir, fmt, len(inputs))
+    from trajgen.io import is_url
+
+    remote = is_url(outdir)
+    if remote:
+        if simulate_:
+            raise typer.BadParameter(f"--simulate writes a local report: -o {outdir} is a URL")
+        target_file, fmt = None, fmt or "csv"
+        if fmt is not None:
+            _check_choice("--format", fmt, FORMAT_CHOICES)
+    else:
+        outdir = Path(outdir)
+        target_file, fmt = _output_target(outdir, fmt, len(inputs))
     _check_choice("--interpreter", interpreter, ("trajgen", "linuxcnc"))
     _check_numbers(period=period, blend_tol=blend_tol, blend_tol_rot=blend_tol_rot,
                    gcode_tol=gcode_tol, max_samples=max_samples)
@@ -238,7 +251,7 @@ def convert(
         import trajgen
 
         mach = _machine_with_limits(trajgen.pipeline.resolve_machine(machine), limits, limit)
-    created = _check_outdir(outdir) if target_file is None else False
+    created = _check_outdir(outdir) if target_file is None and not remote else False
     with _removed_if_empty(outdir if created else None):
         failures = _convert_each(inputs, mach, outdir, target_file, fmt, quiet, simulate_,
                                  options, dict(run_log=run_log, learn_from=learn_from),
@@ -260,7 +273,9 @@ def _convert_each(inputs, mach, outdir, target_file, fmt, quiet, simulate_, opti
             with conversion_progress(path.name, enabled=not quiet) as progress:
                 program = read_program(path)
                 result = trajgen.convert(program, mach, options, progress=progress, **runs)
-                out = target_file or outdir / (path.stem + trajgen.io.extension(fmt))
+                name = path.stem + trajgen.io.extension(fmt)
+                out = target_file or (trajgen.io.url_join(outdir, name)
+                                      if isinstance(outdir, str) else outdir / name)
                 progress("write", 0, 1)
                 written = result.write(out, fmt, **write_options)
             for w in result.warnings:
@@ -419,11 +434,11 @@ def tune(
 
 @app.command(short_help="Convert a library of programs in parallel, with a manifest.")
 def batch(
-    inputs: List[Path] = typer.Argument(..., metavar="INPUT",
-                                        help="Programs, folders (recursive) or text files "
-                                             "listing programs."),
+    inputs: List[str] = typer.Argument(..., help="Programs, folders (recursive) or text "
+                                                 "files listing programs; or fsspec URLs "
+                                                 "(s3://bucket/cam/)."),
     machine: Optional[Path] = typer.Option(None, "-m", "--machine", help="Machine file."),
-    outdir: Path = OUTDIR_OPTION,
+    outdir: str = OUTDIR_OPTION,
     period: float = PERIOD_OPTION,
     fmt: str = FORMAT_OPTION,
     retime: str = typer.Option("feed", "--retime",
@@ -450,7 +465,9 @@ def batch(
     if workers is not None and workers < 1:
         raise typer.BadParameter("--workers must be >= 1")
     _check_numbers(period=period)
-    created = _check_outdir(outdir)
+    from trajgen.io import is_url
+
+    created = False if is_url(outdir) else _check_outdir(Path(outdir))
     import time
 
     bar = None if json_lines else _progress(quiet, 0)
@@ -468,9 +485,14 @@ def batch(
         if rec["status"] != "ok" and not json_lines:
             _err(_naming(rec["input"], rec["error"]))
 
-    with _guarded(), _removed_if_empty(outdir if created else None):
+    # the workers need nothing from the script that started this command: spawn must not
+    # run it again (a wrapper without an ``if __name__ == "__main__"`` guard would)
+    vars(sys.modules["__main__"]).pop("__file__", None)
+    with _guarded(), _removed_if_empty(Path(outdir) if created else None):
         import trajgen
+        from trajgen.io import url_join
 
+        manifest = url_join(outdir, "manifest.jsonl")
         if bar:
             bar.start()
         try:
@@ -478,6 +500,10 @@ def batch(
                                     scheduler=scheduler, resume=resume, fail_fast=fail_fast,
                                     on_record=on_record, retime=retime, compensate=compensate,
                                     period=period, format=fmt)
+        except KeyboardInterrupt:
+            _err(f"trajgen: interrupted; {manifest} keeps what was done: run again with "
+                 "--resume to go on")
+            raise typer.Exit(2)
         finally:
             if bar:
                 bar.stop()
@@ -485,7 +511,7 @@ def batch(
     line = (f"{len(summary.records)} inputs: {summary.ok} ok ({summary.skipped} skipped as "
             f"done), {len(failed)} failed, {summary.seconds:.1f} s"
             + ("; stopped at the first failure" if summary.stopped else "")
-            + f"; manifest {outdir / 'manifest.jsonl'}")
+            + f"; manifest {manifest}")
     if json_lines:
         typer.echo(json.dumps({"event": "summary", "inputs": len(summary.records),
                                "ok": summary.ok, "skipped": summary.skipped,
