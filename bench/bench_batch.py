@@ -3,7 +3,9 @@ the cost of ``--resume`` on a finished batch, the dask per-task overhead and pay
 extrapolation to 32 workers on 8 hosts, and peak memory of client and worker on a large output.
 
 Run: ``python bench/bench_batch.py [programs] [retime]`` (default 200 generated CAM-like
-X-Y programs of 40 lines and arcs, ``toppra``, the default machine). Each configuration converts the same
+X-Y programs of 40 lines and arcs, ``toppra`` uncompensated, the default machine; the bench
+measures the batch's machinery, so it asks for a fast method by name with
+``allow_limit_exceed``: TOPP-RA does not keep the jerk). Each configuration converts the same
 programs into a fresh folder (the worker start-up is part of the time, as for a user); the
 outputs of every configuration must be the same bytes. Targets: close to 2x with 2 workers on
 a 2-core machine (pool and dask); resume on a finished batch under 5 % of a fresh run.
@@ -23,6 +25,10 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 import trajgen  # noqa: E402
+
+#: the throughput of the batch, not of a method: uncompensated, the limits TOPP-RA (or feed)
+#: leaves behind written with a warning instead of an error
+MECHANICS = {"compensate": "none", "allow_limit_exceed": True}
 
 
 def small_program(seed: int, moves: int = 40) -> str:
@@ -64,7 +70,8 @@ def dask_overhead(n: int = 200) -> tuple[float, int, float]:
 
     tb = sys.modules["trajgen.batch"]
     task = {"input": "x.nc", "program": small_program(0).encode(), "input_sha256": "",
-            "machine": None, "machine_sha256": "bench-tiny", "options": dict(tb.DEFAULT_OPTIONS),
+            "machine": None, "machine_sha256": "bench-tiny",
+            "options": {**tb.DEFAULT_OPTIONS, **MECHANICS, "retime": "toppra"},
             "options_hash": "", "output": "x", "outdir": None}
     tiny = {**task, "program": b"G21 G90 G1 X1 Y1 F600\nG1 X2\nM2\n"}
     payload = len(pickle.dumps(task))
@@ -107,7 +114,7 @@ def main(n: int = 200, retime: str = "toppra") -> None:
         for k in range(n):
             text = small_program(k)
             (lib / f"p{k:04d}.nc").write_text(text)
-        options = dict(retime=retime, period=1e-3)
+        options = dict(retime=retime, period=1e-3, **MECHANICS)
         times, digests = {}, {}
         for executor in ("process", "dask"):
             for workers in (1, 2):
@@ -171,7 +178,8 @@ def memory(mb: float = 200.0) -> None:
             base = _vmhwm_kb()
             worker_base = list(client.run(_vmhwm_kb).values())[0]
             s = trajgen.batch([work / "lib"], None, work / "out", executor="dask",
-                              scheduler=cluster.scheduler_address, max_samples=10 ** 9)
+                              scheduler=cluster.scheduler_address, max_samples=10 ** 9,
+                              retime="feed", **MECHANICS)
             worker = list(client.run(_vmhwm_kb).values())[0]
         size = (work / "out" / "long.csv").stat().st_size if s.ok else 0
         print(f"one output of {size / 1e6:.0f} MB sent back in {tb.CHUNK >> 20} MB chunks: "

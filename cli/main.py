@@ -441,10 +441,9 @@ def batch(
     outdir: str = OUTDIR_OPTION,
     period: float = PERIOD_OPTION,
     fmt: str = FORMAT_OPTION,
-    retime: str = typer.Option("feed", "--retime",
-                               help="Time law: " + ", ".join(RETIME_CHOICES) + "."),
-    compensate: str = typer.Option("none", "--compensate",
-                                   help="Pre-warp: " + ", ".join(COMPENSATE_CHOICES) + "."),
+    retime: str = RETIME_OPTION,
+    compensate: str = COMPENSATE_OPTION,
+    allow_limit_exceed: bool = ALLOW_EXCEED_OPTION,
     workers: Optional[int] = typer.Option(None, "--workers",
                                           help="Processes (default: the number of cores)."),
     executor: str = typer.Option("process", "--executor", help="process or dask."),
@@ -484,6 +483,8 @@ def batch(
                        description=f"{Path(rec['input']).name} ({rate:.2g} files/s)")
         if rec["status"] != "ok" and not json_lines:
             _err(_naming(rec["input"], rec["error"]))
+        for w in rec.get("limits_exceeded") or ():
+            _err(f"{rec['input']}: warning: {w}")
 
     # the workers need nothing from the script that started this command: spawn must not
     # run it again (a wrapper without an ``if __name__ == "__main__"`` guard would)
@@ -499,7 +500,8 @@ def batch(
             summary = trajgen.batch(inputs, machine, outdir, workers=workers, executor=executor,
                                     scheduler=scheduler, resume=resume, fail_fast=fail_fast,
                                     on_record=on_record, retime=retime, compensate=compensate,
-                                    period=period, format=fmt)
+                                    allow_limit_exceed=allow_limit_exceed, period=period,
+                                    format=fmt)
         except KeyboardInterrupt:
             _err(f"trajgen: interrupted; {manifest} keeps what was done: run again with "
                  "--resume to go on")

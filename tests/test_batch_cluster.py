@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import MACHINES, TOOLPATHS
+from conftest import MACHINES, toolpath
 
 pytest.importorskip("distributed")
 EXE = shutil.which("trajgen") or str(Path(sys.executable).parent / "trajgen")
@@ -129,12 +129,12 @@ def test_batch_on_a_loopback_cluster_sharing_no_files(cluster, tmp_path):
     lib = root / "lib"
     lib.mkdir()
     for k in range(6):
-        shutil.copy(TOOLPATHS / "sato_ellipse.nc", lib / f"p{k}.nc")
+        shutil.copy(toolpath("sato_ellipse"), lib / f"p{k}.nc")
     (lib / "p9_poison.nc").write_text("(POISON)\nG21 G90 G1 X1 Y1 F600\nM2\n")
     out = root / "out"
     cmd = [EXE, "batch", str(lib), "-o", str(out), "-m", str(root / "xyc_urdf.toml"),
-           "--executor", "dask", "--scheduler", address, "--retime", "toppra", "--period",
-           "0.005", "--json"]
+           "--executor", "dask", "--scheduler", address, "--retime", "toppra", "--compensate",
+           "none", "--allow-limit-exceed", "--period", "0.005", "--json"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             cwd=root, start_new_session=True)
     try:
@@ -168,6 +168,7 @@ def test_batch_on_a_loopback_cluster_sharing_no_files(cluster, tmp_path):
     import trajgen
 
     ref = trajgen.convert(lib / "p0.nc", root / "xyc_urdf.toml", retime="toppra",
+                          compensate="none", allow_limit_exceed=True,
                           period=0.005).write(tmp_path / "ref.csv").read_bytes()
     ok = [r for r in lines if r["status"] == "ok"]
     assert sorted(Path(r["output"]).name for r in ok) == [f"p{k}.csv" for k in range(6)]
@@ -188,10 +189,10 @@ def test_workers_write_a_url_target_themselves_and_resume_by_hashes(cluster, tmp
     lib = root / "lib"
     lib.mkdir()
     for k in range(3):
-        shutil.copy(TOOLPATHS / "sato_xc_circle.nc", lib / f"c{k}.nc")
+        shutil.copy(toolpath("sato_xc_circle"), lib / f"c{k}.nc")
     store = f"file://{tmp_path / 'store' / 'out'}"
     cmd = [EXE, "batch", str(lib), "-o", store, "--executor", "dask", "--scheduler", address,
-           "--period", "0.01", "--json"]
+           "--retime", "sato", "--compensate", "none", "--period", "0.01", "--json"]
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=root)
     assert r.returncode == 0, r.stderr
     lines = [json.loads(x) for x in (tmp_path / "store" / "out" / "manifest.jsonl")

@@ -64,7 +64,8 @@ def test_a_killed_worker_fails_nothing_and_resume_skips_all(tmp_path):
     # (see the report); pip's console script has the guard
     script = ("import sys, trajgen\n"
               "s = trajgen.batch([sys.argv[1]], None, sys.argv[2], workers=2, "
-              "retime='toppra', compensate='none', period=0.002)\n"
+              "retime='toppra', compensate='none', allow_limit_exceed=True, "
+              "period=0.002)\n"
               "print(s.ok, len(s.failed))\n"
               "sys.exit(2 if s.failed else 0)\n")
     proc = subprocess.Popen([sys.executable, "-c", script, str(lib), str(out)],
@@ -92,7 +93,7 @@ def test_a_killed_worker_fails_nothing_and_resume_skips_all(tmp_path):
               for r in lines}
     assert len(bodies) == 1
     again = trajgen.batch([lib], None, out, workers=1, retime="toppra", compensate="none",
-                          period=0.002, resume=True)
+                          allow_limit_exceed=True, period=0.002, resume=True)
     assert again.skipped == 6 and again.ok == 6
 
 
@@ -109,7 +110,7 @@ def test_cli_fail_fast_stops_at_the_first_failure(tmp_path):
     lib = _library(tmp_path)
     out = tmp_path / "out"
     r = subprocess.run([EXE, "batch", str(lib), "-o", str(out), "--workers", "1", "--period",
-                        "0.01", "--retime", "feed", "--compensate", "none", "--fail-fast"],
+                        "0.01", "--retime", "sato", "--compensate", "none", "--fail-fast"],
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 2, r.stderr
     assert "stopped at the first failure" in r.stdout
@@ -120,7 +121,7 @@ def test_cli_fail_fast_stops_at_the_first_failure(tmp_path):
     assert (out / "a.csv").exists() and not (out / "c.csv").exists()
     # without it the batch goes on past the failure
     r = subprocess.run([EXE, "batch", str(lib), "-o", str(tmp_path / "all"), "--workers", "1",
-                        "--period", "0.01", "--retime", "feed", "--compensate", "none"],
+                        "--period", "0.01", "--retime", "sato", "--compensate", "none"],
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 2 and (tmp_path / "all" / "c.csv").exists()
 
@@ -129,7 +130,8 @@ def test_cli_batch_with_compensate_writes_what_convert_writes(tmp_path):
     lib = tmp_path / "lib"
     lib.mkdir()
     shutil.copy(toolpath("sato_ellipse"), lib / "a.nc")
-    options = ["--period", "0.01", "--retime", "feed", "--compensate", "static"]
+    options = ["--period", "0.01", "--retime", "feed", "--compensate", "static",
+               "--allow-limit-exceed"]
     r = subprocess.run([EXE, "batch", str(lib), "-o", str(tmp_path / "b"), "--workers", "1",
                         *options, "-q"], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
@@ -156,13 +158,13 @@ def test_the_manifest_rewrite_is_atomic(tmp_path, monkeypatch):
     monkeypatch.setattr(os, "replace", failing)
     with pytest.raises((OSError, trajgen.errors.TrajgenError)):
         trajgen.batch([lib], None, out, workers=1, period=0.01, retime="feed",
-                      compensate="none")
+                      compensate="none", allow_limit_exceed=True)
     # the lines appended as the tasks finished are all there, whole, and nothing temporary
     lines = manifest(out)
     assert sorted(Path(x["input"]).name for x in lines) == ["a.nc", "b.nc", "c.nc"]
     assert not [p for p in out.iterdir() if p.name.endswith(".part")]
     monkeypatch.undo()
     again = trajgen.batch([lib], None, out, workers=1, period=0.01, retime="feed",
-                          compensate="none", resume=True)
+                          compensate="none", allow_limit_exceed=True, resume=True)
     assert again.skipped == 2
     assert [Path(x["input"]).name for x in manifest(out)] == ["a.nc", "b.nc", "c.nc"]

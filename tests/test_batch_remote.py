@@ -13,10 +13,12 @@ import fsspec
 import pytest
 
 import trajgen
-from conftest import MACHINES, TOOLPATHS
+from conftest import MACHINES, toolpath
 
 tb = sys.modules["trajgen.batch"]     # the module (trajgen.batch is also the function)
 BAD = b"G21 G90\nG1 X10 Y10 F100\nG1 X20 Q\n"
+#: batch mechanics on a fast method that keeps every limit on these programs (Sato's)
+FAST = {"retime": "sato", "compensate": "none", "period": 0.01}
 
 
 @pytest.fixture
@@ -33,8 +35,8 @@ def mem():
 
 
 def put_library(fs) -> dict:
-    programs = {"cam/ellipse.nc": (TOOLPATHS / "sato_ellipse.nc").read_bytes(),
-                "cam/sub/circle.ngc": (TOOLPATHS / "sato_xc_circle.nc").read_bytes(),
+    programs = {"cam/ellipse.nc": (toolpath("sato_ellipse")).read_bytes(),
+                "cam/sub/circle.ngc": (toolpath("sato_xc_circle")).read_bytes(),
                 "cam/sub/bad.nc": BAD, "cam/notes.md": b"not a program"}
     for key, data in programs.items():
         fs.pipe_file("/" + key, data)
@@ -47,7 +49,7 @@ def local_digests(tmp_path, programs) -> dict:
     for key, data in programs.items():
         (lib / key).parent.mkdir(parents=True, exist_ok=True)
         (lib / key).write_bytes(data)
-    s = trajgen.batch([lib / "cam"], None, tmp_path / "ref_out", workers=1, period=0.01)
+    s = trajgen.batch([lib / "cam"], None, tmp_path / "ref_out", workers=1, **FAST)
     return {Path(r["output"]).relative_to(tmp_path / "ref_out").as_posix(): r["output_sha256"]
             for r in s.records if r["status"] == "ok"}
 
@@ -58,7 +60,7 @@ def local_digests(tmp_path, programs) -> dict:
 def test_memory_round_trip_same_bytes_as_local(tmp_path, mem, workers, executor, scheduler):
     programs = put_library(mem)
     s = trajgen.batch(["memory://cam/"], None, "memory://out/", workers=workers,
-                      executor=executor, scheduler=scheduler, period=0.01)
+                      executor=executor, scheduler=scheduler, **FAST)
     assert s.ok == 2 and [r["input"] for r in s.failed] == ["memory://cam/sub/bad.nc"]
     assert s.failed[0]["error"].startswith("memory://cam/sub/bad.nc:3:")
     got = {r["output"][len("memory://out/"):]: r["output_sha256"] for r in s.records
@@ -74,13 +76,13 @@ def test_memory_round_trip_same_bytes_as_local(tmp_path, mem, workers, executor,
 
 def test_memory_resume_by_hashes(tmp_path, mem):
     put_library(mem)
-    first = trajgen.batch(["memory://cam/"], None, "memory://out/", workers=1, period=0.01)
-    again = trajgen.batch(["memory://cam/"], None, "memory://out/", workers=1, period=0.01,
+    first = trajgen.batch(["memory://cam/"], None, "memory://out/", workers=1, **FAST)
+    again = trajgen.batch(["memory://cam/"], None, "memory://out/", workers=1, **FAST,
                           resume=True)
     assert again.skipped == 2 and again.ok == 2
     mem.pipe_file("/out/ellipse.csv", b"edited")                       # a damaged output
-    mem.pipe_file("/cam/sub/circle.ngc", (TOOLPATHS / "sato_ellipse.nc").read_bytes())
-    third = trajgen.batch(["memory://cam/"], None, "memory://out/", workers=1, period=0.01,
+    mem.pipe_file("/cam/sub/circle.ngc", (toolpath("sato_ellipse")).read_bytes())
+    third = trajgen.batch(["memory://cam/"], None, "memory://out/", workers=1, **FAST,
                           resume=True)
     assert third.skipped == 0 and third.ok == 2
     assert mem.cat_file("/out/ellipse.csv").startswith(b"# format")
@@ -96,16 +98,19 @@ def test_a_task_needs_none_of_the_clients_files(tmp_path):
     client.mkdir()
     for name in ("xyc_urdf.toml", "xyc.urdf"):
         shutil.copy(MACHINES / name, client / name)
-    shutil.copy(TOOLPATHS / "sato_ellipse.nc", client / "part.nc")
+    shutil.copy(toolpath("sato_ellipse"), client / "part.nc")
     machine = trajgen.load_machine(client / "xyc_urdf.toml")
     spec = tb.machine_spec(client / "xyc_urdf.toml")
     assert sorted(spec["files"]) == ["xyc.urdf", "xyc_urdf.toml"]
-    reference = trajgen.convert(client / "part.nc", machine, period=0.01).write(
+    # feed, asked for with its limits exceeded: 1 s on the URDF machine (Sato's takes 12 s)
+    options = {"retime": "feed", "compensate": "none", "allow_limit_exceed": True,
+               "period": 0.01}
+    reference = trajgen.convert(client / "part.nc", machine, **options).write(
         tmp_path / "ref.csv").read_bytes()
     task = {"input": str(client / "part.nc"), "program": (client / "part.nc").read_bytes(),
             "input_sha256": hashlib.sha256((client / "part.nc").read_bytes()).hexdigest(),
             "machine": spec, "machine_sha256": machine.sha256,
-            "options": {**tb.DEFAULT_OPTIONS, "period": 0.01}, "options_hash": "x",
+            "options": {**tb.DEFAULT_OPTIONS, **options}, "options_hash": "x",
             "output": "part.csv", "outdir": None}
     shutil.rmtree(client)
     tb._MACHINES.pop(machine.sha256, None)
@@ -135,9 +140,9 @@ def test_large_outputs_are_streamed_back_in_chunks(tmp_path, mem, monkeypatch):
 
     monkeypatch.setattr(tb, "read_chunk", spy)
     put_library(mem)
-    s = trajgen.batch(["memory://cam/"], None, "memory://out/", workers=1, period=0.01)
+    s = trajgen.batch(["memory://cam/"], None, "memory://out/", workers=1, **FAST)
     # workers=1 runs here and writes memory:// itself; send back through _deliver instead
-    rec = tb.run_task({**s.records[0], "program": (TOOLPATHS / "sato_ellipse.nc").read_bytes(),
+    rec = tb.run_task({**s.records[0], "program": (toolpath("sato_ellipse")).read_bytes(),
                        "machine": None, "output": "ellipse.csv", "outdir": None})
     spool = rec["_spool"]
     assert "_data" not in rec and rec["_size"] > 3 * 4096

@@ -24,7 +24,9 @@ tasks per worker thread are in flight, so a library's programs are not all in me
 for a folder; rewritten atomically every 5 s on a store that cannot append), so an interrupted
 batch keeps what it did; at the end it is rewritten in input order, one line per input. A line
 holds the input path and sha256, the machine sha256, the options and their hash, ``status`` ok
-or error, the one-line ``error``, the cycle time, the peak axis velocity, acceleration and
+or error, the one-line ``error`` (a limit the output would exceed is a ``LimitError`` line
+unless ``allow_limit_exceed``), ``limits_exceeded`` (the warnings of an output written with
+``allow_limit_exceed``, one per exceeded limit), the cycle time, the peak axis velocity, acceleration and
 jerk, the output path and sha256 and the seconds taken. ``resume`` skips an input whose last
 line is ok with the same input, machine and options hashes and whose output still has the
 recorded sha256 (hashes, never modification times, so it works on any store).
@@ -39,12 +41,17 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path as FsPath
 
+from .retime import DEFAULT_METHOD
+
 __all__ = ["batch", "BatchSummary", "collect_inputs", "EXTENSIONS", "MANIFEST"]
 
 EXTENSIONS = (".nc", ".ngc", ".gcode", ".tap", ".cnc", ".g", ".mpf", ".iso")
 LIST_SUFFIXES = (".txt", ".lst", ".list")
 MANIFEST = "manifest.jsonl"
-DEFAULT_OPTIONS = {"retime": "feed", "compensate": "none", "period": 1e-3, "format": "csv"}
+#: convert's defaults, written out (a manifest records them and the options hash covers them,
+#: so that the API and the CLI hash the same job alike and a resume knows what was meant)
+DEFAULT_OPTIONS = {"retime": DEFAULT_METHOD, "compensate": "auto", "allow_limit_exceed": False,
+                   "period": 1e-3, "format": "csv"}
 
 
 @dataclass
@@ -214,8 +221,8 @@ def _error_record(task: dict, error: str = "") -> dict:
     """A task's manifest line before (or without) a result."""
     record = {k: task[k] for k in ("input", "input_sha256", "machine_sha256", "options",
                                    "options_hash")}
-    record.update(status="error", error=error, duration_s=None, peaks=None, output=None,
-                  output_sha256=None, seconds=None)
+    record.update(status="error", error=error, limits_exceeded=[], duration_s=None, peaks=None,
+                  output=None, output_sha256=None, seconds=None)
     return record
 
 
@@ -309,7 +316,9 @@ def run_task(task: dict, machine=_FROM_TASK) -> dict:
         record.update(status="ok", duration_s=result.summary["duration_s"],
                       peaks={name: {k: a[k] for k in ("v_peak", "a_peak", "j_peak")}
                              for name, a in result.summary["axes"].items()},
-                      output=output, output_sha256=digest)
+                      output=output, output_sha256=digest,
+                      limits_exceeded=[w.splitlines()[0] for w in result.warnings
+                                       if w.startswith("limit exceeded")])
     except USER_ERRORS as exc:
         record["error"] = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
     except Exception as exc:  # noqa: BLE001 - one bad input must not stop the batch
@@ -477,7 +486,13 @@ def batch(inputs, machine=None, outdir="out", *, workers: int | None = None,
     on_record : callable(record, done, total), optional
         Called in this process as each task finishes (progress).
     **options
-        ``convert`` options (``retime``, ``compensate``, ``period``, ...) and ``format``.
+        ``convert`` options and ``format``; unset ones are convert's defaults
+        (:data:`DEFAULT_OPTIONS`): ``retime=trajgen.retime.DEFAULT_METHOD`` (jerk-limited),
+        ``compensate="auto"`` (the default strategy with the machine's servo models, none
+        without), ``allow_limit_exceed=False``: an output that would exceed an axis's
+        velocity, acceleration, jerk or stroke is that input's ``LimitError`` line in the
+        manifest (the other inputs go on); with ``allow_limit_exceed=True`` it is written,
+        the exceeded limits in its header and the record's ``limits_exceeded``.
 
     Returns
     -------
