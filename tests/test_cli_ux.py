@@ -267,48 +267,16 @@ def test_cli_shows_the_bar_on_a_terminal_only(tmp_path, short):
 
 # -- the README's examples ------------------------------------------------------------------
 
-#: the README's Python API example (README.md, "Python API"), run as written from a clone's
-#: root: keep the two the same
-README_EXAMPLE = '''\
-import trajgen
+def _readme_python_example() -> str:
+    """The README's Python API example (README.md, "## Python API", its first python block):
+    the test runs the text a user reads, so the two cannot drift apart."""
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    section = text[text.index("## Python API"):]
+    start = section.index("```python\n") + len("```python\n")
+    return section[start:section.index("```", start)]
 
 
-def main():
-    program = trajgen.parse("data/toolpaths/sato_xyc/sato_ellipse.nc")   # one row a move
-    machine = trajgen.load_machine("data/machines/sato_xyc.toml")  # or default_machine()
-    result = trajgen.convert(program, machine, period=1e-3, retime="toppra",
-                             compensate="none")
-    print(result.summary["duration_s"], result.summary["axes"]["C"]["a_peak"])
-    result.write("out/sato_ellipse.csv")    # or "out/" (named after the source), .npz, .stream
-    commands = result.trajectory             # t[n], values[n, m] in mm and rad, names, units
-    print(commands.names, commands.values.shape)
-
-    # pre-warped for the machine's servo models, checked against the limits the time law
-    # keeps, and run through the machine's digital twin
-    inv = trajgen.convert(program, machine, retime="toppra", compensate="inverse",
-                          allow_limit_scale=True)
-    sim = trajgen.simulate(inv, machine, program, out_dir="out/ellipse_report")
-    print(sim.metrics["contour_error_max_um"], "um")
-
-    # servo parameters from a run log: here the twin's log of a constant-velocity X move
-    ramp = "G21 G90 G0 X0 Y0 Z0 C0\\nG1 X100 F3000\\nM2\\n"
-    trajgen.simulate(trajgen.convert(ramp, machine), machine, ramp, log="out/run.csv")
-    est = trajgen.identify("out/run.csv", "X", "ramp", machine)     # {"Kpp": Estimate}
-    print(est["Kpp"].value, machine.servo["X"]["Kpp"])
-
-    try:                                     # every user error is a TrajgenError: one line
-        trajgen.convert("G21 G90 G1 X0 Y0 F600\\nG1 X900\\n", machine)
-    except trajgen.TrajgenError as err:
-        print(err)
-
-    summary = trajgen.batch(["data/toolpaths/sato_xyc"], machine, "out/batch", workers=2,
-                            retime="toppra")
-    print(summary.ok, "converted,", len(summary.failed), "failed")
-
-
-if __name__ == "__main__":    # batch starts worker processes (spawn): work under this guard
-    main()
-'''
+README_EXAMPLE = _readme_python_example()
 
 
 def _clone(tmp_path) -> Path:

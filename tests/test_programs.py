@@ -114,3 +114,20 @@ def test_cli_check_never_prints_a_traceback():
     assert "Traceback" not in r.stderr and "internal error" not in r.stderr
     for line in r.stderr.splitlines():
         assert LOCATED.match(line), line
+
+
+def test_m0_pauses_are_marked_in_the_command_file_at_rest(tmp_path):
+    """Each pause is listed in the header with its sample, and the machine is at rest there
+    (an exact stop: the time law restarts from rest after the operator's cycle start)."""
+    result = trajgen.convert(HERE / "tool_changes_m0.nc", retime="sato", compensate="none")
+    text = result.write(tmp_path / "m0.csv").read_text()
+    header = next(line for line in text.splitlines() if line.startswith("# pauses: "))
+    marks = re.findall(r"M(\d+) after line (\d+) at [0-9.]+ s \(sample (\d+)\)", header)
+    assert [m[0] for m in marks] == ["0", "1"], header
+    values = result.trajectory.values
+    for _, _, sample in marks:
+        k = int(sample)
+        # at rest there: the speeds into and out of the sample are those of a jerk-limited
+        # stop and start one period away (under 0.01 mm/s), not a feed of 100s of mm/s
+        step = np.abs(np.diff(values[k - 1:k + 2], axis=0)).max() / 1e-3     # 1 ms period
+        assert step < 0.01, (k, step)

@@ -156,6 +156,32 @@ def _header(prog: Program, mach: Machine, options: ConvertOptions, law: TimeLaw)
     }
 
 
+def pauses(prog: Program, path: Path, law: TimeLaw) -> str:
+    """The program's M0 / M1 / M60 pauses as the command file records them:
+    ``"M0 after line 9 at 6.225 s (sample 6225); ..."`` ("" when it has none). Each is an exact
+    stop: the machine is at rest at that sample, where the operator's cycle start resumes."""
+    code = getattr(prog, "pause", None)
+    if code is None or not np.any(code >= 0):
+        return ""
+    out = []
+    for move in np.flatnonzero(code >= 0):
+        segs = np.flatnonzero(path.move == move)
+        if not segs.size:
+            continue
+        end = float(path.s0[segs[-1]] + path.length[segs[-1]])
+        lo, hi = 0, law.n_samples - 1          # the first sample at the stop (s is monotone)
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if law.evaluate(np.array([mid * law.period]))[0][0] >= end - 1e-9:
+                hi = mid
+            else:
+                lo = mid + 1
+        sample = lo
+        out.append(f"M{int(code[move])} after line {int(prog.line[move])} at "
+                   f"{sample * law.period:.6g} s (sample {sample})")
+    return "; ".join(out)
+
+
 def convert(program, machine=None, options: ConvertOptions | None = None, *, run_log=None,
             learn_from=None, progress=None, **kwargs) -> ConvertResult:
     """Convert a program into machine-axis commands at the servo period.
@@ -259,6 +285,9 @@ def convert(program, machine=None, options: ConvertOptions | None = None, *, run
         final = build(**{**used, "compensate": strategy, "smooth": ref.widths,
                          "time_scale": scale})
         meta = _header(prog, mach, final, current)
+        marks = pauses(prog, geometry, current)
+        if marks:
+            meta["pauses"] = marks
         if learn_from is not None:
             meta["compensate"] = "learned"
         return meta, final
