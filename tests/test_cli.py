@@ -28,7 +28,7 @@ def test_help_lists_the_commands():
 
 def test_convert_writes_a_command_file(tmp_path):
     r = run("convert", toolpath("sato_xc_circle"), "-o", tmp_path, "--period", "0.01",
-            "--retime", "feed", "--compensate", "none")
+            "--retime", "feed", "--compensate", "none", "--allow-limit-exceed")
     assert r.returncode == 0, r.stderr
     out = tmp_path / "sato_xc_circle.csv"
     assert out.exists()
@@ -39,7 +39,8 @@ def test_convert_writes_a_command_file(tmp_path):
 @pytest.mark.parametrize("fmt,ext", [("npz", ".npz"), ("gcode", ".ngc")])
 def test_convert_formats(tmp_path, fmt, ext):
     r = run("convert", toolpath("sato_ellipse"), "-o", tmp_path, "--format", fmt,
-            "--period", "0.01", "-q", "--retime", "feed", "--compensate", "none")
+            "--period", "0.01", "-q", "--retime", "feed", "--compensate", "none",
+            "--allow-limit-exceed")
     assert r.returncode == 0, r.stderr
     assert (tmp_path / f"sato_ellipse{ext}").exists()
     assert r.stdout == ""
@@ -91,7 +92,8 @@ def test_unknown_option_value_is_a_usage_error():
 
 def test_limit_override_parsing(tmp_path):
     r = run("convert", toolpath("sato_ellipse"), "-o", tmp_path, "--limit", "C.j_max=100",
-            "--period", "0.01", "-q", "--retime", "feed", "--compensate", "none")
+            "--period", "0.01", "-q", "--retime", "feed", "--compensate", "none",
+            "--allow-limit-exceed")
     assert r.returncode == 0, r.stderr
     assert "C v=180 a=360 j=100 deg/s^k" in (tmp_path / "sato_ellipse.csv").read_text()
     r = run("convert", toolpath("sato_ellipse"), "--limit", "C.j_max")
@@ -157,7 +159,7 @@ def test_identify_write_puts_the_estimate_into_the_machine_file(tmp_path):
 
 def test_convert_with_a_compensation_records_it(tmp_path):
     r = run("convert", toolpath("sato_ellipse"), "-o", tmp_path, "--period", "0.01",
-            "--retime", "feed", "--compensate", "static")
+            "--retime", "feed", "--compensate", "static", "--allow-limit-exceed")
     assert r.returncode == 0, r.stderr
     header = (tmp_path / "sato_ellipse.csv").read_text().split("\n", 40)
     assert "# compensate: static" in header and any(h.startswith("# smooth: ") for h in header)
