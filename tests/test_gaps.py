@@ -34,7 +34,7 @@ def cli(*args, env=None, timeout=300):
 ERRORS = {
     # error type: (program, extra options, what the line says)
     "LimitError": ("G21 G90 G0 X0 Y0 C0\nG0 X300\nM2\n", ["--retime", "toppra"],
-                   r"^axis X: position 300 mm exceeds the limit 200 mm "
+                   r"^.*p\.nc: axis X: position 300 mm exceeds the limit 200 mm "
                    r"\(the path at line 2 leaves the stroke\)$"),
     "KinematicsError": ("G21 G90 G0 X0 Y0 Z800\nG1 X500 F1200\nM2\n",
                         ["--retime", "feed", "-m", MACHINES / "hexapod.toml"],
@@ -44,7 +44,8 @@ ERRORS = {
                     r"line 2: the rapid takes at least 1e\+04 s .*more than max_samples 200,000"),
     "ProgramTooLongError": ("G21 G0 X0\nG1 X100 F1\nM2\n",
                             ["--retime", "feed", "--max-samples", "1000"],
-                            r"^.*p\.nc: the command would have [\d,]+ samples .*more than "
+                            r"^.*p\.nc: the command would have (at least )?[\d,]+ samples "
+                            r".*more than "
                             r"max_samples 1,000"),
 }
 
@@ -119,7 +120,7 @@ def _read_ngc(path):
 
 def test_gcode_tol_merges_blocks_within_the_tolerance(tmp_path):
     args = ["convert", toolpath("sato_xc_circle"), "--format", "gcode", "--period", "0.01",
-            "--retime", "feed", "--compensate", "none", "-q"]
+            "--retime", "feed", "--compensate", "none", "-q", "--allow-limit-exceed"]
     assert cli(*args, "-o", tmp_path / "fine").returncode == 0
     r = cli(*args, "-o", tmp_path / "merged", "--gcode-tol", "0.01")
     assert r.returncode == 0, r.stderr
@@ -138,34 +139,36 @@ def test_gcode_tol_merges_blocks_within_the_tolerance(tmp_path):
 
 def test_corner_too_sharp_to_blend_is_a_warning_and_an_exact_stop(tmp_path):
     text = "G21 G90 G0 X0 Y0 C0\nG64 P0.0001\nG1 X20 F3000\nY20\nX0\nM2"
-    r = trajgen.convert(text, retime="toppra", compensate="none")
+    # jerk-optimal: a time law that keeps every limit (toppra's jerk is refused now)
+    r = trajgen.convert(text, retime="jerk-optimal", compensate="none")
     assert r.warnings == ["line 3: 2 corner(s) too sharp to blend within 0.0001 mm / "
                           "0.0001 rad are exact stops"]
     poses = r.machine.kinematics.forward(r.trajectory.values)
     for corner in ([20.0, 0.0], [20.0, 20.0]):           # the tool goes through both corners
         assert np.linalg.norm(poses[:, :2] - corner, axis=1).min() < 1e-9
-    blended = trajgen.convert(text.replace("P0.0001", "P0.05"), retime="toppra",
+    blended = trajgen.convert(text.replace("P0.0001", "P0.05"), retime="jerk-optimal",
                               compensate="none")
     assert not any("too sharp" in w for w in blended.warnings)
     assert blended.summary["duration_s"] < r.summary["duration_s"]
 
 
-@pytest.mark.xfail(strict=True, reason="the CLI's convert never prints a result's warnings "
-                   "(README: 'stays an exact stop, with a warning')")
 def test_cli_prints_the_corner_too_sharp_warning(tmp_path):
     text = "G21 G90 G0 X0 Y0 C0\nG64 P0.0001\nG1 X20 F3000\nY20\nX0\nM2"
     source = tmp_path / "sharp.nc"
     source.write_text(text)
-    res = cli("convert", source, "-o", tmp_path, "--retime", "toppra", "--compensate", "none")
-    assert res.returncode == 0 and (tmp_path / "sharp.csv").exists()
-    assert "too sharp to blend" in res.stdout + res.stderr
+    res = cli("convert", source, "-o", tmp_path, "--retime", "jerk-optimal", "--compensate",
+              "none")
+    assert res.returncode == 0 and (tmp_path / "sharp.csv").exists(), res.stderr
+    # on stderr as "PATH: warning: ...", one line
+    assert res.stderr.splitlines() == [f"{source}: warning: line 3: 2 corner(s) too sharp to "
+                                       "blend within 0.0001 mm / 0.0001 rad are exact stops"]
 
 
 def test_g64_p_in_inches_is_scaled_to_mm():
     # G20 G64 P0.001: 0.0254 mm. The corner at X2 (50.8 mm) is cut by more than 0.001 mm
     # (so P was not read as mm) and by no more than 0.0254 mm
     text = "G20 G90 G0 X0 Y0 C0\nG64 P0.001\nG1 X2 F120\nY2\nX0\nM2"
-    r = trajgen.convert(text, retime="toppra", compensate="none")
+    r = trajgen.convert(text, retime="jerk-optimal", compensate="none")
     assert r.path.original is not None
     poses = r.machine.kinematics.forward(r.trajectory.values)
     dist = np.linalg.norm(poses[:, :2] - [50.8, 0.0], axis=1).min()
