@@ -455,7 +455,9 @@ def simulate_compared(commands, machine, program, out_dir, *, progress=None,
         # has the commands' samples), sampled without the pre-warp
         law_of = commands if converted else sim.reference
         meta = dict(traj.metadata, compensate="none")
-        plain = stream(law_of.path, law_of.time_law, law_of.machine, meta).materialise()
+        # simulate's reference records no machine: the twin's has the same kinematics
+        plain = stream(law_of.path, law_of.time_law, law_of.machine if converted else mach,
+                       meta).materialise()
         baseline = _measure(plain, sim, mach, law_of)
         report("twin", 2, total)
     sim.baseline = baseline
