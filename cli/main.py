@@ -581,8 +581,10 @@ def learn(
             typer.echo(f"run {k}: contour error max {metrics['contour_error_max_um']:.4g} um, "
                        f"rms {metrics['contour_error_rms_um']:.4g} um")
 
-        opts = options.model_dump()
-        opts.pop("compensate")
+        # only what the command line set: the defaults (smooth=None) must not override
+        # learn's own (smooth=True for the start command)
+        opts = options.model_dump(exclude_unset=True)
+        opts.pop("compensate", None)
         result = trajgen.learn(program, machine, twin=twin, iterations=iterations,
                                start=options.compensate, log_dir=outdir, callback=report,
                                **{**opts, "retime": retime})
