@@ -28,6 +28,12 @@ SATO = MACHINES / "sato_xyc.toml"
 ARC = "G21 G90 G94 G17\nG0 X105 Y0 Z0 C0\nG3 X55 Y50 I-50 J0 F1000\nG1 X40 C30\nM2\n"
 
 
+# these tests measure what the compensations do to the error, not the limits: toppra and feed
+# do not keep the jerk, which convert refuses unless asked for by name
+OVER = dict(allow_limit_exceed=True)
+OVER_CLI = ["--allow-limit-exceed"]
+
+
 def cli(*args, timeout=300):
     return subprocess.run([EXE, *map(str, args)], capture_output=True, text=True,
                           timeout=timeout)
@@ -48,14 +54,15 @@ def setup(tmp_path_factory):
         doc["servo"][axis]["Kpp"] = float(doc["servo"][axis]["Kpp"]) * 0.8
     slow = folder / "slow.toml"
     slow.write_text(tomlkit.dumps(doc))
-    base = trajgen.convert(program, machine, retime="toppra", compensate="none", smooth=True,
+    base = trajgen.convert(program, machine, retime="toppra", **OVER, compensate="none",
+                           smooth=True,
                            timing_limits=head)
     return dict(folder=folder, program=program, machine=machine, head=head, slow=slow,
                 base=base)
 
 
 def _convert(setup, compensate, **kw):
-    return trajgen.convert(setup["program"], setup["machine"], retime="toppra",
+    return trajgen.convert(setup["program"], setup["machine"], retime="toppra", **OVER,
                            compensate=compensate, timing_limits=setup["head"], **kw)
 
 
@@ -86,7 +93,7 @@ def test_corrected_takes_k_from_the_run_log_and_varies_it_with_k_window(setup):
     from trajgen.errors import SimulationError
 
     with pytest.raises(SimulationError, match="samples, the commands have"):
-        trajgen.convert(setup["program"], setup["machine"], retime="toppra",
+        trajgen.convert(setup["program"], setup["machine"], retime="toppra", **OVER,
                         compensate="corrected", run_log=log)
 
 
@@ -150,7 +157,7 @@ def test_s1_s2_through_the_pipeline_cut_the_table_error(setup, tmp_path):
     without_s = trajgen.load_machine(bare)
     errors = {}
     for name, machine in (("with", with_s), ("without", without_s)):
-        r = trajgen.convert(program, machine, retime="toppra", compensate="inverse")
+        r = trajgen.convert(program, machine, retime="toppra", **OVER, compensate="inverse")
         # the twin is the one of the shipped file in both cases (its backlash and worm)
         errors[name] = trajgen.simulate(r, with_s, program, plots=False).metrics
     # RMS 0.67 against 2.62 um when written (the peak is X's friction at the start, which
@@ -163,7 +170,8 @@ def test_s1_s2_through_the_pipeline_cut_the_table_error(setup, tmp_path):
 def test_convert_learn_from_a_run_log_cuts_the_error(setup):
     folder, program = setup["folder"], setup["program"]
     out = folder / "learn_from"
-    first = cli("convert", program, "-o", out, "--retime", "toppra", "--compensate", "inverse",
+    first = cli("convert", program, "-o", out, *OVER_CLI, "--retime", "toppra",
+                "--compensate", "inverse",
                 "-q")
     assert first.returncode == 0, first.stderr
     log = out / "run1.csv"
@@ -171,7 +179,8 @@ def test_convert_learn_from_a_run_log_cuts_the_error(setup):
               "-o", out / "r1", "--log", log, "-q", "--no-plots")
     assert sim.returncode == 0, sim.stderr
     nxt = out / "next"
-    learned = cli("convert", program, "-o", nxt, "--retime", "toppra", "--compensate", "none",
+    learned = cli("convert", program, "-o", nxt, *OVER_CLI, "--retime", "toppra",
+                  "--compensate", "none",
                   "--learn-from", log, "-q")
     assert learned.returncode == 0, learned.stderr
     text = (nxt / "arc.csv").read_text()
@@ -190,8 +199,8 @@ def test_learn_twin_and_start_options(setup):
     program, slow = setup["program"], setup["slow"]
 
     def first_run(start):
-        r = cli("learn", program, "-m", SATO, "--twin", slow, "--start", start, "--retime",
-                "toppra", "--iterations", "1", "-o", setup["folder"] / f"learn_{start}")
+        r = cli("learn", program, "-m", SATO, "--twin", slow, "--start", start, *OVER_CLI,
+                "--retime", "toppra", "--iterations", "1", "-o", setup["folder"] / f"learn_{start}")
         assert r.returncode == 0, r.stderr
         line = next(x for x in r.stdout.splitlines() if x.startswith("run 1:"))
         return float(line.split("max ")[1].split()[0])
@@ -200,14 +209,15 @@ def test_learn_twin_and_start_options(setup):
     slow_machine = trajgen.load_machine(slow)
     runs = {}
     for start in ("none", "inverse"):
-        ref = trajgen.convert(program, SATO, retime="toppra", compensate=start, smooth=True)
+        ref = trajgen.convert(program, SATO, retime="toppra", **OVER, compensate=start, smooth=True)
         expect = trajgen.simulate(ref, slow_machine, program,
                                   plots=False).metrics["contour_error_max_um"]
         runs[start] = first_run(start)
         assert runs[start] == pytest.approx(expect, rel=1e-3), (start, runs[start], expect)
     assert abs(runs["inverse"] - runs["none"]) > 0.05 * runs["none"]
     # and the twin file did change the run: the compensator's own machine gives another error
-    own = trajgen.simulate(trajgen.convert(program, SATO, retime="toppra", compensate="none",
+    own = trajgen.simulate(trajgen.convert(program, SATO, retime="toppra", **OVER,
+                                           compensate="none",
                                            smooth=True), trajgen.load_machine(SATO), program,
                            plots=False).metrics["contour_error_max_um"]
     assert abs(own - runs["none"]) > 0.01 * runs["none"]
@@ -215,15 +225,16 @@ def test_learn_twin_and_start_options(setup):
 
 def test_cli_run_log_reaches_corrected(setup, tmp_path):
     program = setup["program"]
-    plain = trajgen.convert(program, SATO, retime="feed", compensate="none", smooth=True)
+    plain = trajgen.convert(program, SATO, retime="feed", **OVER, compensate="none", smooth=True)
     log = tmp_path / "run.csv"
     trajgen.simulate(plain, trajgen.load_machine(setup["slow"]), program, log=log,
                      plots=False)
-    r = cli("convert", program, "-o", tmp_path / "cli", "--retime", "feed", "--compensate",
+    r = cli("convert", program, "-o", tmp_path / "cli", *OVER_CLI, "--retime", "feed",
+            "--compensate",
             "corrected", "--run-log", log, "-q")
     assert r.returncode == 0, r.stderr
-    api = trajgen.convert(program, SATO, retime="feed", compensate="corrected", run_log=log)
+    api = trajgen.convert(program, SATO, retime="feed", **OVER, compensate="corrected", run_log=log)
     written = (tmp_path / "cli" / "arc.csv").read_bytes()
     assert written == api.write(tmp_path / "api.csv").read_bytes()
-    twin = trajgen.convert(program, SATO, retime="feed", compensate="corrected")
+    twin = trajgen.convert(program, SATO, retime="feed", **OVER, compensate="corrected")
     assert written != twin.write(tmp_path / "twin.csv").read_bytes()   # the log was used
