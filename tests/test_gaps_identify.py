@@ -178,7 +178,7 @@ def test_report_folder_is_not_left_half_written(tmp_path, monkeypatch):
     runner = CliRunner()
     res = runner.invoke(app, ["convert", str(toolpath("sato_xc_circle")), "-o",
                               str(tmp_path), "-q", "--period", "0.01", "--retime", "feed",
-                              "--compensate", "none"])
+                              "--compensate", "none", "--allow-limit-exceed"])
     assert res.exit_code == 0, res.output
     report = tmp_path / "report"
     args = ["simulate", str(tmp_path / "sato_xc_circle.csv"), "--reference",

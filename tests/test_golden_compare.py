@@ -36,9 +36,11 @@ def test_version_and_machine_hash_are_ignored_everything_else_is_not():
                        ("retime", "sato"), ("period_s", "0.001"), ("machine_file", "x.toml")):
         bad = golden.differences(FEED, _header(FEED, key, value), "feed")
         assert len(bad) == 1 and bad[0].startswith(f"header {key}: "), (key, bad)
-    extra = FEED.replace("# units:", "# smooth: 0.01\n# units:", 1)
+    # a field the golden file does not have (the header now writes smooth: false always)
+    assert "# gcode_tol_mm:" not in FEED
+    extra = FEED.replace("# units:", "# gcode_tol_mm: 0.01\n# units:", 1)
     assert golden.differences(FEED, extra, "feed") == \
-        ["header smooth: new (golden None, now '0.01')"]
+        ["header gcode_tol_mm: new (golden None, now '0.01')"]
 
 
 def test_closed_forms_are_tight_solvers_looser():
