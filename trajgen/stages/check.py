@@ -1,5 +1,6 @@
 """Stage 6: every command checked against every axis's v, a, j (by differences at the servo
-period) and stroke, whatever made it.
+period, the machine at rest before the first sample and after the last) and stroke, whatever
+made it.
 
 :func:`check_commands` returns every exceeded limit (not only the worst) as :class:`Exceeded`
 records; the pipeline raises the worst as a ``LimitError`` unless the user asked, by name
@@ -22,6 +23,8 @@ from ..trajectory import PeakTracker
 __all__ = ["Exceeded", "check_commands", "limit_error", "QUANTITY_NAMES"]
 
 QUANTITY_NAMES = {1: "velocity", 2: "acceleration", 3: "jerk"}
+#: rows of rest before and after a file (the highest order checked)
+REST = 3
 
 
 @dataclass(frozen=True)
@@ -74,11 +77,20 @@ def check_commands(commands, machine: Machine, law: TimeLaw, path: Path,
     first. Raises LimitError for a sample outside an axis's stroke."""
     period = law.period
     tracker = PeakTracker(commands.names, period)
-    done = 0
+    done, last = 0, None
     for t, values in commands.chunks(1 << 20):
         check_stroke(machine, values, offset=done)
+        if last is None and len(t):
+            # the machine is at rest at the first sample's position before the file...
+            tracker.update(t[0] - period * np.arange(REST, 0, -1),
+                           np.repeat(values[:1], REST, 0))
         tracker.update(t, values)
+        if len(t):
+            last = (t[-1], values[-1:])
         done += len(t)
+    if last is not None:
+        # ... and holds the last one after it: a file that ends moving stops in one period
+        tracker.update(last[0] + period * np.arange(1, REST + 1), np.repeat(last[1], REST, 0))
     peaks = tracker.result()
     out = []
     for name in commands.names:
@@ -88,7 +100,7 @@ def check_commands(commands, machine: Machine, law: TimeLaw, path: Path,
             q = "vaj"[order - 1]
             value, limit = peaks[name][q], getattr(lim, key)
             if value > limit * margin:
-                sample = int(round(peaks[name][f"{q}_t"] / period))
+                sample = int(np.clip(round(peaks[name][f"{q}_t"] / period), 0, done - 1))
                 unit = f"{lim.units}/s" + ("" if order == 1 else f"^{order}")
                 out.append(Exceeded(name, order, value * f, limit * f, unit, sample,
                                     _line_of(path, law, sample), (name, order) in promised))

@@ -32,6 +32,7 @@ import numpy as np
 
 from ..machine import Machine
 from ..retime import TimeLaw
+from .check import REST
 
 __all__ = ["reserve", "peak_ratios", "Headroom", "MAX_ROUNDS", "MARGIN"]
 
@@ -58,6 +59,9 @@ def peak_ratios(values: np.ndarray, period: float, machine: Machine,
     v, a, j = machine.limit_arrays()
     limits = {1: v, 2: a, 3: j}
     names = machine.axis_names
+    # at rest before the first sample and after the last, as the final check sees the file
+    values = np.concatenate([np.repeat(values[:1], REST, 0), values,
+                             np.repeat(values[-1:], REST, 0)])
     out = {}
     for order in (1, 2, 3):
         cols = [i for i, n in enumerate(names) if (n, order) in promised]
