@@ -8,6 +8,7 @@ and unit of a violation it is handed."""
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -32,7 +33,7 @@ def test_oracle_measures_the_closed_form_peaks_of_a_circle(tmp_path):
     # a full circle of r = 20 mm at F3000 (50 mm/s) under the programmed feed: on X and Y,
     # v = 50 mm/s, a = v^2/r = 125 mm/s^2, j = v^3/r^2 = 312.5 mm/s^3 (between the ends)
     path = _write("G21 G90 G0 X20 Y0 C0\nG1 F3000\nG3 X20 Y0 I-20 J0\nM2", tmp_path,
-                  chord_tol=1e-6)
+                  chord_tol=1e-6, allow_limit_exceed=True)
     cmds = oracles.read_commands(path)
     v, a, j = oracles.circle_peaks(20.0, 50.0)
     inside = slice(50, len(cmds.t) - 50)           # away from the feed's steps at the ends
@@ -46,7 +47,7 @@ def test_oracle_measures_the_closed_form_peaks_of_a_circle(tmp_path):
 def test_oracle_sees_the_feed_steps_it_must_see(tmp_path):
     # the feed method starts at full speed: a velocity step of 50 mm/s in one period is an
     # acceleration of 5e4 mm/s^2 > 2000 (X), which the oracle must report
-    path = _write("G21 G90 G0 X0 Y0 C0\nG1 X20 F3000\nM2", tmp_path)
+    path = _write("G21 G90 G0 X0 Y0 C0\nG1 X20 F3000\nM2", tmp_path, allow_limit_exceed=True)
     bad = oracles.violations(path, SATO)
     assert any(b.startswith("axis X: sample") and "acceleration" in b for b in bad), bad
     assert not oracles.violations(path, SATO, orders=(1,))     # 50 mm/s < 250
@@ -55,7 +56,7 @@ def test_oracle_sees_the_feed_steps_it_must_see(tmp_path):
 
 
 def test_oracle_sees_the_stroke_and_a_time_column_off_the_grid(tmp_path):
-    path = _write("G21 G90 G0 X0 Y0 C0\nG1 X150 F6000\nM2", tmp_path)
+    path = _write("G21 G90 G0 X0 Y0 C0\nG1 X150 F6000\nM2", tmp_path, allow_limit_exceed=True)
     assert oracles.violations(path, SATO, orders=(), overrides={"X.max": 100.0}) == \
         ["axis X: position 150 > max 100"]
     text = path.read_text().replace("\n0.002000000,", "\n0.002500000,", 1)
@@ -78,7 +79,8 @@ def test_rapid_meets_the_jerk_limited_closed_form(tmp_path):
 def test_toppra_line_meets_the_trapezoid_closed_form(tmp_path):
     # 100 mm at F15000 (250 mm/s = v_max X): the v, a-optimal law is a trapezoid,
     # T = L/v + v/a = 0.525 s; TOPP-RA on its grid may take a little longer, never less
-    path = _write("G21 G90 G0 X0 Y0 C0\nG1 X100 F15000\nM2", tmp_path, retime="toppra")
+    path = _write("G21 G90 G0 X0 Y0 C0\nG1 X100 F15000\nM2", tmp_path, retime="toppra",
+                  allow_limit_exceed=True)                  # toppra does not keep the jerk
     cmds = oracles.assert_within_limits(path, SATO, orders=(1, 2))
     best = oracles.trapezoid_time(100, 250, 2000)
     assert best - 2 * PERIOD <= cmds.t[-1] <= best * 1.02
@@ -161,14 +163,20 @@ def test_check_stroke_names_axis_sample_value_bound_and_unit():
 
 
 def test_convert_refuses_a_compensation_beyond_a_limit_with_the_fields():
-    # static pre-warp on the X-C circle adds the servo lag to C: on a jerk-optimal law at the
-    # limits, the compensated C exceeds its jerk limit (no headroom, no --allow-limit-scale)
-    from conftest import TOOLPATHS
-
+    # static pre-warp on the ellipse under TOPP-RA (which keeps v and a, not the jerk): the
+    # headroom for the correction is reserved automatically, the jerk TOPP-RA leaves is
+    # refused with its fields, and asked for by name the file keeps v and a by the oracle
     with pytest.raises(LimitError) as info:
         trajgen.convert(toolpath("sato_ellipse"), SATO, retime="toppra",
                         compensate="static", smooth=False, period=0.01)
     err = info.value
-    assert err.quantity in ("velocity", "acceleration") and err.sample is not None
+    assert err.quantity == "jerk" and err.sample is not None
     assert err.value > err.limit and err.axis in ("X", "Y", "Z", "C")
-    assert "--allow-limit-scale" in str(err) and "\n" not in str(err)
+    assert "--allow-limit-exceed" in str(err) and "\n" not in str(err)
+    r = trajgen.convert(toolpath("sato_ellipse"), SATO, retime="toppra", compensate="static",
+                        smooth=False, period=0.01, allow_limit_exceed=True)
+    assert float(r.metadata["time_scale"]) > 1.0
+    assert f"{err.axis} jerk" in r.metadata["limits_exceeded"]
+    import tempfile
+    with tempfile.TemporaryDirectory() as folder:
+        oracles.assert_within_limits(r.write(Path(folder) / "c.csv"), SATO, orders=(1, 2))
