@@ -235,7 +235,8 @@ def test_the_optimal_measure_is_the_simulated_contour_error(machine_name, progra
 
     machine = trajgen.load_machine(MACHINES / f"{machine_name}.toml")
     program = toolpath(program_name)
-    options = {"retime": "feed"}
+    # feed (fast) leaves the jerk: asked for by name, the measure is what this tests
+    options = {"retime": "feed", "allow_limit_exceed": True}
     if machine_name == "sato_xyc":
         options = dict(retime="jerk-optimal", timing_limits={
             f"{n}.j_max": machine.axes[n].in_file_units()["j_max"] * 0.5
@@ -300,14 +301,12 @@ def test_optimal_improves_on_its_inverse_start_at_a_pmm_corner(tmp_path):
     machine = trajgen.load_machine(MACHINES / "pmm.toml")
     half = {f"{n}.j_max": machine.axes[n].in_file_units()["j_max"] * 0.5
             for n in machine.axis_names}
-    # the time law the inverse keeps the limits on (as the bench finds it), for both
-    first = trajgen.convert(program, machine, retime="jerk-optimal", compensate="inverse",
-                            timing_limits=half, allow_limit_scale=True)
-    timing = trajgen.pipeline.parse_limits(first.metadata["timing_limits"])
+    # both on half the jerk for the time law; the headroom each correction needs is reserved
+    # automatically (allow_limit_scale is gone), the oracle checks the written files
     runs = {}
     for strategy in ("inverse", "optimal"):
         result = trajgen.convert(program, machine, retime="jerk-optimal", compensate=strategy,
-                                 smooth=True, timing_limits=timing)
+                                 smooth=True, timing_limits=half)
         _check_within_limits(result, MACHINES / "pmm.toml")
         runs[strategy] = trajgen.simulate(result, machine, program, plots=False).metrics
     inv, opt = runs["inverse"], runs["optimal"]
