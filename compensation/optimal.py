@@ -351,6 +351,8 @@ def _step(u, y, q_ref, pj, tj, models, free, lim, start, w, tail, lam, friction,
         y_trial = _repredict(predict, u, y, trial, start, stop, settle)
         new = measure(y_trial[reach], reach)
         better = np.sum(new ** 2) < np.sum(now ** 2) and np.max(new) <= np.max(now)
+        if over and not np.all(np.isfinite(new)):
+            break       # a step the drive train cannot take (the play taken up on the other side)
         if over or (better and _within_limits(trial, start, stop, lim)
                     and _keeps_directions(trial, u, start, stop, held)):
             if hasattr(measure, "accept"):
