@@ -45,7 +45,7 @@ def _by_machine():
 def test_cli_converts_each_or_gives_one_located_line(machine, tmp_path):
     programs = _by_machine()[machine]
     args = [EXE, "convert", *map(str, programs), "-o", str(tmp_path), "--retime", "toppra",
-            "--compensate", "none", "-q"]
+            "--compensate", "none", "-q", "--allow-limit-exceed"]   # toppra leaves the jerk
     if machine:
         args += ["-m", str(MACHINES / machine)]
     r = subprocess.run(args, capture_output=True, text=True, timeout=300)
@@ -73,7 +73,7 @@ def test_api_converts_or_raises_one_documented_line(name):
     machine = gen.PROGRAMS[name][1]
     try:
         result = trajgen.convert(HERE / name, machine and MACHINES / machine, retime="feed",
-                                 compensate="none", period=0.01)
+                                 compensate="none", period=0.01, allow_limit_exceed=True)
     except trajgen.USER_ERRORS as err:
         assert "\n" not in str(err) and str(err).startswith(f"{HERE / name}:"), str(err)
         return
@@ -97,7 +97,7 @@ def test_m0_pauses_and_the_program_goes_on():
 
 def test_inch_program_is_scaled_to_mm():
     result = trajgen.convert(HERE / "inch_part.nc", retime="feed", compensate="none",
-                             period=0.01)
+                             period=0.01, allow_limit_exceed=True)
     x = result.trajectory.column("X")
     assert x.max() == pytest.approx(2.5 * 25.4, abs=1e-6)       # G3 X2.5: 63.5 mm
     # G1 X2.0 F40 (in/min): 40 x 25.4 / 60 = 16.93 mm/s on the first cut

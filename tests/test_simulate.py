@@ -124,7 +124,8 @@ def test_simulate_cli_writes_report_and_log(tmp_path):
 def test_convert_simulate_flag(tmp_path):
     res = CliRunner().invoke(app, ["convert", str(toolpath("pmm_rabbit")), "-m",
                                    str(MACHINES / "pmm.toml"), "-o", str(tmp_path),
-                                   "--retime", "feed", "--compensate", "none", "--simulate"])
+                                   "--retime", "feed", "--compensate", "none", "--simulate",
+                                       "--allow-limit-exceed"])
     assert res.exit_code == 0, res.output
     assert (tmp_path / "pmm_rabbit_report" / "metrics.json").exists()
     assert not (tmp_path / "pmm_rabbit_report" / "polar.png").exists()   # not circular
@@ -133,7 +134,8 @@ def test_convert_simulate_flag(tmp_path):
 def test_simulate_errors_are_one_line_and_leave_no_report(tmp_path):
     runner = CliRunner()
     res = runner.invoke(app, ["convert", str(toolpath("sato_xc_circle")), "-o",
-                              str(tmp_path), "-q", "--retime", "feed", "--compensate", "none"])
+                              str(tmp_path), "-q", "--retime", "feed", "--compensate", "none",
+                              "--allow-limit-exceed"])
     cmd = tmp_path / "sato_xc_circle.csv"
     report = tmp_path / "report"
     res = runner.invoke(app, ["simulate", str(cmd), "--reference",

@@ -29,7 +29,7 @@ def test_twin_without_nonlinearities_is_the_linear_model():
     m = trajgen.default_machine()
     plain = trajgen.machine_from_dict({**m.table, "twin": {}})
     r = trajgen.convert("G21 G90 G0 X50 Y0 C0\nG1 X20 C90 F600\nG1 X60 C-30\nM2", plain,
-                        retime="feed", compensate="none")
+                        retime="feed", compensate="none", allow_limit_exceed=True)
     traj = r.trajectory
     run = twin_from_machine(plain).run(traj.t, traj.values)
     for i, name in enumerate(traj.names):
