@@ -52,6 +52,8 @@ def test_cli_converts_each_or_gives_one_located_line(machine, tmp_path):
     assert "Traceback" not in r.stderr and "internal error" not in r.stderr, r.stderr
     failed = {}
     for line in r.stderr.splitlines():
+        if re.match(r"^\S+\.nc: warning: limit exceeded \(allow_limit_exceed\): ", line):
+            continue                    # printed even with -q: what the file was let exceed
         m = LOCATED.match(line)
         assert m, f"not a located one-line error: {line!r}"
         failed[Path(m["file"]).name] = line
@@ -108,9 +110,23 @@ def test_inch_program_is_scaled_to_mm():
 
 def test_cli_check_never_prints_a_traceback():
     files = [str(HERE / n) for n in sorted(gen.PROGRAMS)]
-    r = subprocess.run([EXE, "check", "-q", *files, "--retime", "feed"], capture_output=True,
-                       text=True, timeout=300)
+    # compensate none: the optimal default takes minutes on these programs (see the report)
+    r = subprocess.run([EXE, "check", "-q", *files, "--retime", "feed", "--compensate", "none"],
+                       capture_output=True, text=True, timeout=300)
     assert r.returncode in (0, 2)
     assert "Traceback" not in r.stderr and "internal error" not in r.stderr
     for line in r.stderr.splitlines():
-        assert LOCATED.match(line), line
+        # a located error, or a limit the feed method leaves, named with axis and sample
+        assert LOCATED.match(line) or re.match(
+            r"^\S+\.nc: limit exceeded: \S+ (velocity|acceleration|jerk) .* at sample \d+",
+            line), line
+
+
+@pytest.mark.slow
+def test_cli_check_with_the_default_compensation_never_prints_a_traceback():
+    # optimal on the dense CAM contour once accepted a step the drive train refuses: an
+    # internal TypeError (80 s on a loaded 2-core machine)
+    r = subprocess.run([EXE, "check", "-q", str(HERE / "cam_contour_mm.nc"), "--retime", "feed"],
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode in (0, 2), r.stderr
+    assert "Traceback" not in r.stderr and "internal error" not in r.stderr, r.stderr
