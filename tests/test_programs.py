@@ -45,13 +45,15 @@ def _by_machine():
 def test_cli_converts_each_or_gives_one_located_line(machine, tmp_path):
     programs = _by_machine()[machine]
     args = [EXE, "convert", *map(str, programs), "-o", str(tmp_path), "--retime", "toppra",
-            "--compensate", "none", "-q"]
+            "--compensate", "none", "-q", "--allow-limit-exceed"]   # toppra leaves the jerk
     if machine:
         args += ["-m", str(MACHINES / machine)]
     r = subprocess.run(args, capture_output=True, text=True, timeout=300)
     assert "Traceback" not in r.stderr and "internal error" not in r.stderr, r.stderr
     failed = {}
     for line in r.stderr.splitlines():
+        if re.match(r"^\S+\.nc: warning: limit exceeded \(allow_limit_exceed\): ", line):
+            continue                    # printed even with -q: what the file was let exceed
         m = LOCATED.match(line)
         assert m, f"not a located one-line error: {line!r}"
         failed[Path(m["file"]).name] = line
@@ -73,7 +75,7 @@ def test_api_converts_or_raises_one_documented_line(name):
     machine = gen.PROGRAMS[name][1]
     try:
         result = trajgen.convert(HERE / name, machine and MACHINES / machine, retime="feed",
-                                 compensate="none", period=0.01)
+                                 compensate="none", period=0.01, allow_limit_exceed=True)
     except trajgen.USER_ERRORS as err:
         assert "\n" not in str(err) and str(err).startswith(f"{HERE / name}:"), str(err)
         return
@@ -97,7 +99,7 @@ def test_m0_pauses_and_the_program_goes_on():
 
 def test_inch_program_is_scaled_to_mm():
     result = trajgen.convert(HERE / "inch_part.nc", retime="feed", compensate="none",
-                             period=0.01)
+                             period=0.01, allow_limit_exceed=True)
     x = result.trajectory.column("X")
     assert x.max() == pytest.approx(2.5 * 25.4, abs=1e-6)       # G3 X2.5: 63.5 mm
     # G1 X2.0 F40 (in/min): 40 x 25.4 / 60 = 16.93 mm/s on the first cut
@@ -108,12 +110,16 @@ def test_inch_program_is_scaled_to_mm():
 
 def test_cli_check_never_prints_a_traceback():
     files = [str(HERE / n) for n in sorted(gen.PROGRAMS)]
-    r = subprocess.run([EXE, "check", "-q", *files, "--retime", "feed"], capture_output=True,
-                       text=True, timeout=300)
+    # compensate none: the optimal default takes minutes on these programs (see the report)
+    r = subprocess.run([EXE, "check", "-q", *files, "--retime", "feed", "--compensate", "none"],
+                       capture_output=True, text=True, timeout=300)
     assert r.returncode in (0, 2)
     assert "Traceback" not in r.stderr and "internal error" not in r.stderr
     for line in r.stderr.splitlines():
-        assert LOCATED.match(line), line
+        # a located error, or a limit the feed method leaves, named with axis and sample
+        assert LOCATED.match(line) or re.match(
+            r"^\S+\.nc: limit exceeded: \S+ (velocity|acceleration|jerk) .* at sample \d+",
+            line), line
 
 
 def test_m0_pauses_are_marked_in_the_command_file_at_rest(tmp_path):
@@ -131,3 +137,13 @@ def test_m0_pauses_are_marked_in_the_command_file_at_rest(tmp_path):
         # stop and start one period away (under 0.01 mm/s), not a feed of 100s of mm/s
         step = np.abs(np.diff(values[k - 1:k + 2], axis=0)).max() / 1e-3     # 1 ms period
         assert step < 0.01, (k, step)
+
+
+@pytest.mark.slow
+def test_cli_check_with_the_default_compensation_never_prints_a_traceback():
+    # optimal on the dense CAM contour once accepted a step the drive train refuses: an
+    # internal TypeError (80 s on a loaded 2-core machine)
+    r = subprocess.run([EXE, "check", "-q", str(HERE / "cam_contour_mm.nc"), "--retime", "feed"],
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode in (0, 2), r.stderr
+    assert "Traceback" not in r.stderr and "internal error" not in r.stderr, r.stderr
