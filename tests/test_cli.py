@@ -169,7 +169,7 @@ def test_convert_with_a_compensation_records_it(tmp_path):
 
 def test_learn_prints_each_run_and_writes_the_next_commands(tmp_path):
     r = run("learn", toolpath("sato_ellipse"), "--retime", "toppra", "--iterations", "2",
-            "-o", tmp_path)
+            "-o", tmp_path, "--allow-limit-exceed")               # toppra leaves the jerk
     assert r.returncode == 0, r.stderr
     runs = [line for line in r.stdout.splitlines() if line.startswith("run ")]
     errors = [float(line.split("max ")[1].split()[0]) for line in runs]

@@ -221,7 +221,7 @@ def test_convert_reports_its_stages():
     assert calls[0] == ("retime", 0, 1) and ("retime", 1, 1) in calls
     calls.clear()
     trajgen.convert(SHORT, period=0.002, retime="toppra", compensate="static",
-                    allow_limit_scale=True, progress=lambda *a: calls.append(a))
+                    allow_limit_exceed=True, progress=lambda *a: calls.append(a))
     stages = [c[0] for c in calls]
     assert "compensate" in stages and stages.index("retime") < stages.index("compensate")
 

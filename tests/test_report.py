@@ -66,7 +66,7 @@ def _page(folder: Path) -> _Page:
 def compared(tmp_path_factory):
     folder = tmp_path_factory.mktemp("report")
     result = trajgen.convert(CIRCLE, retime="toppra", compensate="inverse",
-                             allow_limit_scale=True, period=2e-3)
+                             allow_limit_exceed=True, period=2e-3)
     sim = simulate_compared(result, result.machine, CIRCLE, folder / "r")
     return result, sim, folder / "r"
 
@@ -78,7 +78,8 @@ def test_the_baseline_is_the_same_time_law_uncompensated(compared):
 
     result, sim, _ = compared
     plain = stream(result.path, result.time_law, result.machine,
-                   dict(result.metadata, compensate="none")).materialise()
+                   dict(result.metadata, compensate="none",
+                        compensate_options={})).materialise()   # none takes no options
     assert not np.allclose(plain.values, result.trajectory.values)     # it was compensated
     direct = trajgen.simulate(plain, result.machine, CIRCLE)
     for key in ("contour_error_max_um", "contour_error_rms_um", "tcp_tracking_error_max_um"):
@@ -155,7 +156,8 @@ def test_plots_have_titles(compared):
 def test_peaks_beside_limits_over_limit_marked(tmp_path):
     """Feed on the X-C circle drives C over its velocity limit: the page marks it, with the
     peak measured independently by differences of the written file."""
-    result = trajgen.convert(toolpath("sato_xc_circle"), period=0.005)
+    result = trajgen.convert(toolpath("sato_xc_circle"), period=0.005, retime="feed",
+                             compensate="none", allow_limit_exceed=True)
     sim = simulate_compared(result, result.machine, toolpath("sato_xc_circle"),
                             tmp_path / "r")
     assert sim.baseline is None                   # not compensated: one run
