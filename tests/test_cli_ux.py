@@ -66,8 +66,8 @@ def test_a_stroke_error_names_its_input(tmp_path, short):
     (["--blend-tol-rot", "-0.5"], "trajgen convert: --blend-tol-rot -0.5: must be >= 0"),
     (["--period", "0"], "trajgen convert: --period 0: must be a number of seconds > 0"),
     (["--period", "nan"], "trajgen convert: --period nan: must be a number of seconds > 0"),
-    (["--retime", "toppa"], "trajgen convert: --retime 'toppa': choose one of feed, sato, "
-                            "toppra, jerk-optimal"),
+    (["--retime", "toppa"], "trajgen convert: --retime 'toppa': choose one of feed, toppra, "
+                            "sato, jerk-optimal"),
     (["--limit", "C.j_max=-5"], "trajgen convert: --limit C.j_max=-5: must be > 0"),
     (["--limit", "Q.j_max=5"], "trajgen convert: --limit Q.j_max=5: no such axis (the machine "
                                "has X, Y, Z, C)"),
@@ -133,7 +133,15 @@ def test_max_samples_counts_what_the_file_would_have(tmp_path):
             if line and not line.startswith(("#", "t,")))
     line = one_line_error(run("convert", toolpath("sato_xc_circle"), "-o", tmp_path / "o",
                               "--max-samples", "1000"))
-    assert f"would have at least {n:,} samples" in line, (n, line)
+    # the bound is the retimed law's, counted before the smoothing and the compensation's
+    # headroom (which only lengthen it): a lower bound of the uncompensated and the
+    # compensated file's samples
+    bound = int(re.search(r"would have at least ([\d,]+) samples", line)[1].replace(",", ""))
+    plain = tmp_path / "plain.csv"
+    assert run("convert", toolpath("sato_xc_circle"), "-o", plain, "-q", "--compensate",
+               "none").returncode == 0
+    assert bound <= sum(1 for x in plain.read_text().splitlines()
+                        if x and not x.startswith(("#", "t,"))) <= n, (bound, n, line)
     assert run("convert", toolpath("sato_xc_circle"), "-o", tmp_path / "ok.csv",
                "--max-samples", str(n), "-q").returncode == 0
 
