@@ -17,7 +17,7 @@ ROOT = Path(__file__).resolve().parent.parent
 #: (name, program, retime, compensate, options): short, so both processes take seconds
 CASES = [
     ("toppra", "G21 G90 G0 X50 Y0 C0\nG1 X60 Y5 C20 F900\nG2 X70 Y5 I5 J0 C30\nG1 X60 Y0 C0\nM2",
-     "toppra", "none", {}),
+     "toppra", "none", {}),     # toppra leaves the jerk: written by allow_limit_exceed
     ("jerk", "G21 G90 G0 X50 Y0 C0\nG1 X60 Y5 C20 F900\nG2 X70 Y5 I5 J0 C30\nG1 X60 Y0 C0\nM2",
      "jerk-optimal", "none", {}),
     ("optimal", "G21 G90 G0 X50 Y0 C0\nG1 X58 C10 F900\nM2", "jerk-optimal", "optimal",
@@ -31,7 +31,8 @@ import trajgen
 out = Path(sys.argv[1])
 for name, program, retime, compensate, options in {cases!r}:
     r = trajgen.convert(program, retime=retime, compensate=compensate,
-                        compensate_options=options or None)
+                        compensate_options=options or None,
+                        allow_limit_exceed=retime == "toppra")
     r.write(out / f"{{name}}.csv")
     r.write(out / f"{{name}}.npz", "npz")
 """
