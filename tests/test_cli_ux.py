@@ -348,7 +348,8 @@ def test_batch_workers_start_under_a_launcher_without_a_main_guard(tmp_path):
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     r = subprocess.run([sys.executable, launcher, "batch", toolpath("sato_ellipse"),
                         toolpath("sato_xc_circle"), "-o", tmp_path / "out", "--workers", "2",
-                        "--period", "0.01"], capture_output=True, text=True, timeout=300,
+                        "--period", "0.01", "--retime", "sato", "--compensate", "none"],
+                       capture_output=True, text=True, timeout=300,
                        env=env)
     assert r.returncode == 0, r.stderr
     assert "2 inputs: 2 ok" in r.stdout and r.stderr == ""
