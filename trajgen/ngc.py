@@ -40,15 +40,12 @@ from __future__ import annotations
 import array
 import dataclasses
 import gc
-import hashlib
-import os
 import re
-from pathlib import Path as FsPath
 from typing import Iterator
 
 import numpy as np
 
-from .errors import GCodeError, InputFileError
+from .errors import GCodeError
 from .ngc_expr import (NUM_PARAMETERS, Fail, check_index, clean_line, compile_expression,
                        compile_line, compile_template, format_value, raw_column, shape_of)
 
@@ -888,23 +885,8 @@ def _map_notes(notes, src):
 
 
 def _read(source, name):
-    """(text, display name, sha256 of the bytes) of a path, bytes or program text."""
-    if isinstance(source, (bytes, bytearray)):
-        data = bytes(source)
-        return data.decode("utf-8-sig", "replace"), name or "<program>", \
-            hashlib.sha256(data).hexdigest()
-    is_path = isinstance(source, os.PathLike)
-    if isinstance(source, str) and "\n" not in source and len(source) < 4096:
-        if os.path.isfile(source) or re.search(r"\.(nc|ngc|gcode|tap|cnc|txt|iso|mpf|h)$",
-                                               source, re.I):
-            is_path = True
-    if is_path:
-        path = FsPath(source)
-        try:
-            data = path.read_bytes()
-        except OSError as exc:
-            raise InputFileError(str(path), f"cannot read: {exc.strerror or exc}") from None
-        return data.decode("utf-8-sig", "replace"), name or str(path), \
-            hashlib.sha256(data).hexdigest()
-    text = str(source)
-    return text, name or "<program>", hashlib.sha256(text.encode("utf-8", "replace")).hexdigest()
+    """(text, display name, sha256 of the bytes) of a path, bytes or program text: as the
+    G-code front end reads them."""
+    from .gcode.parser import read_source
+
+    return read_source(source, name)

@@ -72,8 +72,8 @@ __all__ = ["parse"]
 
 
 
-def _read(source, name):
-    """(text, display name, sha256) of a path or of program text."""
+def read_source(source, name):
+    """(text, display name, sha256) of a path, bytes or program text."""
     if isinstance(source, (bytes, bytearray)):
         data = bytes(source)
         return _decode(data), name or "<program>", hashlib.sha256(data).hexdigest()
@@ -140,7 +140,7 @@ def parse(source, *, name: str | None = None, var_file=None, tool_table=None,
     >>> len(prog), prog.feed[0]
     (2, 10.0)
     """
-    text, display, digest = _read(source, name)
+    text, display, digest = read_source(source, name)
     if interpreter == "linuxcnc":
         from .linuxcnc import parse_linuxcnc
 
