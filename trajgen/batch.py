@@ -625,7 +625,12 @@ def _run_pool(tasks, workers: int, finished, place) -> bool:
         except BaseException:
             _stop(pool)
             raise
-        pool.shutdown(wait=True)
+        if broken:
+            # a worker killed while it held the call queue's lock leaves the others blocked
+            # on it: joining them would wait forever (seen: a batch hung after a SIGKILL)
+            _stop(pool)
+        else:
+            pool.shutdown(wait=True)
         if broken and pending:
             # the task that killed its worker is not known: run each left alone once more,
             # recording a second death as that task's error
