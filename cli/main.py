@@ -434,7 +434,8 @@ def tune(
 
 @app.command(short_help="Convert a library of programs in parallel, with a manifest.")
 def batch(
-    inputs: List[str] = typer.Argument(..., help="Programs, folders (recursive) or text "
+    inputs: List[str] = typer.Argument(..., metavar="INPUT",
+                                       help="Programs, folders (recursive) or text "
                                                  "files listing programs; or fsspec URLs "
                                                  "(s3://bucket/cam/)."),
     machine: Optional[Path] = typer.Option(None, "-m", "--machine", help="Machine file."),
