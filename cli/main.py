@@ -436,8 +436,8 @@ def tune(
 def batch(
     inputs: List[str] = typer.Argument(..., metavar="INPUT",
                                        help="Programs, folders (recursive) or text "
-                                                 "files listing programs; or fsspec URLs "
-                                                 "(s3://bucket/cam/)."),
+                                            "files listing programs; or fsspec URLs "
+                                            "(s3://bucket/cam/)."),
     machine: Optional[Path] = typer.Option(None, "-m", "--machine", help="Machine file."),
     outdir: str = OUTDIR_OPTION,
     period: float = PERIOD_OPTION,
