@@ -381,9 +381,14 @@ def convert(program, machine=None, *, period: float = 1e-3, retime: str = "feed"
     _check_path_stroke(geometry, mach)
     _check_length(geometry, prog, period, max_samples)
     t0 = time.perf_counter()
-    if retime != "feed":
-        retime_options.update(blend_tol=blend_tol, blend_tol_rot=blend_tol_rot,
-                              max_samples=max_samples)
+    blend_warnings = []
+    if retime != "feed":   # G64 by default: corners blended within the machine's [path] tol
+        from .retime.blend import blend_path
+
+        geometry, blend_warnings = blend_path(geometry, blend_tol, blend_tol_rot,
+                                              default_tol=mach.blend_tol,
+                                              default_tol_rot=mach.blend_tol_rot)
+        retime_options.update(max_samples=max_samples)
     law = run_retime(geometry, timing, period, retime, **retime_options)
     solve_s = time.perf_counter() - t0
     geometry = law.info.get("path", geometry)  # the blended path when corners were blended
@@ -458,6 +463,6 @@ def convert(program, machine=None, *, period: float = 1e-3, retime: str = "feed"
                         mach, solve_s)
     summary["method"] = {k: v for k, v in law.info.items()
                          if isinstance(v, (int, float, str)) and not isinstance(v, bool)}
-    warnings = list(prog.notes) + list(law.info.get("warnings", []))
+    warnings = list(prog.notes) + blend_warnings + list(law.info.get("warnings", []))
     return ConvertResult(commands=commands, summary=summary, warnings=warnings,
                          program=prog, path=geometry, time_law=law, machine=mach, metadata=meta)

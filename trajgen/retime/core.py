@@ -2,8 +2,9 @@
 and the check of the sampled commands against the axis limits.
 
 A method supplies ``solve_span(grid, span, context) -> SpanLaw`` for the feed spans; this
-module blends the path when a tolerance is set, cuts it into spans, moves the rapids with
-Ruckig, adds the dwells, and joins everything into one :class:`TimeLaw`.
+module cuts the path, as given, into spans, moves the rapids with Ruckig, adds the dwells, and
+joins everything into one :class:`TimeLaw`. Corner blending is a stage before retiming
+(:func:`trajgen.retime.blend.blend_path`), not part of it.
 """
 
 from __future__ import annotations
@@ -16,7 +17,6 @@ import numpy as np
 from ..errors import LimitError, RetimeError
 from ..path import Path
 from . import TimeLaw
-from .blend import blend_path
 from .spans import Span, split_spans
 
 __all__ = ["SpanLaw", "Context", "run_method", "hermite_law", "check_limits", "LIMIT_MARGIN",
@@ -195,17 +195,21 @@ def violation_error(machine, worst, offset: int = 0, hint: str = "") -> LimitErr
 
 
 def run_method(path: Path, machine, period: float, method: str, solve_span, *,
-               blend_tol: float | None = None, blend_tol_rot: float | None = None,
                max_samples: int | None = None, **options) -> TimeLaw:
-    """Blend, split, solve each span (rapids by Ruckig), add the dwells, join into a TimeLaw.
+    """Split ``path`` (as given: blend it first), solve each span (rapids by Ruckig), add the
+    dwells, join into a TimeLaw.
 
-    The TimeLaw's ``info`` holds the solve time, the blended path (``path``), warnings, and
-    what the method reports.
+    The TimeLaw's ``info`` holds the solve time, the path (``path``), warnings, and what the
+    method reports.
     """
     from ..sampling import Sampler
 
+    for key in ("blend_tol", "blend_tol_rot"):
+        if options.pop(key, None) is not None:
+            raise TypeError(f"{key}: the retimers take the path as given; blend it first "
+                            f"with trajgen.retime.blend.blend_path")
     t0 = time.perf_counter()
-    blended, warnings = blend_path(path, blend_tol, blend_tol_rot)
+    blended, warnings = path, []
     sampler = Sampler(blended, machine)
     v, a, j = machine.limit_arrays()
     ctx = Context(blended, machine, sampler, period, v, a, j, options,
