@@ -120,7 +120,7 @@ def test_blending_stays_within_the_tolerance_of_the_corner():
     dist = np.linalg.norm(poses[:, :2] - corner, axis=1).min()
     assert 0.0 < dist <= 0.05 + 1e-9             # cut, but within 0.05 mm of the corner
     assert dist > 0.02                            # ... and not needlessly close
-    exact = trajgen.convert(text.replace("G64 P0.05", "G64"), retime="toppra")
+    exact = trajgen.convert(text.replace("G64 P0.05", "G61"), retime="toppra")
     assert exact.summary["duration_s"] > r.summary["duration_s"]   # the corner was a stop
     poses = exact.machine.kinematics.forward(exact.trajectory.values)
     assert np.linalg.norm(poses[:, :2] - corner, axis=1).min() < 1e-9

@@ -53,3 +53,29 @@ def test_an_axis_that_only_curves_and_the_feed_alone():
     free = reach_velocity(grid, np.zeros((101, 0)), np.zeros((101, 0)), np.full(101, 4.0),
                           np.zeros(0))
     assert free[1:-1] == pytest.approx(4.0)
+
+
+def test_the_slowed_fallback_keeps_every_limit():
+    """A law over its limits, stretched uniformly in time by slowed_within, keeps them."""
+    import trajgen
+    from trajgen.retime.core import (Context, check_limits, on_grid, sample_law,
+                                     slowed_within)
+    from trajgen.retime.spans import split_spans
+    from trajgen.retime.toppra_ import velocity_law
+    from trajgen.sampling import Sampler
+
+    m = trajgen.default_machine()
+    path = trajgen.build_path(trajgen.parse("G21 G90 G1 X0 Y0 C0 F6000\nG2 X20 Y0 R10 C90\nM2"))
+    v, a, j = m.limit_arrays()
+    ctx = Context(path, m, Sampler(path, m), 1e-3, v, a, j)
+    span = split_spans(path)[0]
+    s = np.linspace(span.s0, span.s1, 200)
+    law = velocity_law(s, np.full(200, 100.0) * np.sin(np.linspace(0, np.pi, 200)))
+    _, _, values = sample_law(on_grid(law, 1e-3), ctx)
+    worst = check_limits(values, 1e-3, v, a, j)
+    assert worst is not None and worst[0] > 2
+    slow = slowed_within(ctx, law, worst, line=7)
+    _, _, values = sample_law(on_grid(slow, 1e-3), ctx)
+    assert check_limits(values, 1e-3, v, a, j) is None
+    assert slow.duration > law.duration
+    assert "line 7" in ctx.info["warnings"][0]

@@ -20,7 +20,8 @@ from . import TimeLaw
 from .spans import Span, split_spans
 
 __all__ = ["SpanLaw", "Context", "run_method", "hermite_law", "check_limits", "LIMIT_MARGIN",
-           "rapid_law", "sample_law", "check_duration", "on_grid", "violation_error"]
+           "rapid_law", "sample_law", "check_duration", "on_grid", "violation_error",
+           "slowed_within"]
 
 #: sampled commands may exceed a limit by this factor (the issue's 1 %)
 LIMIT_MARGIN = 1.01
@@ -255,6 +256,30 @@ def on_grid(law: SpanLaw, period: float) -> SpanLaw:
         return law
     powers = c ** -np.arange(4)
     return SpanLaw(law.knots * c, law.coeffs * powers[None, :])
+
+
+def slowed_within(ctx: Context, law: SpanLaw, worst, orders=(1, 2, 3), axes=None,
+                  line=None) -> SpanLaw:
+    """The fallback when a solver cannot meet a limit on a span: ``law`` stretched uniformly in
+    time (the same path, every axis's velocity divided by ``c``, acceleration by ``c^2``, jerk
+    by ``c^3``) by the least factor that brings the worst sample within the limits, checked
+    again at the servo period. Slower, never over a limit; a warning says so."""
+    where = f"line {line}: " if line is not None else ""
+    c_total = 1.0
+    for _ in range(8):
+        ratio, order = worst[0], worst[3]
+        c = ratio ** (1.0 / order) * 1.002
+        c_total *= c
+        law = SpanLaw(law.knots * c, law.coeffs * (c ** -np.arange(4))[None, :])
+        _, _, values = sample_law(on_grid(law, ctx.period), ctx)
+        worst = check_limits(values, ctx.period, ctx.v, ctx.a, ctx.j, orders=orders, axes=axes)
+        if worst is None:
+            ctx.info.setdefault("warnings", []).append(
+                f"{where}the solver could not meet the limits on a span; its law is slowed "
+                f"{c_total:.3g}x there to keep them")
+            return law
+    raise violation_error(ctx.machine, worst,
+                          hint=f"{where}even a uniformly slowed law exceeds it")
 
 
 def _hold(knots, coeffs, clock, duration, s):

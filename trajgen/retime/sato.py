@@ -28,7 +28,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .core import Context, SpanLaw, check_duration, check_limits, hermite_law, run_method
+from .core import (Context, SpanLaw, check_duration, check_limits, hermite_law, run_method,
+                   slowed_within)
 from .geometry import axis_grid, grid_for
 from .spans import Span
 from .toppra_ import toppra_velocity, velocity_law
@@ -79,6 +80,8 @@ def _solve_span(ctx: Context, span: Span) -> SpanLaw:
         near = np.unique(np.clip(idx[:, None] + np.arange(-6, 7)[None, :], 0, s.size - 1))
         slow[near] *= min(worst[0], 2.0) ** (1 / 3) * 1.02
     ctx.info["sato_tau_s"] = tau
+    if worst is not None:      # the rounds did not get there: slowed uniformly until they do
+        law = slowed_within(ctx, law, worst, axes=axes, line=ctx.path.line[span.first])
     return law
 
 

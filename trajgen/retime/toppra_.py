@@ -22,7 +22,7 @@ import numpy as np
 
 from ..errors import RetimeError
 from .core import (Context, SpanLaw, check_limits, on_grid, run_method, sample_law,
-                   violation_error)
+                   slowed_within)
 from .geometry import AxisGrid, axis_grid, grid_for
 from .reach import reach_velocity
 from .spans import Span
@@ -61,7 +61,8 @@ def toppra_span(ctx: Context, span: Span, s: np.ndarray, scale: float = 1.0):
             s = _refine(s, where)
         else:
             tighten[axis] /= ratio
-    raise violation_error(ctx.machine, worst, hint="TOPP-RA could not meet it on this span")
+    # refinement and tightening could not: the same law slowed uniformly until it keeps them
+    return slowed_within(ctx, law, worst, orders=(1, 2), line=ctx.path.line[span.first]), grid
 
 
 def toppra_velocity(grid: AxisGrid, v: np.ndarray, a: np.ndarray,
