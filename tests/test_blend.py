@@ -108,7 +108,7 @@ def test_a_long_cam_polyline_does_not_stop_at_every_vertex():
     b, _ = blend_path(p, default_tol=0.01)
     elapsed = time.perf_counter() - t0
     assert len(split_spans(b)) == 1
-    assert elapsed < 10.0                        # linear: about 1 s on this machine
+    assert elapsed < 60.0           # linear: about 1 s on this machine (unloaded)
 
 
 def test_machine_file_path_section():

@@ -25,6 +25,7 @@ METHODS = {
     "toppra": "trajgen.retime.toppra_:retime_toppra",
     "sato": "trajgen.retime.sato:retime_sato",
     "jerk-optimal": "trajgen.retime.jerk_opt:retime_jerk_optimal",
+    "jerk-fir": "trajgen.retime.jerk_fir:retime_jerk_fir",
 }
 
 

@@ -35,6 +35,7 @@ DEFAULT_TOL_ROT = 1e-4
 #: the quintic blend of two lines passes their corner at CORNER_CUT * d * |t2 - t1|
 CORNER_CUT = 0.1875
 _MAX_HALF = 5.0       # widest blend half-width, s units (mm or rad)
+_TRANSITION = 50.0    # a join with a tangent change under 0.5 deg blends over 2 x 50 tol at most
 _MIN_HALF = 1e-6      # narrower than this: the join stays a corner (an exact stop)
 _CHECK = np.linspace(0.0, 1.0, 17)[1:-1]   # where each blend is checked, fraction of 2 d
 _SHRINK_ROUNDS = 8
@@ -94,8 +95,16 @@ def blend_path(path: Path, tol: float | None = None, tol_rot: float | None = Non
     c = path.s0[j + 1]
     half = np.minimum(np.minimum(0.5 * path.length[j], 0.5 * path.length[j + 1]), _MAX_HALF)
     # analytic start: two lines with the tangents at the join, cut by CORNER_CUT d |t2 - t1|
-    _, t_in = path.evaluate(c, 1, segment=j)
-    _, t_out = path.evaluate(c, 1, segment=j + 1)
+    _, t_in, k_in = path.evaluate(c, 2, segment=j)
+    _, t_out, k_out = path.evaluate(c, 2, segment=j + 1)
+    # a join already continuous in curvature (an arc going on as the same arc) needs nothing
+    jump = np.abs(k_out - k_in).max(axis=1)
+    tangent = path.corner_deg[j] <= 1e-6
+    need = ~tangent | (jump > 1e-9 * np.maximum(np.abs(k_in).max(axis=1), 1e-3))
+    j, jt, c, half = j[need], jt[need], c[need], half[need]
+    t_in, t_out, tangent = t_in[need], t_out[need], tangent[need]
+    # a change of curvature alone: a short transition (its length sets the jerk there)
+    half = np.where(path.corner_deg[j] < 0.5, np.minimum(half, _TRANSITION * jt), half)
     gap_lin = np.linalg.norm(t_out[:, :3] - t_in[:, :3], axis=1)
     gap_rot = np.abs(t_out[:, 3:] - t_in[:, 3:]).max(axis=1)
     with np.errstate(divide="ignore"):

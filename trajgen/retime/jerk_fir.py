@@ -1,0 +1,41 @@
+"""Jerk-limited and fast: TOPP-RA's time-optimal v/a law made jerk-limited by a moving average
+(a FIR filter on the path position), every axis limited.
+
+Sato's process (:mod:`trajgen.retime.sato`) with every machine axis limited instead of C
+alone, and the path speed also bounded by ``cbrt(j / |q'''|)`` (the jerk of the path's own
+curvature at constant speed):
+
+1. the time-optimal path velocity under every axis's velocity and acceleration limits and the
+   programmed feed (TOPP-RA's reachability passes, :mod:`trajgen.retime.reach`);
+2. its path position averaged over ``tau = 2 a / j`` (the slowest moving axis's): every jump of
+   the path acceleration (at most ``2 a`` on an axis) becomes a ramp no steeper than ``j``;
+3. the commands sampled at the servo period and checked against every axis's v, a, j; around
+   a sample over a limit the limits of step 1 are lowered (over 6 grid points; option
+   ``fir_reach_s``: over that many seconds of motion), and 1-2 done again; a span that still exceeds a limit after the rounds is slowed
+   uniformly in time until it does not (:func:`trajgen.retime.core.slowed_within`).
+
+Each round is a few linear passes over the span's grid (no solver), so the cost is linear in
+the program. The cycle time is TOPP-RA's plus about ``tau`` per stop and what step 3 lowers.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .core import Context, SpanLaw, run_method
+from .sato import fir_span
+from .spans import Span
+
+__all__ = ["retime_jerk_fir"]
+
+
+def retime_jerk_fir(path, machine, period: float, **options):
+    """Time law: TOPP-RA, a moving average and local slowing, every axis's v, a, j kept."""
+    return run_method(path, machine, period, "jerk-fir", _solve_span, **options)
+
+
+def _solve_span(ctx: Context, span: Span) -> SpanLaw:
+    # step 3 lowers the limits over 6 grid points around a sample over one (measured on CAM
+    # polylines: 7 % faster cycles than over the whole stretch the average mixes, same cost)
+    return fir_span(ctx, span, np.arange(ctx.v.size), jerk_bound=True,
+                    reach_s=ctx.options.get("fir_reach_s"))
