@@ -79,3 +79,24 @@ def test_the_slowed_fallback_keeps_every_limit():
     assert check_limits(values, 1e-3, v, a, j) is None
     assert slow.duration > law.duration
     assert "line 7" in ctx.info["warnings"][0]
+
+
+def test_the_compiled_passes_and_the_python_ones_agree():
+    from trajgen.retime import reach
+
+    rng = np.random.default_rng(5)
+    n = 2000
+    grid = np.cumsum(rng.uniform(0.01, 0.1, n))
+    q1 = rng.normal(size=(n, 3))
+    q2 = rng.normal(size=(n, 3)) * 5
+    xmax = rng.uniform(1.0, 50.0, n)
+    a = np.array([3.0, 5.0, 2.0])
+    fast = reach_velocity(grid, q1, q2, xmax, a)
+    saved = list(reach._PASSES)
+    reach._PASSES[:] = [None]            # as without numba
+    try:
+        slow = reach_velocity(grid, q1, q2, xmax, a)
+    finally:
+        reach._PASSES[:] = saved
+    assert np.array_equal(fast, slow)
+    assert fast.max() > 0

@@ -22,7 +22,8 @@ the step has a closed form: each axis bounds ``u`` to ``[alpha_k + beta_k x, -al
 the feed, ``a_k / |q''_k|`` of an axis with ``q'_k = 0``, the pairwise ``L(x) <= H(x)``
 (the acceleration limits leave some ``u``) and ``x + 2 ds H(x) >= 0``. ``x = 0`` is always
 in every set, so a parameterization always exists. The two passes are plain Python loops over
-the grid with the axes unrolled (about 2 us a point).
+the grid, compiled by numba when it is installed (about 20 ns a point; plain Python loops,
+about 2 us a point, otherwise).
 """
 
 from __future__ import annotations
@@ -96,12 +97,16 @@ def reach_velocity(s: np.ndarray, q1: np.ndarray, q2: np.ndarray, xmax: np.ndarr
     back = np.isfinite(b[:-1]) & (c[:-1] > 0)
     bb = np.where(back, b[:-1], big)
     cb = np.where(back, c[:-1], 1.0)
+    passes = _compiled()
+    if passes is not None:
+        K = passes[0](X, np.ascontiguousarray(bb), np.ascontiguousarray(cb))
+        return passes[1](K, np.ascontiguousarray(bf), np.ascontiguousarray(cf))
     return _forward(_backward(X, bb.tolist(), cb.tolist()), bf.tolist(), cf.tolist())
 
 
 def _backward(X, bb, cb):
-    n = X.size
-    Xl = X.tolist()
+    n = len(X)
+    Xl = X.tolist() if hasattr(X, "tolist") else X
     K = [0.0] * n
     nxt = 0.0
     for i in range(n - 2, -1, -1):
@@ -119,8 +124,8 @@ def _backward(X, bb, cb):
 
 
 def _forward(K, bf, cf):
-    n = K.size
-    Kl = K.tolist()
+    n = len(K)
+    Kl = K.tolist() if hasattr(K, "tolist") else K
     x = [0.0] * n
     cur = 0.0
     for i in range(n - 1):
@@ -134,3 +139,56 @@ def _forward(K, bf, cf):
         x[i + 1] = best
         cur = best
     return np.array(x)
+
+
+_PASSES: list = []
+
+
+def _compiled():
+    """The two passes compiled by numba (about 100 times faster than the Python loops, which
+    are the fallback when numba is not installed); None without numba."""
+    if _PASSES:
+        return _PASSES[0]
+    try:
+        import numba
+    except ImportError:
+        _PASSES.append(None)
+        return None
+
+    @numba.njit(cache=True, nogil=True)
+    def backward(X, bb, cb):                      # pragma: no cover - compiled
+        n = X.size
+        K = np.zeros(n)
+        nxt = 0.0
+        for i in range(n - 2, -1, -1):
+            best = X[i]
+            for k in range(bb.shape[1]):
+                v = (nxt + bb[i, k]) / cb[i, k]
+                if v < best:
+                    best = v
+            if best < 0.0:
+                best = 0.0
+            K[i] = best
+            nxt = best
+        K[n - 1] = 0.0
+        return K
+
+    @numba.njit(cache=True, nogil=True)
+    def forward(K, bf, cf):                       # pragma: no cover - compiled
+        n = K.size
+        x = np.zeros(n)
+        cur = 0.0
+        for i in range(n - 1):
+            best = K[i + 1]
+            for k in range(bf.shape[1]):
+                v = bf[i, k] + cf[i, k] * cur
+                if v < best:
+                    best = v
+            if best < 0.0:
+                best = 0.0
+            x[i + 1] = best
+            cur = best
+        return x
+
+    _PASSES.append((backward, forward))
+    return _PASSES[0]
