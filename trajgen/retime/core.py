@@ -120,7 +120,12 @@ def rapid_law(ctx: Context, span: Span) -> SpanLaw:
     frac = (pos[:, j] - a0[j]) / delta[j]
     dfrac = vel[:, j] / delta[j]
     frac[0], frac[-1], dfrac[0], dfrac[-1] = 0.0, 1.0, 0.0, 0.0
-    return hermite_law(t, span.s0 + frac * span.length, dfrac * span.length)
+    law = hermite_law(t, span.s0 + frac * span.length, dfrac * span.length)
+    # the C1 curve through Ruckig's samples can overshoot its jerk between them by a few %:
+    # checked at the servo period like every other law
+    _, _, values = sample_law(on_grid(law, ctx.period), ctx)
+    worst = check_limits(values, ctx.period, ctx.v, ctx.a, ctx.j)
+    return law if worst is None else slowed_within(ctx, law, worst, line=ctx.path.line[k])
 
 
 def check_stroke(machine, axes: np.ndarray, line=None, offset: int = 0,
@@ -276,7 +281,7 @@ def slowed_within(ctx: Context, law: SpanLaw, worst, orders=(1, 2, 3), axes=None
         if worst is None:
             ctx.info.setdefault("warnings", []).append(
                 f"{where}the solver could not meet the limits on a span; its law is slowed "
-                f"{c_total:.3g}x there to keep them")
+                f"{c_total:.4f}x there to keep them")
             return law
     raise violation_error(ctx.machine, worst,
                           hint=f"{where}even a uniformly slowed law exceeds it")
