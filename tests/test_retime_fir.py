@@ -41,3 +41,15 @@ def test_a_rotary_program_keeps_the_limits_of_c():
     r = trajgen.convert(text, VMC, retime="jerk-fir")
     v, a, j = r.machine.limit_arrays()
     assert check_limits(r.trajectory.values, 1e-3, v, a, j) is None
+
+
+def test_drilling_feed_moves_next_to_rapids_keep_the_jerk_limit():
+    """Straight feed moves (Ruckig, time-optimal) between rapids: every junction of two
+    motions is held at rest for two periods, so no difference adds the ends of both."""
+    holes = "\n".join(f"G0 X{10 * k} Y0\nG1 Z-2 F3000\nG0 Z5" for k in range(6))
+    text = "G21 G90 G0 X0 Y0 Z5\n" + holes + "\nM2"
+    for method in ("jerk-fir", "toppra"):
+        r = trajgen.convert(text, VMC, retime=method)
+        v, a, j = r.machine.limit_arrays()
+        orders = (1, 2, 3) if method == "jerk-fir" else (1, 2)
+        assert check_limits(r.trajectory.values, 1e-3, v, a, j, orders=orders) is None, method

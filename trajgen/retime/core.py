@@ -71,11 +71,12 @@ def hermite_law(t: np.ndarray, s: np.ndarray, v: np.ndarray) -> SpanLaw:
     return SpanLaw(np.asarray(t, float) - t[0], c)
 
 
-def rapid_law(ctx: Context, span: Span) -> SpanLaw:
+def rapid_law(ctx: Context, span: Span, v_max: np.ndarray | None = None) -> SpanLaw:
     """A rapid: Ruckig's time-optimal, jerk-limited, phase-synchronised move of all axes from
     rest to rest (the axes go straight in joint space). One target per call, no waypoints
     (Community Ruckig would send those to a network service); the stroke is checked here
-    because Ruckig ignores position limits."""
+    because Ruckig ignores position limits. ``v_max`` replaces the axis velocity limits (a
+    feed move that is straight in joint space: the feed as a limit on each axis)."""
     import ruckig
 
     k = span.first
@@ -86,7 +87,8 @@ def rapid_law(ctx: Context, span: Span) -> SpanLaw:
     delta = a1 - a0
     if not np.any(np.abs(delta) > 0):
         return SpanLaw(np.array([0.0, 0.0]), np.array([[span.s1, 0.0, 0.0, 0.0]]))
-    least = float(np.max(np.abs(delta) / ctx.v))  # s: no axis goes faster than its v_max
+    vel_lim = ctx.v if v_max is None else v_max
+    least = float(np.max(np.abs(delta) / vel_lim))  # s: no axis goes faster than its v_max
     check_duration(least, ctx, f"line {ctx.path.line[k]}: the rapid")
     inp = ruckig.InputParameter(m)
     inp.current_position = a0.tolist()
@@ -95,7 +97,7 @@ def rapid_law(ctx: Context, span: Span) -> SpanLaw:
     inp.target_position = a1.tolist()
     inp.target_velocity = [0.0] * m
     inp.target_acceleration = [0.0] * m
-    inp.max_velocity = ctx.v.tolist()
+    inp.max_velocity = vel_lim.tolist()
     inp.max_acceleration = ctx.a.tolist()
     inp.max_jerk = ctx.j.tolist()
     inp.synchronization = ruckig.Synchronization.Phase
@@ -225,6 +227,7 @@ def run_method(path: Path, machine, period: float, method: str, solve_span, *,
     if blended.dwell_before > 0:
         clock = _hold(knots, coeffs, clock,
                       np.ceil(blended.dwell_before / period - 1e-9) * period, 0.0)
+    moved = False
     for span in split_spans(blended):
         try:
             law = rapid_law(ctx, span) if span.rapid else solve_span(ctx, span)
@@ -233,7 +236,12 @@ def run_method(path: Path, machine, period: float, method: str, solve_span, *,
                 raise
             raise RetimeError(f"line {blended.line[span.first]}: {method}: {exc}") from None
         law = on_grid(law, period)
+        if law.duration > 0 and moved:
+            # two periods at rest between two motions: each was checked from and to rest, and
+            # a difference over samples of both would add their ends' jerk (or acceleration)
+            clock = _hold(knots, coeffs, clock, 2 * period, span.s0)
         if law.duration > 0:
+            moved = True
             knots.append(clock + law.knots[1:])
             coeffs.append(law.coeffs)
             clock += law.duration
