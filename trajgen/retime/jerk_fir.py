@@ -43,7 +43,7 @@ def _solve_span(ctx: Context, span: Span) -> SpanLaw:
     # step 3 lowers the limits over 6 grid points around a sample over one (measured on CAM
     # polylines: 7 % faster cycles than over the whole stretch the average mixes, same cost)
     return fir_span(ctx, span, np.arange(ctx.v.size), jerk_bound=True,
-                    reach_s=ctx.options.get("fir_reach_s"))
+                    reach_s=ctx.options.get("fir_reach_s"), local_factor=True)
 
 
 def _straight_move(ctx: Context, span: Span) -> SpanLaw | None:

@@ -55,13 +55,14 @@ def _solve_span(ctx: Context, span: Span) -> SpanLaw:
 
 
 def fir_span(ctx: Context, span: Span, axes: np.ndarray, jerk_bound: bool = False,
-             reach_s: float | None = None) -> SpanLaw:
+             reach_s: float | None = None, local_factor: bool = False) -> SpanLaw:
     """Steps 1-3 on one span for the limited ``axes``.
 
     ``jerk_bound`` also bounds the path speed by ``cbrt(j / |q'''|)`` of every moving axis
     before step 1 (the jerk of the path's own curvature at constant speed) and takes ``tau``
     from the moving axes only; ``reach_s`` (s) widens the stretch around a sample over a limit
-    whose limits step 3 lowers, to the time the moving average mixes (default: 6 points)."""
+    whose limits step 3 lowers, to the time the moving average mixes (default: 6 points);
+    ``local_factor`` lowers each stretch by its own excess instead of the span's worst."""
     T = ctx.period
     dt = ctx.options.get("grid_dt", 0.002)
     s = grid_for(ctx.path, span, ctx.machine, dt=dt)
@@ -94,6 +95,16 @@ def fir_span(ctx: Context, span: Span, axes: np.ndarray, jerk_bound: bool = Fals
         if worst is None:
             break
         # lower the limits of step 1 around every sample that exceeds one
+        if local_factor:   # each stretch by its own excess (cube root: jerk ~ speed^3)
+            bad, ratio = _bad_samples(values, T, ctx, axes, ratios=True)
+            where = s_k[np.clip(bad, 0, s_k.size - 1)]
+            idx = np.clip(np.searchsorted(s, where), 0, s.size - 1)
+            near = np.clip(idx[:, None] + np.arange(-half, half + 1)[None, :], 0, s.size - 1)
+            factor = np.ones(s.size)
+            np.maximum.at(factor, near.ravel(), np.repeat(
+                np.minimum(ratio, 2.0) ** (1 / 3) * 1.02, near.shape[1]))
+            slow *= factor
+            continue
         bad = _bad_samples(values, T, ctx, axes)
         where = s_k[np.clip(bad, 0, s_k.size - 1)]
         idx = np.unique(np.clip(np.searchsorted(s, where), 0, s.size - 1))
@@ -153,9 +164,15 @@ def _sampled(law: SpanLaw, sampler):
     return t, s, sampler.axes(s)
 
 
-def _bad_samples(values, T, ctx, axes):
-    bad = []
+def _bad_samples(values, T, ctx, axes, ratios=False):
+    """Samples over a limit (and, with ``ratios``, by how much: value / limit)."""
+    bad, over = [], []
     for order, lim in ((1, ctx.v), (2, ctx.a), (3, ctx.j)):
-        d = np.abs(np.diff(values[:, axes], n=order, axis=0)) / T ** order
-        bad.append(np.flatnonzero(np.any(d > lim[axes], axis=1)) + order // 2)
+        r = (np.abs(np.diff(values[:, axes], n=order, axis=0)) / T ** order
+             / lim[axes]).max(axis=1)
+        k = np.flatnonzero(r > 1.0)
+        bad.append(k + order // 2)
+        over.append(r[k])
+    if ratios:
+        return np.concatenate(bad), np.concatenate(over)
     return np.concatenate(bad)
