@@ -104,7 +104,7 @@ def blend_path(path: Path, tol: float | None = None, tol_rot: float | None = Non
     j, jt, c, half = j[need], jt[need], c[need], half[need]
     t_in, t_out, tangent = t_in[need], t_out[need], tangent[need]
     # a change of curvature alone: a short transition (its length sets the jerk there)
-    half = np.where(path.corner_deg[j] < 0.5, np.minimum(half, _TRANSITION * jt), half)
+    half = np.where(tangent, np.minimum(half, _TRANSITION * jt), half)
     gap_lin = np.linalg.norm(t_out[:, :3] - t_in[:, :3], axis=1)
     gap_rot = np.abs(t_out[:, 3:] - t_in[:, 3:]).max(axis=1)
     with np.errstate(divide="ignore"):
