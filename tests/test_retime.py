@@ -31,7 +31,9 @@ PERIOD = 1e-3
 @functools.lru_cache(maxsize=None)
 def converted(name: str, method: str, period: float = PERIOD):
     machine = MACHINES / f"{TOOLPATHS_AND_MACHINES[name]}.toml"
-    return trajgen.convert(TOOLPATHS / f"{name}.nc", machine, retime=method, period=period)
+    # blended within 1 um and 1e-4 rad (G64 blends by default now: the tolerances explicit)
+    return trajgen.convert(TOOLPATHS / f"{name}.nc", machine, retime=method, period=period,
+                           blend_tol=1e-3, blend_tol_rot=1e-4)
 
 
 def promised(result, method):
