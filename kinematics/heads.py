@@ -57,7 +57,7 @@ import numpy as np
 from .base import KinematicsConfigError, as_poses, number, vector
 from .errors import KinematicsError
 from .orientation import rx, ry, rz
-from .trt import TRT, _SINGULAR
+from .trt import TRT, _SINGULAR, tilt_fields
 
 __all__ = ["Head5"]
 
@@ -130,14 +130,7 @@ class Head5(TRT):
                 signs[key] = number(table, key)
                 if signs[key] not in (1, -1):
                     raise KinematicsConfigError(key, "must be 1 or -1")
-        limits = None
-        if "tilt_limits" in table:
-            limits = np.radians(vector(table, "tilt_limits", 2))
-            if not limits[0] < limits[1]:
-                raise KinematicsConfigError("tilt_limits", "must be [min, max] with min < max")
-        words = table.get("tool_axis_words", "machine")
-        if words not in ("machine", "tilt-torsion"):
-            raise KinematicsConfigError("tool_axis_words", 'must be "machine" or "tilt-torsion"')
+        limits, words = tilt_fields(table)
         branch = table.get("preferred_branch", "positive")
         if branch not in ("positive", "negative"):
             raise KinematicsConfigError("preferred_branch", 'must be "positive" or "negative"')

@@ -82,14 +82,7 @@ class TRT(Kinematics):
         conv = table.get("conventional_directions", True)
         if not isinstance(conv, bool):
             raise KinematicsConfigError("conventional_directions", "must be true or false")
-        limits = None
-        if "tilt_limits" in table:
-            limits = np.radians(vector(table, "tilt_limits", 2))
-            if not limits[0] < limits[1]:
-                raise KinematicsConfigError("tilt_limits", "must be [min, max] with min < max")
-        words = table.get("tool_axis_words", "machine")
-        if words not in ("machine", "tilt-torsion"):
-            raise KinematicsConfigError("tool_axis_words", 'must be "machine" or "tilt-torsion"')
+        limits, words = tilt_fields(table)
         return cls(kind, pivot, number(table, "tool_length", default=0.0), conv, limits, words)
 
     # ---------------------------------------------------------------- rotations
@@ -272,6 +265,20 @@ class TRT(Kinematics):
     def describe(self) -> dict:
         return {"type": self.type, "pivot_mm": self.pivot.tolist(),
                 "tool_length_mm": self.tool_length, "conventional_directions": self.sign < 0}
+
+
+def tilt_fields(table: dict):
+    """``(tilt_limits in rad or None, tool_axis_words)`` of a five-axis ``[kinematics]`` table,
+    validated (shared by the table-table and the head layouts)."""
+    limits = None
+    if "tilt_limits" in table:
+        limits = np.radians(vector(table, "tilt_limits", 2))
+        if not limits[0] < limits[1]:
+            raise KinematicsConfigError("tilt_limits", "must be [min, max] with min < max")
+    words = table.get("tool_axis_words", "machine")
+    if words not in ("machine", "tilt-torsion"):
+        raise KinematicsConfigError("tool_axis_words", 'must be "machine" or "tilt-torsion"')
+    return limits, words
 
 
 def _wrap(a):
