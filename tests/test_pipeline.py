@@ -113,3 +113,16 @@ def test_too_long_program_is_refused_with_one_line():
 
     with pytest.raises(ProgramTooLongError, match="more than max_samples 1,000"):
         trajgen.convert("G21 G0 X0\nG1 X100 F1\nM2", max_samples=1000, **FEED)
+
+
+def test_a_fast_feed_is_counted_at_the_axes_velocity_limits():
+    """A feed far above X's v_max (250 mm/s on the default machine) does not make a long
+    program look short: 20 strokes of 380 mm take at least 30.4 s at v_max (30,401 samples),
+    although 0.76 s at F600000."""
+    from trajgen.errors import ProgramTooLongError
+
+    strokes = "\n".join("X190" if k % 2 else "X-190" for k in range(20))
+    program = f"G21 G90 G1 X190 Y0 C0 F600000\n{strokes}\nM2"
+    with pytest.raises(ProgramTooLongError, match="at least 30,401 samples"):
+        trajgen.convert(program, max_samples=30_000, **FEED)
+    trajgen.parse(program)        # and the program itself is fine
