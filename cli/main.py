@@ -84,18 +84,25 @@ def _main(version: bool = typer.Option(False, "--version", is_eager=True, callba
 
 
 from compensation.strategies import DEFAULT_STRATEGY, STRATEGIES  # noqa: E402
+from trajgen.io import FORMATS  # noqa: E402
 from trajgen.retime import DEFAULT_METHOD, METHODS  # noqa: E402
+
+
+def _or(words) -> str:
+    words = list(words)
+    return ", ".join(words[:-1]) + " or " + words[-1] if len(words) > 1 else "".join(words)
+
 
 # the choices are the registries' names
 RETIME_CHOICES = list(METHODS)
 COMPENSATE_CHOICES = ["auto", *STRATEGIES]
-FORMAT_CHOICES = ["csv", "npz", "gcode", "halstreamer"]
+FORMAT_CHOICES = list(FORMATS)
 
 # options that convert and batch share
 OUTDIR_OPTION = typer.Option("out", "-o", "--outdir",
                              help="Output folder or fsspec URL (s3://bucket/out/).")
 PERIOD_OPTION = typer.Option(1e-3, "--period", help="Servo period, s.")
-FORMAT_HELP = "csv, npz, gcode or halstreamer"
+FORMAT_HELP = _or(FORMAT_CHOICES)
 FORMAT_OPTION = typer.Option("csv", "--format", help=FORMAT_HELP + ".")
 LIMIT_HELP = "Override a machine limit for this run, e.g. C.j_max=3600 (repeatable)."
 BLEND_TOL_OPTION = typer.Option(None, "--blend-tol",
@@ -131,10 +138,9 @@ def _err(line: str) -> None:
 
 
 def _user_errors():
-    from compensation.identify import LogError
     from trajgen.errors import USER_ERRORS
 
-    return USER_ERRORS + (LogError,)
+    return USER_ERRORS
 
 
 def _fail_internal(exc: BaseException) -> None:
@@ -195,8 +201,9 @@ def convert(
                                            help="Machine file (default: the Sato XYC apparatus)."),
     outdir: str = typer.Option("out", "-o", "--outdir",
                                help="Output folder or fsspec URL (s3://bucket/out/), or with "
-                                    "one program a file name ending in .csv, .npz, .ngc or "
-                                    ".stream (the format follows it)."),
+                                    "one program a file name ending in "
+                                    + _or(s.extension for s in FORMATS.values())
+                                    + " (the format follows it)."),
     period: float = PERIOD_OPTION,
     fmt: Optional[str] = typer.Option(None, "--format", help=FORMAT_HELP + " (default: from "
                                       "the -o file name, else csv)."),
@@ -256,7 +263,8 @@ def convert(
         failures = _convert_each(inputs, mach, outdir, target_file, fmt, quiet, simulate_,
                                  options, dict(run_log=run_log, learn_from=learn_from),
                                  lambda path: _program(path, var_file, tool_table, interpreter),
-                                 {"tolerance": gcode_tol} if fmt == "gcode" else {})
+                                 {"tolerance": gcode_tol}
+                                 if "tolerance" in FORMATS[fmt].options else {})
     if failures:
         raise typer.Exit(2)
 
@@ -670,16 +678,14 @@ def _machine_with_limits(mach, limits: dict, items: list[str]):
         raise typer.BadParameter(f"--limit {given}: {msg}") from None
 
 
-OUTPUT_EXTENSIONS = {".csv": "csv", ".npz": "npz", ".ngc": "gcode", ".nc": "gcode",
-                     ".gcode": "gcode", ".stream": "halstreamer"}
-
-
 def _output_target(output: Path, fmt: Optional[str], n_inputs: int):
     """``(file or None, format)`` from ``-o`` and ``--format``: a name with a known extension is
     the file to write (one program only), anything else a folder."""
     if fmt is not None:
         _check_choice("--format", fmt, FORMAT_CHOICES)
-    implied = OUTPUT_EXTENSIONS.get(output.suffix.lower())
+    from trajgen.io import format_for
+
+    implied = format_for(output, None)
     if implied is None or output.is_dir():
         return None, fmt or "csv"
     if n_inputs > 1:

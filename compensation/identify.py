@@ -1,7 +1,7 @@
 """Servo parameters from run logs (Wen et al., eqs. 1-3 and 8-18).
 
-A log (:func:`read_log`, the CSV ``trajgen simulate --log`` writes, or any CSV with the same
-columns) holds ``t`` and per axis ``<axis>_command``, ``<axis>_feedback`` and optionally
+A log (:class:`Log`, read by :func:`trajgen.io.read_log` from the CSV ``trajgen simulate
+--log`` writes, or any CSV with the same columns) holds ``t`` and per axis ``<axis>_command``, ``<axis>_feedback`` and optionally
 ``<axis>_fe_controller`` (command minus the late feedback, as the controller computes it),
 ``<axis>_fe_drive`` (the drive's own following error) and ``<axis>_velocity``.
 
@@ -24,17 +24,14 @@ coefficient.
 
 from __future__ import annotations
 
-import io
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from .errors import LogError
+
 __all__ = ["Log", "Estimate", "read_log", "ramp", "accel", "delay", "fit", "kpp_from_ramp",
            "kpi_from_accel", "LogError"]
-
-
-class LogError(ValueError):
-    """A log that cannot be read or does not hold what a test needs (``file: message``)."""
 
 
 @dataclass
@@ -78,54 +75,16 @@ class Log:
         return cols[kind]
 
 
-_KINDS = ("command", "feedback", "fe_controller", "fe_drive", "velocity")
-
-
 def read_log(path, counts_per_unit: dict | None = None) -> Log:
-    """Read a log CSV: ``# key: value`` header lines (``units: t=s X=mm C=deg`` converts deg
-    to rad; an axis in ``counts`` needs ``counts_per_unit[axis]``, counts per mm or per rad),
-    a header row ``t,X_command,...``, numbers."""
-    from pathlib import Path
+    """Deprecated: :func:`trajgen.io.read_log` (trajgen owns the file formats; this old path
+    is the one place compensation imports trajgen, to be removed with it)."""
+    import warnings
 
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise LogError(f"{path}: cannot read: {exc.strerror or exc}") from None
-    lines = text.splitlines()
-    meta = {}
-    k = 0
-    while k < len(lines) and lines[k].startswith("#"):
-        key, _, value = lines[k][1:].partition(":")
-        meta[key.strip()] = value.strip()
-        k += 1
-    if k >= len(lines) or not lines[k].startswith("t,"):
-        raise LogError(f"{path}: no header row starting with 't,'")
-    names = lines[k].strip().split(",")
-    try:
-        data = np.loadtxt(io.StringIO("\n".join(lines[k + 1:])), delimiter=",", ndmin=2)
-    except ValueError as exc:
-        raise LogError(f"{path}: bad number in the data rows: {exc}") from None
-    if data.shape[1] != len(names):
-        raise LogError(f"{path}: rows have {data.shape[1]} columns, the header {len(names)}")
-    if not np.all(np.isfinite(data)):
-        raise LogError(f"{path}: non-finite values in the data rows")
-    units = dict(item.split("=", 1) for item in meta.get("units", "").split() if "=" in item)
-    columns: dict = {}
-    for i, name in enumerate(names[1:], start=1):
-        axis, _, kind = name.partition("_")
-        if kind not in _KINDS:
-            continue
-        unit = units.get(axis, "mm")
-        scale = 1.0
-        if unit == "deg":
-            scale = np.pi / 180.0
-        elif unit == "counts":
-            if not counts_per_unit or axis not in counts_per_unit:
-                raise LogError(f"{path}: axis {axis} is in counts: give its counts per unit")
-            scale = 1.0 / counts_per_unit[axis]
-        columns.setdefault(axis, {})[kind] = data[:, i] * scale
-    return Log(t=data[:, 0], columns=columns, units=units, source=str(path))
+    from trajgen.io import read_log as read
+
+    warnings.warn("compensation.identify.read_log is deprecated: use trajgen.io.read_log",
+                  DeprecationWarning, stacklevel=2)
+    return read(path, counts_per_unit)
 
 
 def kpp_from_ramp(r0: float, error_counts: float, counts_per_rev: float = 2 ** 20) -> float:

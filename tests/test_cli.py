@@ -128,9 +128,6 @@ def test_identify_prints_kpp(tmp_path):
     assert "Traceback" not in bad.stderr
 
 
-@pytest.mark.xfail(strict=True, reason="identify --write: trajgen.tuning.write_gains labels the "
-                   "values with g['wn'], which identify's estimates never have: KeyError, "
-                   "internal error (exit 1)")
 def test_identify_write_puts_the_estimate_into_the_machine_file(tmp_path):
     import tomllib
 
@@ -149,7 +146,10 @@ def test_identify_write_puts_the_estimate_into_the_machine_file(tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert f"wrote {machine}" in proc.stdout
     table = tomllib.loads(machine.read_text())
-    assert table["servo"]["X"]["Kpp"] == pytest.approx(value, rel=1e-2)
+    # a cascade axis's Kpp is written in machine-file terms, rad/(mm s): the loop's 1/s over R
+    R = table["servo"]["X"]["R"]
+    assert table["servo"]["X"]["Kpp"] == pytest.approx(value / R, rel=1e-2)
+    assert "# trajgen identify" in machine.read_text().split("[servo.X]")[1].split("[")[0]
     assert table["servo"]["Y"] == tomllib.loads(original)["servo"]["Y"]
     assert "# The experimental apparatus of Sato & Tsutsumi" in machine.read_text()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["m.toml", "ramp.csv"]

@@ -7,6 +7,8 @@ import pytest
 
 from compensation import identify as ident
 from compensation.servo import from_config
+from trajgen.errors import LogError
+from trajgen.io import read_log
 
 PERIOD = 1e-3
 # Wen et al., Table 1: r0 (rev/s), Kpp set, error (counts), Kpp actual; Table 2: r0 (rev/s^2),
@@ -116,5 +118,5 @@ def test_a_log_without_a_steady_stretch_is_a_clear_error(tmp_path):
         ident.ramp(log, "X")
     bad = tmp_path / "bad.csv"
     bad.write_text("t,X_command\n0,1\n0.001,nan\n")
-    with pytest.raises(ident.LogError, match="bad.csv: non-finite"):
-        ident.read_log(bad)
+    with pytest.raises(LogError, match="bad.csv: non-finite"):
+        read_log(bad)

@@ -6,6 +6,7 @@ Anything else is an internal error (exit 1).
 
 from __future__ import annotations
 
+from compensation.errors import LogError as CompensationLogError
 from kinematics.errors import KinematicsError
 
 __all__ = [
@@ -19,6 +20,7 @@ __all__ = [
     "RetimeError",
     "SimulationError",
     "CompensationError",
+    "LogError",
     "USER_ERRORS",
 ]
 
@@ -130,4 +132,14 @@ class CompensationError(TrajgenError, ValueError):
     """A pre-warp strategy that cannot run with these options or this machine."""
 
 
-USER_ERRORS = (TrajgenError, KinematicsError)
+class LogError(TrajgenError, CompensationLogError):
+    """A run log that cannot be read or does not hold what an identification needs:
+    ``file: message`` (:func:`trajgen.io.read_log`, :func:`trajgen.identify`).
+
+    A subclass of ``compensation.identify.LogError`` (the old name), which the estimators of
+    :mod:`compensation.identify` raise.
+    """
+
+
+#: what bad input can raise: trajgen's errors and those of the packages below it
+USER_ERRORS = (TrajgenError, KinematicsError, CompensationLogError)

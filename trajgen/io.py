@@ -21,12 +21,14 @@ third differences at a 1 ms period to show the jerk (1e-9 mm / 1e-9 s^3 = 1 mm/s
 
 from __future__ import annotations
 
+import importlib
 import io
 import json
 import os
 import tempfile
 import zipfile
 from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path as FsPath
 
 import numpy as np
@@ -35,11 +37,12 @@ from .errors import InputFileError, TrajgenError
 from .trajectory import Trajectory
 
 __all__ = ["write", "write_csv", "write_npz", "write_gcode", "read", "read_csv", "read_npz",
-           "atomic_write", "remove_stale_parts", "is_url", "url_join", "FORMATS", "WriteError"]
+           "atomic_write", "remove_stale_parts", "is_url", "url_join", "FORMATS", "FormatSpec",
+           "format_spec", "format_for", "extension", "WriteError", "encode_header",
+           "decode_header", "decode_units", "header_lines", "write_log", "read_log", "LOG_FORMAT",
+           "LOG_KINDS"]
 
 FORMAT_LINE = "trajgen-commands 1"
-FORMATS = ("csv", "npz", "gcode", "halstreamer")
-_EXT = {"csv": ".csv", "npz": ".npz", "gcode": ".ngc", "halstreamer": ".stream"}
 _DEG = 180.0 / np.pi
 
 
@@ -359,16 +362,38 @@ def _meta_text(value) -> str:
     return str(value).replace("\n", " ")
 
 
+def encode_header(entries: dict) -> list[str]:
+    """The ``key: value`` lines (without comment markers) of a file header, in order: floats
+    as ``repr``, dicts and lists as compact JSON, anything else as its text on one line.
+    :func:`decode_header` reads them back (as text)."""
+    return [f"{key}: {_meta_text(value)}" for key, value in entries.items()]
+
+
+def decode_header(lines, start: int = 0) -> tuple[dict, int]:
+    """The ``# key: value`` lines of a header from ``lines[start]`` on: ``(entries as text,
+    index of the first line that is not a comment)``. The one reader of command-file and
+    run-log headers."""
+    meta: dict[str, str] = {}
+    k = start
+    while k < len(lines) and lines[k].startswith("#"):
+        key, _, value = lines[k][1:].partition(":")
+        meta[key.strip()] = value.strip()
+        k += 1
+    return meta, k
+
+
+def decode_units(text: str) -> dict:
+    """``{"t": "s", "X": "mm", "C": "deg"}`` of a ``units: t=s X=mm C=deg`` header value."""
+    return dict(item.split("=", 1) for item in text.split() if "=" in item)
+
+
 def header_lines(traj) -> list[str]:
-    """The ``key: value`` lines of a file header (without comment markers)."""
+    """The ``key: value`` lines of a command file's header (without comment markers)."""
     _, units = _file_units(traj)
-    lines = [f"format: {FORMAT_LINE}"]
-    for key, value in traj.metadata.items():
-        if key in ("format", "units"):
-            continue
-        lines.append(f"{key}: {_meta_text(value)}")
-    lines.append("units: t=s " + " ".join(f"{n}={u}" for n, u in zip(traj.names, units)))
-    return lines
+    entries = {"format": FORMAT_LINE}
+    entries.update((k, v) for k, v in traj.metadata.items() if k not in ("format", "units"))
+    entries["units"] = "t=s " + " ".join(f"{n}={u}" for n, u in zip(traj.names, units))
+    return encode_header(entries)
 
 
 def _fixed(values: np.ndarray, decimals: int) -> np.ndarray:
@@ -513,22 +538,123 @@ def write_gcode(traj, path, *, tolerance: float = 0.0) -> FsPath:
     return _written(path)
 
 
+@dataclass(frozen=True)
+class FormatSpec:
+    """An output format: what the writer, the suffix inference and the CLI need to know.
+
+    Attributes
+    ----------
+    name : str
+        The ``--format`` / ``format=`` name.
+    extension : str
+        The extension of the file written into a folder (``".csv"``).
+    writer : str
+        ``"module:function"``, called ``function(traj, path, **options)`` -> the path written;
+        imported when first used (a format's module may import this one).
+    reader : str or None
+        ``"module:function"``, called ``function(path)`` -> a :class:`Trajectory` in mm and rad
+        (None: the format is not read back; :func:`read` takes such a file as CSV).
+    suffixes : tuple of str
+        Further extensions that name the format (``.nc`` for gcode).
+    siblings : tuple of str
+        Extensions of the files the writer puts beside the file, same stem (halstreamer's
+        ``.hal`` and ``.json``).
+    time_column : bool
+        False: the file has no time, one row per servo period (the header's ``period_s``).
+    options : tuple of str
+        The writer's keyword options (``tolerance`` for gcode).
+    summary : str
+        One line for help texts.
+    """
+
+    name: str
+    extension: str
+    writer: str
+    reader: str | None = None
+    suffixes: tuple[str, ...] = ()
+    siblings: tuple[str, ...] = ()
+    time_column: bool = True
+    options: tuple[str, ...] = ()
+    summary: str = ""
+
+    @property
+    def all_suffixes(self) -> tuple[str, ...]:
+        """Every extension that names this format, the written one first."""
+        return (self.extension, *self.suffixes)
+
+    def write(self, traj, path, **options) -> FsPath:
+        """Write ``traj`` to ``path``; returns the path written."""
+        return _load(self.writer)(traj, path, **options)
+
+    def read(self, path) -> Trajectory:
+        """Read a file of this format back (mm, rad)."""
+        if self.reader is None:
+            raise InputFileError(str(path), f"the {self.name} format is not read back")
+        return _load(self.reader)(path)
+
+
+def _load(target: str):
+    module, func = target.split(":")
+    return getattr(importlib.import_module(module), func)
+
+
+#: the output formats, by name. Adding one: its module (a writer, a reader if it is read
+#: back) and one entry here; the CLI's ``--format`` choices and the suffix inference read it.
+FORMATS: dict[str, FormatSpec] = {
+    "csv": FormatSpec("csv", ".csv", "trajgen.io:write_csv", "trajgen.io:read_csv",
+                      summary="metadata header, t and one column per axis"),
+    "npz": FormatSpec("npz", ".npz", "trajgen.io:write_npz", "trajgen.io:read_npz",
+                      summary="numpy arrays t, values, names, units, metadata"),
+    "gcode": FormatSpec("gcode", ".ngc", "trajgen.io:write_gcode", suffixes=(".nc", ".gcode"),
+                        options=("tolerance",), summary="G93 inverse-time G1 blocks"),
+    "halstreamer": FormatSpec("halstreamer", ".stream", "trajgen.halstreamer:write_halstreamer",
+                              "trajgen.halstreamer:read_halstreamer",
+                              siblings=(".hal", ".json"), time_column=False,
+                              summary="LinuxCNC streamer rows, .hal snippet, .json sidecar"),
+}
+DEFAULT_FORMAT = "csv"
+
+
+def format_spec(name: str, path=None) -> FormatSpec:
+    """The spec of format ``name``; a :class:`WriteError` (naming ``path``) if unknown."""
+    try:
+        return FORMATS[name]
+    except KeyError:
+        raise WriteError(path if path is not None else "<output>",
+                         f"unknown format {name!r} (known: {', '.join(FORMATS)})") from None
+
+
+def format_for(path, default: str | None = DEFAULT_FORMAT) -> str | None:
+    """The name of the format that ``path``'s extension names (``default`` if none does)."""
+    suffix = FsPath(str(path)).suffix.lower()
+    return next((s.name for s in FORMATS.values() if suffix in s.all_suffixes), default)
+
+
 def write(traj, path, format: str | None = None, **options) -> FsPath:
-    """Write ``traj`` to ``path`` in ``format`` (from the extension when None)."""
-    fmt = format or {".csv": "csv", ".npz": "npz", ".ngc": "gcode", ".nc": "gcode",
-                     ".gcode": "gcode", ".stream": "halstreamer"}.get(FsPath(path).suffix.lower(),
-                                                                      "csv")
-    if fmt not in FORMATS:
-        raise WriteError(path, f"unknown format {fmt!r} (known: {', '.join(FORMATS)})")
-    if fmt == "halstreamer":                    # LinuxCNC streamer: trajgen/halstreamer.py
-        from .halstreamer import write_halstreamer as writer
-    else:
-        writer = {"csv": write_csv, "npz": write_npz, "gcode": write_gcode}[fmt]
-    return writer(traj, path, **options)
+    """Write ``traj`` to ``path`` in ``format`` (from the extension when None, else csv).
+
+    Parameters
+    ----------
+    traj : Trajectory or TrajectoryStream
+        The commands (mm, rad).
+    path : path or str
+        The file, or an fsspec URL.
+    format : str, optional
+        A name in :data:`FORMATS`.
+    **options
+        The format's writer options (:attr:`FormatSpec.options`).
+
+    Returns
+    -------
+    Path or str
+        The file written.
+    """
+    return format_spec(format or format_for(path), path).write(traj, path, **options)
 
 
 def extension(fmt: str) -> str:
-    return _EXT[fmt]
+    """The extension of a file of format ``fmt`` written into a folder (``".csv"``)."""
+    return format_spec(fmt).extension
 
 
 def read_csv(path) -> Trajectory:
@@ -538,17 +664,12 @@ def read_csv(path) -> Trajectory:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise InputFileError(str(path), f"cannot read: {exc.strerror or exc}") from None
-    meta: dict[str, str] = {}
     lines = text.split("\n")
-    k = 0
-    while k < len(lines) and lines[k].startswith("#"):
-        key, _, value = lines[k][1:].strip().partition(":")
-        meta[key.strip()] = value.strip()
-        k += 1
+    meta, k = decode_header(lines)
     if k >= len(lines) or not lines[k].startswith("t,"):
         raise InputFileError(str(path), "not a trajgen command CSV (no 't,...' header row)")
     names = tuple(lines[k].strip().split(",")[1:])
-    units = dict(item.split("=", 1) for item in meta.get("units", "").split() if "=" in item)
+    units = decode_units(meta.get("units", ""))
     body = "\n".join(lines[k + 1:])
     try:
         data = np.loadtxt(io.StringIO(body), delimiter=",", ndmin=2) if body.strip() else \
@@ -583,10 +704,134 @@ def read_npz(path) -> Trajectory:
 
 
 def read(path) -> Trajectory:
-    """Read a CSV, NPZ or halstreamer command file (by extension)."""
-    suffix = FsPath(path).suffix.lower()
-    if suffix == ".stream":                     # with its sidecar JSON: trajgen/halstreamer.py
-        from .halstreamer import read_halstreamer
+    """Read a command file back (mm, rad): its format from the extension, CSV when the
+    extension names no format that is read back."""
+    spec = FORMATS.get(format_for(path, None) or "")
+    return (spec if spec is not None and spec.reader else FORMATS[DEFAULT_FORMAT]).read(path)
 
-        return read_halstreamer(path)
-    return read_npz(path) if suffix == ".npz" else read_csv(path)
+
+# -- run logs ------------------------------------------------------------------------------
+#: the first header line of a run log ``trajgen simulate --log`` writes
+LOG_FORMAT = "trajgen-log 1"
+#: the per-axis columns of a run log, ``<axis>_<kind>``
+LOG_KINDS = ("command", "feedback", "fe_controller", "fe_drive", "velocity")
+
+
+def write_log(path, run, units, *, machine: str = "", servo_delay_s: dict | None = None):
+    """Write a controller's run log as CSV (mm and deg), atomically.
+
+    Layout: ``# format: trajgen-log 1``, ``# machine``, ``# period_s``, ``# units: t=s X=mm
+    C=deg (velocity: units/s)``, ``# servo_delay_s: X=0.001 ...``, then a header row ``t`` and
+    ``<axis>_<kind>`` for each kind of :data:`LOG_KINDS`, then rows with 9 decimals.
+
+    Parameters
+    ----------
+    path : path
+    run : object
+        ``t`` (n,) s, ``names`` and (n, m) arrays ``command``, ``feedback``, ``fe_controller``,
+        ``fe_drive``, ``velocity`` in mm and rad (a :class:`compensation.twin` run).
+    units : sequence of str
+        Each axis's internal unit (``"mm"`` or ``"rad"``).
+    machine : str
+        The machine's name for the header.
+    servo_delay_s : dict, optional
+        ``{axis: s}``: each servo model's delay, for the header.
+
+    Returns
+    -------
+    Path
+        The file written.
+
+    Raises
+    ------
+    SimulationError
+        A non-finite value (nothing is written).
+    """
+    from .errors import SimulationError
+
+    names = run.names
+    scale = np.array([_DEG if u == "rad" else 1.0 for u in units])
+    cols = ["t"] + [f"{name}_{kind}" for name in names for kind in LOG_KINDS]
+    blocks = [run.t[:, None]]
+    for i in range(len(names)):
+        blocks.append(np.column_stack([getattr(run, kind)[:, i] for kind in LOG_KINDS])
+                      * scale[i])
+    data = np.hstack(blocks)
+    if not np.all(np.isfinite(data)):
+        raise SimulationError(f"{path}: the twin produced non-finite values")
+    units_line = " ".join(["t=s"] + [f"{n}={'deg' if u == 'rad' else 'mm'}"
+                                     for n, u in zip(names, units)])
+    delays = " ".join(f"{n}={d:g}" for n, d in (servo_delay_s or {}).items())
+    header = encode_header({"format": LOG_FORMAT, "machine": machine,
+                            "period_s": f"{float(run.t[1] - run.t[0]):.9g}",
+                            "units": f"{units_line} (velocity: units/s)",
+                            "servo_delay_s": delays})
+    path = FsPath(path)
+    with atomic_write(path) as fh:
+        fh.write("".join(f"# {line}\n" for line in header) + ",".join(cols) + "\n")
+        np.savetxt(fh, data, delimiter=",", fmt="%.9f")
+    return path
+
+
+def read_log(path, counts_per_unit: dict | None = None):
+    """Read a run log: the CSV :func:`write_log` writes, or any CSV with its columns.
+
+    ``# key: value`` header lines (``units: t=s X=mm C=deg`` converts deg to rad; an axis in
+    ``counts`` needs ``counts_per_unit[axis]``), a header row ``t,X_command,...`` (columns of
+    other kinds than :data:`LOG_KINDS` are skipped), numbers.
+
+    Parameters
+    ----------
+    path : path
+    counts_per_unit : dict, optional
+        ``{axis: counts per mm or per rad}`` for the axes logged in encoder counts.
+
+    Returns
+    -------
+    compensation.identify.Log
+        Internal units (mm, rad, s).
+
+    Raises
+    ------
+    trajgen.errors.LogError
+        ``file: message``: unreadable, no header row, bad or non-finite numbers, counts
+        without their scale.
+    """
+    from compensation.identify import Log
+
+    from .errors import LogError
+
+    path = FsPath(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise LogError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    lines = text.splitlines()
+    meta, k = decode_header(lines)
+    if k >= len(lines) or not lines[k].startswith("t,"):
+        raise LogError(f"{path}: no header row starting with 't,'")
+    names = lines[k].strip().split(",")
+    try:
+        data = np.loadtxt(io.StringIO("\n".join(lines[k + 1:])), delimiter=",", ndmin=2)
+    except ValueError as exc:
+        raise LogError(f"{path}: bad number in the data rows: {exc}") from None
+    if data.shape[1] != len(names):
+        raise LogError(f"{path}: rows have {data.shape[1]} columns, the header {len(names)}")
+    if not np.all(np.isfinite(data)):
+        raise LogError(f"{path}: non-finite values in the data rows")
+    units = decode_units(meta.get("units", ""))
+    columns: dict = {}
+    for i, name in enumerate(names[1:], start=1):
+        axis, _, kind = name.partition("_")
+        if kind not in LOG_KINDS:
+            continue
+        unit = units.get(axis, "mm")
+        scale = 1.0
+        if unit == "deg":
+            scale = np.pi / 180.0
+        elif unit == "counts":
+            if not counts_per_unit or axis not in counts_per_unit:
+                raise LogError(f"{path}: axis {axis} is in counts: give its counts per unit")
+            scale = 1.0 / counts_per_unit[axis]
+        columns.setdefault(axis, {})[kind] = data[:, i] * scale
+    return Log(t=data[:, 0], columns=columns, units=units, source=str(path))

@@ -249,10 +249,11 @@ def default_machine() -> Machine:
     return load_machine(data_path("machines", DEFAULT_MACHINE))
 
 
-def machine_from_dict(table: dict, name: str = "<dict>") -> Machine:
-    """Build a machine from a table shaped like the TOML file."""
+def machine_from_dict(table: dict, name: str = "<dict>", base_dir=None) -> Machine:
+    """Build a machine from a table shaped like the TOML file (``base_dir``: the folder
+    relative file names in it, a URDF's, are read from; default the working folder)."""
     text = repr(sorted(table.items(), key=lambda kv: kv[0]))
-    return _build(table, name, hashlib.sha256(text.encode()).hexdigest())
+    return _build(table, name, hashlib.sha256(text.encode()).hexdigest(), base_dir)
 
 
 def _check_servo(name: str, spec: _MachineFile, model) -> None:

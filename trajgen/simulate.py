@@ -25,7 +25,8 @@ from pathlib import Path as FsPath
 import numpy as np
 
 from .errors import MachineConfigError, SimulationError
-from .io import atomic_write, read
+from . import io as tio
+from .io import LOG_FORMAT, read  # noqa: F401 - LOG_FORMAT: the old import path
 from .machine import Machine
 from .options import ConvertOptions
 from .path import Path
@@ -36,7 +37,6 @@ from .trajectory import Trajectory, differences
 
 __all__ = ["simulate", "SimulationResult", "reference_polyline", "write_log", "LOG_FORMAT"]
 
-LOG_FORMAT = "trajgen-log 1"
 _DEG = 180.0 / np.pi
 
 
@@ -174,10 +174,10 @@ def simulate(commands, machine, reference, *, out_dir=None, log=None, plots: boo
                               actual_points=actual, contour=exact, contour_wen=wen,
                               polyline=polyline, machine=mach, reference=ref)
     if log is not None:
-        result.log = write_log(log, run, traj.units, mach)
+        result.log = _log(log, run, traj.units, mach)
     if out_dir is not None:
         folder = FsPath(out_dir)
-        with atomic_write(folder / "metrics.json") as fh:
+        with tio.atomic_write(folder / "metrics.json") as fh:
             fh.write(json.dumps(metrics, indent=2, sort_keys=True) + "\n")
         if plots:
             from .report import write_report
@@ -214,31 +214,15 @@ def _metrics(traj, run, exact, wen, tcp_tracking, mach, ref) -> dict:
     }
 
 
+def _log(path, run, units, machine: Machine) -> FsPath:
+    delays = {n: machine.servo[n].get("delay", 0.0) for n in run.names if n in machine.servo}
+    return tio.write_log(path, run, units, machine=machine.name, servo_delay_s=delays)
+
+
 def write_log(path, run, units, machine: Machine) -> FsPath:
-    """The controller's log of a twin run as CSV (mm and deg), atomically."""
-    names = run.names
-    scale = np.array([_DEG if u == "rad" else 1.0 for u in units])
-    cols = ["t"]
-    blocks = [run.t[:, None]]
-    for i, name in enumerate(names):
-        cols += [f"{name}_command", f"{name}_feedback", f"{name}_fe_controller",
-                 f"{name}_fe_drive", f"{name}_velocity"]
-        blocks.append(np.column_stack([run.command[:, i], run.feedback[:, i],
-                                       run.fe_controller[:, i], run.fe_drive[:, i],
-                                       run.velocity[:, i]]) * scale[i])
-    data = np.hstack(blocks)
-    if not np.all(np.isfinite(data)):
-        raise SimulationError(f"{path}: the twin produced non-finite values")
-    period = float(run.t[1] - run.t[0])
-    units_line = " ".join(["t=s"] + [f"{n}={'deg' if u == 'rad' else 'mm'}"
-                                     for n, u in zip(names, units)])
-    delays = " ".join(f"{n}={machine.servo[n].get('delay', 0.0):g}" for n in names
-                      if n in machine.servo)
-    header = [f"# format: {LOG_FORMAT}", f"# machine: {machine.name}",
-              f"# period_s: {period:.9g}", f"# units: {units_line} (velocity: units/s)",
-              f"# servo_delay_s: {delays}", ",".join(cols)]
-    path = FsPath(path)
-    with atomic_write(path) as fh:
-        fh.write("\n".join(header) + "\n")
-        np.savetxt(fh, data, delimiter=",", fmt="%.9f")
-    return path
+    """Deprecated: :func:`trajgen.io.write_log` (io owns the run-log format)."""
+    import warnings
+
+    warnings.warn("trajgen.simulate.write_log is deprecated: use trajgen.io.write_log",
+                  DeprecationWarning, stacklevel=2)
+    return _log(path, run, units, machine)

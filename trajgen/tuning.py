@@ -13,8 +13,8 @@ from pathlib import Path as FsPath
 
 import numpy as np
 
-from .errors import InputFileError, MachineConfigError
-from .io import atomic_write
+from .errors import InputFileError, LogError, MachineConfigError, TrajgenError
+from .io import atomic_write, read_log
 from .machine import Machine
 
 __all__ = ["tune", "write_gains", "identify", "IDENTIFY_TESTS"]
@@ -65,8 +65,10 @@ def tune(machine: Machine, wn: float, axes=None) -> dict:
 
 def write_gains(path, gains: dict, note: str | None = None) -> FsPath:
     """Write gains into the ``[servo.<axis>]`` tables of the machine file at ``path``,
-    keeping its comments and every other key (tomlkit), atomically; ``note`` is the comment
-    on each value written (default: the tune that made them)."""
+    keeping its comments and every other key (tomlkit), atomically, and only if the result is
+    a valid machine file (else ``MachineConfigError`` naming the field, the file untouched);
+    ``note`` is the comment on each value written (default: the tune that made them,
+    ``trajgen identify`` for values without ``wn``)."""
     import tomlkit
 
     path = FsPath(path)
@@ -82,11 +84,32 @@ def write_gains(path, gains: dict, note: str | None = None) -> FsPath:
                 value = g[key]
                 item = tomlkit.item(float(f"{value:.9g}") if isinstance(value, float) else value)
                 if key not in ("model", "R", "J"):   # the old value's comment would be stale
-                    item.comment(note or f"trajgen tune, wn = {g['wn']:g} rad/s")
+                    item.comment(note or (f"trajgen tune, wn = {g['wn']:g} rad/s" if "wn" in g
+                                          else "trajgen identify"))
                 table[key] = item
+    text = tomlkit.dumps(doc)
+    _valid(text, path)
     with atomic_write(path) as fh:
-        fh.write(tomlkit.dumps(doc))
+        fh.write(text)
     return path
+
+
+def _valid(text: str, path: FsPath) -> None:
+    """Refuse (``MachineConfigError``, the file untouched) gains that would leave an invalid
+    machine file, e.g. an accel test's Kpi in a cascade axis's table."""
+    import tomllib
+
+    from .machine import machine_from_dict
+
+    try:
+        table = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise MachineConfigError(str(path), "", f"TOML syntax: {exc}") from None
+    try:
+        machine_from_dict(table, path.name, path.resolve().parent)
+    except MachineConfigError as exc:
+        raise MachineConfigError(str(path), exc.field,
+                                 f"{exc.msg}; nothing written") from None
 
 
 def identify(log, axis: str, test: str, machine=None, *, kpp: float | None = None,
@@ -96,6 +119,7 @@ def identify(log, axis: str, test: str, machine=None, *, kpp: float | None = Non
     Parameters
     ----------
     log : path or compensation.identify.Log
+        A run log (:func:`trajgen.io.read_log`).
     axis : str
     test : "ramp" (Kpp, 1/s), "accel" (Kpi, 1/s; needs ``kpp`` or the machine's), "delay"
         (s) or "fit" (the machine's model for the axis, fitted to the whole run).
@@ -109,15 +133,31 @@ def identify(log, axis: str, test: str, machine=None, *, kpp: float | None = Non
     -------
     dict of name -> Estimate in machine-file terms (``Kpp`` of a cascade axis in
     rad/(mm s), divided by its ``R``), and ``"rms"`` for a fit.
+
+    Raises
+    ------
+    trajgen.errors.LogError
+        The log cannot be read or does not hold what the test needs.
     """
+    from compensation import identify as ident
+
+    if test not in IDENTIFY_TESTS:
+        raise ValueError(f"unknown test {test!r} (known: {', '.join(IDENTIFY_TESTS)})")
+    data = log if isinstance(log, ident.Log) else read_log(log, counts_per_unit)
+    try:
+        return _identify(data, axis, test, machine, kpp, set_value)
+    except ident.LogError as exc:        # the estimators' own: one of trajgen's errors
+        if isinstance(exc, TrajgenError):
+            raise
+        raise LogError(str(exc)) from None
+
+
+def _identify(data, axis, test, machine, kpp, set_value) -> dict:
     from compensation import identify as ident
     from compensation.servo import from_config
 
     from .pipeline import resolve_machine
 
-    if test not in IDENTIFY_TESTS:
-        raise ValueError(f"unknown test {test!r} (known: {', '.join(IDENTIFY_TESTS)})")
-    data = log if isinstance(log, ident.Log) else ident.read_log(log, counts_per_unit)
     mach = resolve_machine(machine) if machine is not None else None
     table = dict(mach.servo.get(axis, {})) if mach is not None else {}
     if test == "ramp":

@@ -83,7 +83,9 @@ def compensate(whole: Trajectory, path: Path, law: TimeLaw, machine: Machine, st
 
 def log_columns(run_log, whole: Trajectory) -> dict:
     """A run log's columns by axis, checked against the commands (same samples and axes)."""
-    from compensation.identify import Log, read_log
+    from compensation.identify import Log
+
+    from ..io import read_log
 
     log = run_log if isinstance(run_log, Log) else read_log(run_log)
     if log.t.size != whole.t.size:
