@@ -19,11 +19,42 @@ was referenced (the twin's convention, :func:`compensation.twin.play`).
 from __future__ import annotations
 
 import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from .errors import table_error
+from .servo import NonNegative, Number, ServoConfigError
 
 __all__ = ["tune_cascade", "s1_delay_backlash", "s2_fluctuation", "smooth_direction",
-           "sato_compensation", "SATO_KEYS"]
+           "sato_compensation", "SATO_KEYS", "SatoConfig", "sato_config"]
 
-SATO_KEYS = {"backlash", "inclination", "worm_teeth", "worm_ccw", "worm_cw", "switch_time"}
+
+class SatoConfig(BaseModel):
+    """The ``[compensation.<axis>]`` table: S1 where ``backlash`` or ``inclination`` is given,
+    S2 where ``worm_teeth`` and a worm amplitude are (file units: deg or mm, s)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    backlash: NonNegative | None = Field(None, description="S1's B, deg or mm")
+    inclination: Number | None = Field(None, description="S1's A, s")
+    worm_teeth: NonNegative | None = Field(None, description="S2's N, teeth of the worm wheel")
+    worm_ccw: Number | None = Field(None, description="S2's W turning CCW, deg or mm")
+    worm_cw: Number | None = Field(None, description="S2's W turning CW, deg or mm")
+    switch_time: NonNegative = Field(0.1, description="s over which a reversal switches")
+
+
+SATO_KEYS = set(SatoConfig.model_fields)
+
+
+def sato_config(table) -> SatoConfig:
+    """The typed ``[compensation.<axis>]`` table; :class:`ServoConfigError` naming the key."""
+    if isinstance(table, SatoConfig):
+        return table
+    if not isinstance(table, dict):
+        raise ServoConfigError("", "must be a table")
+    try:
+        return SatoConfig.model_validate(table)
+    except ValidationError as exc:
+        raise ServoConfigError(*table_error(exc, "compensation table", SATO_KEYS)) from None
 
 
 def tune_cascade(wn: float, R: float, J: float | None = None) -> dict:
@@ -110,17 +141,16 @@ S2_JERK_SHARE = 0.1     # of the axis's jerk limit, the most S2 may use
 
 def sato_compensation(c_ref: np.ndarray, period: float, table: dict, rotary: bool = True,
                       j_max: float = np.inf) -> np.ndarray:
-    """S1 + S2 for one axis from its ``[compensation.<axis>]`` table (file units: deg, s);
+    """S1 + S2 for one axis from its ``[compensation.<axis>]`` table (a dict or a
+    :class:`SatoConfig`; file units: deg, s);
     S2 keeps within ``S2_JERK_SHARE`` of the axis's jerk limit ``j_max`` (internal units)."""
+    cfg = sato_config(table)
     f = np.pi / 180.0 if rotary else 1.0
-    switch = float(table.get("switch_time", 0.1))
     out = np.zeros(np.asarray(c_ref).shape)
-    if "backlash" in table or "inclination" in table:
-        out += s1_delay_backlash(c_ref, period, float(table.get("backlash", 0.0)) * f,
-                                 float(table.get("inclination", 0.0)), switch)
-    if table.get("worm_teeth") and ("worm_ccw" in table or "worm_cw" in table):
-        out += s2_fluctuation(c_ref, period, float(table["worm_teeth"]),
-                              float(table.get("worm_ccw", 0.0)) * f,
-                              float(table.get("worm_cw", 0.0)) * f, switch,
-                              S2_JERK_SHARE * j_max)
+    if cfg.backlash is not None or cfg.inclination is not None:
+        out += s1_delay_backlash(c_ref, period, (cfg.backlash or 0.0) * f,
+                                 cfg.inclination or 0.0, cfg.switch_time)
+    if cfg.worm_teeth and (cfg.worm_ccw is not None or cfg.worm_cw is not None):
+        out += s2_fluctuation(c_ref, period, cfg.worm_teeth, (cfg.worm_ccw or 0.0) * f,
+                              (cfg.worm_cw or 0.0) * f, cfg.switch_time, S2_JERK_SHARE * j_max)
     return out

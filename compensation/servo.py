@@ -36,10 +36,15 @@ Units: gains in SI with angles in rad (``Kpp`` 1/s or rad/(mm s) with ``R``, ``K
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Annotated, Literal, Union
 
 import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError
 
-__all__ = ["ServoModel", "Cascade", "ThreeLoop", "from_config", "MODELS", "ServoConfigError"]
+from .errors import table_error
+
+__all__ = ["ServoModel", "Cascade", "ThreeLoop", "from_config", "MODELS", "ServoConfigError",
+           "CascadeConfig", "ThreeLoopConfig", "SERVO_CONFIG", "servo_config"]
 
 
 class ServoConfigError(ValueError):
@@ -315,51 +320,79 @@ class ThreeLoop(ServoModel):
 
 MODELS = {"cascade": Cascade, "three-loop": ThreeLoop}
 
-_KEYS = {
-    "cascade": {"Kpp", "wn", "R", "feedforward", "Kvp", "Kvi", "J", "delay", "Kpp_scale"},
-    "three-loop": {"Kpp", "Kpi", "Kvp", "Kvi", "Kt", "J", "b", "Kvff", "Kaff", "R", "delay",
-                   "Kpp_scale", "Kpi_scale"},
-}
-_REQUIRED = {"cascade": {"Kpp"}, "three-loop": {"Kpp", "Kvp", "J"}}
+# -- the [servo.<axis>] table, typed: one model per servo model, discriminated by ``model``.
+# A key left out takes the default of the model's dataclass above (the one place for them).
+Number = Annotated[float, Field(strict=True, allow_inf_nan=False)]
+Positive = Annotated[float, Field(strict=True, allow_inf_nan=False, gt=0)]
+NonNegative = Annotated[float, Field(strict=True, allow_inf_nan=False, ge=0)]
+
+
+class _ServoTable(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    Kpp: Positive = Field(description="position gain, 1/s (rad/(mm s) with R)")
+    R: Positive | None = Field(None, description="axis units per loop radian, mm/rad")
+    Kvp: Positive | None = None
+    Kvi: NonNegative | None = None
+    J: Positive | None = Field(None, description="inertia, kg m^2")
+    delay: NonNegative | None = Field(None, description="feedback delay, s")
+    Kpp_scale: Number | None = Field(None, description="Kpp's set-to-actual coefficient")
+
+
+class CascadeConfig(_ServoTable):
+    """``[servo.<axis>]`` of :class:`Cascade` (Sato's loop)."""
+
+    model: Literal["cascade"]
+    wn: Positive | None = Field(None, description="velocity-loop response, rad/s "
+                                                  "(default Kvp / J)")
+    feedforward: Literal["none", "butterworth", "ideal"] | None = None
+
+
+class ThreeLoopConfig(_ServoTable):
+    """``[servo.<axis>]`` of :class:`ThreeLoop` (Wen's drive)."""
+
+    model: Literal["three-loop"]
+    Kvp: Positive
+    J: Positive
+    Kpi: NonNegative | None = None
+    Kt: Positive | None = None
+    b: NonNegative | None = None
+    Kvff: Number | None = None
+    Kaff: Number | None = None
+    Kpi_scale: Number | None = None
+
+
+CONFIGS = {"cascade": CascadeConfig, "three-loop": ThreeLoopConfig}
+#: validates any ``[servo.<axis>]`` table into its model's config
+SERVO_CONFIG = TypeAdapter(Annotated[Union[CascadeConfig, ThreeLoopConfig],
+                                     Field(discriminator="model")])
+
+
+def servo_config(table) -> CascadeConfig | ThreeLoopConfig:
+    """The typed ``[servo.<axis>]`` table; :class:`ServoConfigError` naming the key."""
+    if not isinstance(table, dict):
+        raise ServoConfigError("model", "the servo section must be a table")
+    try:
+        return SERVO_CONFIG.validate_python(table)
+    except ValidationError as exc:
+        kind = table.get("model")
+        config = CONFIGS.get(kind) if isinstance(kind, str) else None
+        if config is None:
+            raise ServoConfigError(*table_error(exc, "servo model", MODELS)) from None
+        known = set(config.model_fields) - {"model"}
+        raise ServoConfigError(*table_error(exc, f"{kind} model", known, tag=kind)) from None
 
 
 def from_config(table: dict) -> ServoModel:
     """A servo model from its ``[servo.<axis>]`` table (``model`` and the keys named in the
     module docstring). Raises :class:`ServoConfigError` naming the key."""
-    if not isinstance(table, dict):
-        raise ServoConfigError("model", "the servo section must be a table")
-    kind = table.get("model")
-    if not isinstance(kind, str) or kind not in MODELS:
-        raise ServoConfigError("model", f"unknown servo model {kind!r} "
-                               f"(known: {', '.join(MODELS)})")
-    unknown = sorted(set(table) - _KEYS[kind] - {"model"})
-    if unknown:
-        raise ServoConfigError(unknown[0], f"not a key of the {kind} model "
-                               f"(known: {', '.join(sorted(_KEYS[kind]))})")
-    missing = sorted(_REQUIRED[kind] - set(table))
-    if missing:
-        raise ServoConfigError(missing[0], f"missing (the {kind} model needs it)")
-    values = {}
-    for key, value in table.items():
-        if key in ("model", "feedforward"):
-            continue
-        if isinstance(value, bool) or not isinstance(value, (int, float)) \
-                or not np.isfinite(value):
-            raise ServoConfigError(key, f"must be a finite number, got {value!r}")
-        values[key] = float(value)
-    for key in ("Kpp", "wn", "R", "J", "Kvp", "Kt"):
-        if key in values and values[key] <= 0:
-            raise ServoConfigError(key, f"must be positive, got {values[key]:g}")
-    for key in ("delay", "Kpi", "Kvi", "b"):
-        if key in values and values[key] < 0:
-            raise ServoConfigError(key, f"must not be negative, got {values[key]:g}")
+    config = servo_config(table)
+    kind = config.model
+    values = config.model_dump(exclude_none=True, exclude={"model", "feedforward"})
     kpp_scale = values.pop("Kpp_scale", 1.0)
     values["Kpp"] *= kpp_scale
     if kind == "cascade":
-        ff = table.get("feedforward", "none")
-        if ff not in ("none", "butterworth", "ideal"):
-            raise ServoConfigError("feedforward", f"must be none, butterworth or ideal, "
-                                   f"got {ff!r}")
+        ff = config.feedforward or Cascade.feedforward
         if "wn" not in values:
             if "Kvp" not in values or "J" not in values:
                 raise ServoConfigError("wn", "missing (give wn, or Kvp and J: wn = Kvp / J)")

@@ -32,14 +32,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from .servo import ServoConfigError, ServoModel, from_config
+from .errors import table_error
+from .servo import NonNegative, ServoConfigError, ServoModel, from_config
 
 __all__ = ["AxisTwin", "Twin", "TwinResult", "axis_twin", "twin_from_machine", "play",
-           "TWIN_KEYS"]
+           "TWIN_KEYS", "TwinConfig", "twin_config"]
 
-TWIN_KEYS = {"backlash", "worm_cw", "worm_ccw", "worm_teeth", "coulomb", "viscous", "quantum",
-             "coulomb_velocity"}
 COULOMB_VELOCITY = 0.05    # rad/s at the motor: the default width of the Coulomb friction's
                            # tanh (0.08 mm/s on a 10 mm lead)
 _ANGLES = {"backlash", "worm_cw", "worm_ccw", "quantum"}   # deg in the file for a rotary axis
@@ -68,6 +68,40 @@ class AxisTwin:
     @property
     def linear(self) -> bool:
         return not (self.semi_closed or self.coulomb or self.viscous or self.quantum)
+
+
+class TwinConfig(BaseModel):
+    """The ``[twin.<axis>]`` table (file units: mm, or deg on a rotary axis for the lengths
+    marked so), every key optional: a key left out takes :class:`AxisTwin`'s default."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    backlash: NonNegative | None = Field(None, description="play, mm or deg")
+    worm_cw: NonNegative | None = Field(None, description="worm fluctuation turning CW, deg")
+    worm_ccw: NonNegative | None = Field(None, description="... turning CCW, deg")
+    worm_teeth: NonNegative | None = Field(None, description="teeth of the worm wheel")
+    coulomb: NonNegative | None = Field(None, description="Coulomb friction, N m")
+    viscous: NonNegative | None = Field(None, description="viscous friction, N m s/rad")
+    quantum: NonNegative | None = Field(None, description="encoder step, mm or deg")
+    coulomb_velocity: NonNegative | None = Field(None, description="tanh width, rad/s")
+
+
+TWIN_KEYS = set(TwinConfig.model_fields)
+
+
+def twin_config(table) -> TwinConfig:
+    """The typed ``[twin.<axis>]`` table; :class:`ServoConfigError` naming the key (its field
+    is the key in the table, ``worm_teeth``)."""
+    if not isinstance(table, dict):
+        raise ServoConfigError("", "must be a table")
+    try:
+        config = TwinConfig.model_validate(table)
+    except ValidationError as exc:
+        raise ServoConfigError(*table_error(exc, "twin table", TWIN_KEYS)) from None
+    if (config.worm_cw or config.worm_ccw) and not config.worm_teeth:
+        raise ServoConfigError("worm_teeth", "missing (the worm fluctuation needs the "
+                               "number of teeth of the worm wheel)")
+    return config
 
 
 @dataclass
@@ -249,21 +283,13 @@ def axis_twin(name: str, servo: dict, twin: dict | None = None, rotary: bool = F
     units: mm, deg; converted to mm, rad). Raises :class:`ServoConfigError` naming the key
     (``twin.<key>`` for the twin table)."""
     model = from_config(servo)
-    values = {}
-    for key, value in (twin or {}).items():
-        if key not in TWIN_KEYS:
-            raise ServoConfigError(f"twin.{key}", f"not a twin key (known: "
-                                   f"{', '.join(sorted(TWIN_KEYS))})")
-        if isinstance(value, bool) or not isinstance(value, (int, float)) \
-                or not np.isfinite(value) or value < 0:
-            raise ServoConfigError(f"twin.{key}", f"must be a number >= 0, got {value!r}")
-        value = float(value)
-        if rotary and key in _ANGLES:
-            value = np.deg2rad(value)
-        values[key] = value
-    if (values.get("worm_cw") or values.get("worm_ccw")) and not values.get("worm_teeth"):
-        raise ServoConfigError("twin.worm_teeth", "missing (the worm fluctuation needs the "
-                               "number of teeth of the worm wheel)")
+    try:
+        config = twin_config(twin or {})
+    except ServoConfigError as exc:
+        raise ServoConfigError(f"twin.{exc.field}", exc.msg) from None
+    values = config.model_dump(exclude_none=True)
+    for key in _ANGLES & set(values) if rotary else ():
+        values[key] = np.deg2rad(values[key])
     return AxisTwin(name=name, model=model, **values)
 
 

@@ -15,8 +15,14 @@ A machine file::
     j_max = 40000.0              # units/s^3
     min = -200.0                 # optional stroke, units
     max = 200.0
-    [servo.X]                    # optional servo model (see compensation.servo)
+    [servo.X]                    # optional servo model (compensation.servo, by ``model``)
     model = "cascade"
+    [twin.X]                     # optional drive train of the twin (compensation.twin)
+    [compensation.C]             # optional Sato S1/S2 (compensation.sato)
+
+The ``servo``, ``twin`` and ``compensation`` tables are typed (pydantic models next to the class
+each configures: ``CascadeConfig`` / ``ThreeLoopConfig`` by ``model``, ``TwinConfig``,
+``SatoConfig``); a key left out takes that class's default, an unknown key is an error.
 
 Errors name the file, the field and the problem: ``sato_xyc.toml: axes.C.j_max: must be > 0``.
 """
@@ -257,29 +263,34 @@ def machine_from_dict(table: dict, name: str = "<dict>", base_dir=None) -> Machi
 
 
 def _check_servo(name: str, spec: _MachineFile, model) -> None:
-    """Every ``[servo.<axis>]`` builds its model and every ``[twin.<axis>]`` is valid."""
-    from compensation.servo import ServoConfigError
-    from compensation.twin import axis_twin
+    """Every ``[servo.<axis>]``, ``[twin.<axis>]`` and ``[compensation.<axis>]`` table
+    validates as the typed model next to the class it configures
+    (:func:`compensation.servo.servo_config` and the model it builds,
+    :func:`compensation.twin.twin_config`, :func:`compensation.sato.sato_config`): unknown keys
+    refused, the error's field the true path (``servo.C.wn``)."""
+    from compensation.sato import sato_config
+    from compensation.servo import ServoConfigError, from_config
+    from compensation.twin import twin_config
 
-    for section, tables in (("servo", spec.servo), ("twin", spec.twin)):
+    sections = (("servo", spec.servo, from_config), ("twin", spec.twin, twin_config),
+                ("compensation", spec.compensation, sato_config))
+    for section, tables, _ in sections:
         for axis, table in tables.items():
             if axis not in model.axis_names:
                 raise MachineConfigError(name, f"{section}.{axis}",
                                          f"not an axis of the {model.type} kinematics")
             if not isinstance(table, dict):
                 raise MachineConfigError(name, f"{section}.{axis}", "must be a table")
-    for axis, table in spec.twin.items():
+    for axis in spec.twin:
         if axis not in spec.servo:
             raise MachineConfigError(name, f"twin.{axis}", f"needs a [servo.{axis}] model")
-    units = dict(zip(model.axis_names, model.axis_units))
-    for axis, table in spec.servo.items():
-        try:
-            axis_twin(axis, table, spec.twin.get(axis), rotary=units[axis] == "rad")
-        except ServoConfigError as exc:
-            where = exc.field if exc.field.startswith("twin.") else f"servo.{axis}.{exc.field}"
-            if where.startswith("twin."):
-                where = f"twin.{axis}.{exc.field[5:]}"
-            raise MachineConfigError(name, where, exc.msg) from None
+    for section, tables, validate in sections:
+        for axis, table in tables.items():
+            try:
+                validate(table)
+            except ServoConfigError as exc:
+                where = ".".join(x for x in (section, axis, exc.field) if x)
+                raise MachineConfigError(name, where, exc.msg) from None
 
 
 def _build(table: dict, name: str, sha: str, base_dir=None) -> Machine:
