@@ -1,9 +1,10 @@
 """Servo parameters from run logs (Wen et al., eqs. 1-3 and 8-18).
 
 A log (:class:`Log`, read by :func:`trajgen.io.read_log` from the CSV ``trajgen simulate
---log`` writes, or any CSV with the same columns) holds ``t`` and per axis ``<axis>_command``, ``<axis>_feedback`` and optionally
-``<axis>_fe_controller`` (command minus the late feedback, as the controller computes it),
-``<axis>_fe_drive`` (the drive's own following error) and ``<axis>_velocity``.
+--log`` writes, or any CSV with the same columns) holds ``t`` and per axis
+``<axis>_command``, ``<axis>_feedback`` and optionally ``<axis>_fe_controller`` (command
+minus the late feedback, as the controller computes it), ``<axis>_fe_drive`` (the drive's own
+following error) and ``<axis>_velocity``.
 
 - :func:`ramp`: ``Kpp = v / e`` from the steady error of a type-I loop (``Kpi = 0``) under a
   constant velocity (eq. 15; in encoder counts, ``Kpp = r0 2^20 / e``, eq. 16);

@@ -5,8 +5,9 @@ Each strategy has a name in ``STRATEGIES`` and the same signature::
     new_values = strategy(t, values, context)
 
 with ``t`` (n,) in s, ``values`` (n, m) the axis commands in mm/rad, and ``context`` a
-:class:`Context` (the machine, whose ``[servo.<axis>]`` tables are the compensator's model and
-whose ``[twin.<axis>]`` friction it also knows; the period; the reference poses; a run log).
+:class:`Context` (the machine as plain data, a :class:`compensation.plant.Plant`, whose
+``[servo.<axis>]`` tables are the compensator's model and whose ``[twin.<axis>]`` friction it
+also knows; the period; the reference poses; a run log).
 Axes without a servo model keep their commands.
 
 - ``none``: the commands unchanged.
@@ -34,6 +35,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .plant import Plant, as_plant
 from .strategies import STRATEGIES, strategy_spec
 
 __all__ = ["STRATEGIES", "prewarp", "Context", "axis_models", "predict", "loop_target",
@@ -42,9 +44,10 @@ __all__ = ["STRATEGIES", "prewarp", "Context", "axis_models", "predict", "loop_t
 
 @dataclass
 class Context:
-    """What a strategy may use."""
+    """What a strategy may use. ``machine`` is a :class:`compensation.plant.Plant` (an object
+    shaped like trajgen's ``Machine`` is turned into one, deprecated)."""
 
-    machine: object
+    machine: Plant
     period: float
     poses: np.ndarray | None = None       # reference poses (n, k) at every sample
     polyline: np.ndarray | None = None    # the reference path's tool points (m, 3), mm
@@ -55,10 +58,11 @@ class Context:
 
 
 def axis_models(machine) -> dict:
-    """``{axis: AxisTwin}`` of the compensator: the servo models and known friction."""
+    """``{axis: AxisTwin}`` of the compensator (``machine`` a :class:`Plant`): the servo
+    models and known friction."""
     from .twin import twin_from_machine
 
-    return twin_from_machine(machine).axes
+    return twin_from_machine(as_plant(machine)).axes
 
 
 def _friction(axis, r: np.ndarray, period: float, coulomb: bool = True) -> np.ndarray:
@@ -324,10 +328,11 @@ def _sato(values, context):
     """``values`` plus S1 + S2 of them on the axes with a ``[compensation.<axis>]`` table."""
     from .sato import sato_compensation
 
-    tables = getattr(context.machine, "compensation", {}) or {}
-    names = context.machine.axis_names
-    units = context.machine.kinematics.axis_units
-    _, _, j = context.machine.limit_arrays()
+    plant = context.machine
+    tables = plant.compensation
+    names = plant.axis_names
+    units = plant.axis_units
+    _, _, j = plant.limit_arrays()
     out = np.array(values, float)
     for axis, table in tables.items():
         if axis in names and isinstance(table, dict):
@@ -341,7 +346,7 @@ def loop_target(values: np.ndarray, machine, period: float) -> np.ndarray:
     """What each axis's loop must follow for the axis to be at ``values``: the values plus
     Sato's S1/S2 where the machine configures them (a semi-closed loop sees the motor, on the
     other side of the backlash and the worm)."""
-    return _sato(values, Context(machine=machine, period=period))
+    return _sato(values, Context(machine=as_plant(machine), period=period))
 
 
 def _band_limited(correction: np.ndarray, context: Context) -> np.ndarray:
@@ -363,6 +368,8 @@ def prewarp(t: np.ndarray, values: np.ndarray, method: str = "none",
     spec = strategy_spec(method)
     if isinstance(context, dict) or context is None:
         context = Context(**(context or {}))
+    if context.machine is not None and not isinstance(context.machine, Plant):
+        context.machine = as_plant(context.machine)
     if not isinstance(context.options, spec.options):
         context.options = spec.options.model_validate(dict(context.options or {}))
     values = np.asarray(values, float)

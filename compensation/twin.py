@@ -294,13 +294,14 @@ def axis_twin(name: str, servo: dict, twin: dict | None = None, rotary: bool = F
 
 
 def twin_from_machine(machine) -> Twin:
-    """The twin of a machine (anything with ``axis_names``, ``kinematics.axis_units``,
-    ``servo`` and ``twin`` tables, as :class:`trajgen.Machine`)."""
-    names = tuple(machine.kinematics.axis_names)
-    units = tuple(machine.kinematics.axis_units)
+    """The twin of a machine: a :class:`compensation.plant.Plant` (``trajgen.Machine.plant()``;
+    a machine object itself is deprecated)."""
+    from .plant import as_plant
+
+    plant = as_plant(machine)
     axes = {}
-    for name, unit in zip(names, units):
-        if name in machine.servo:
-            axes[name] = axis_twin(name, machine.servo[name], machine.twin.get(name),
+    for name, unit in zip(plant.axis_names, plant.axis_units):
+        if name in plant.servo:
+            axes[name] = axis_twin(name, plant.servo[name], plant.twin.get(name),
                                    rotary=unit == "rad")
-    return Twin(names, axes)
+    return Twin(tuple(plant.axis_names), axes)

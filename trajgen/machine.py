@@ -178,6 +178,22 @@ class Machine:
         q = np.asarray(q, dtype=float)
         return self.kinematics.inverse(self.poses(q), guess=self.kinematics.program_hint(q))
 
+    def plant(self):
+        """The machine as :mod:`compensation` takes it: a :class:`compensation.plant.Plant`
+        of plain data (axis names and units, limits, kinematics, the servo, twin and
+        compensation tables); built once per machine."""
+        cached = self.__dict__.get("_plant")
+        if cached is None:
+            from compensation.plant import Plant
+
+            v, a, j = self.limit_arrays()
+            cached = Plant(axis_names=self.axis_names,
+                           axis_units=tuple(self.kinematics.axis_units), v_max=v, a_max=a,
+                           j_max=j, kinematics=self.kinematics, servo=self.servo,
+                           twin=self.twin, compensation=self.compensation, name=self.name)
+            object.__setattr__(self, "_plant", cached)
+        return cached
+
     def limit_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(v_max, a_max, j_max) per axis, internal units, in axis order."""
         lim = [self.axes[a] for a in self.axis_names]

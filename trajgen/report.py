@@ -387,7 +387,7 @@ def _measure(traj, reference, machine, program_result):
 
     from .simulate import SimulationResult, _instant_points, _metrics
 
-    run = twin_from_machine(machine).run(traj.t, traj.values)
+    run = twin_from_machine(machine.plant()).run(traj.t, traj.values)
     guess = _instant_points(program_result.path, program_result.time_law, machine)
     pose = machine.kinematics.forward(run.actual, guess=guess)
     actual = pose[:, :3]

@@ -161,7 +161,7 @@ def simulate(commands, machine, reference, *, out_dir=None, log=None, plots: boo
             f"was not made from this program with these options")
     ref = _Ref(ref_program, ref_path, ref_law)
     poses = _instant_points(ref.path, ref.time_law, mach)
-    run = twin_from_machine(mach).run(traj.t, traj.values)
+    run = twin_from_machine(mach.plant()).run(traj.t, traj.values)
     actual_pose = mach.kinematics.forward(run.actual, guess=poses)
     actual = actual_pose[:, :3]
     target = poses[:, :3]

@@ -71,8 +71,8 @@ def compensate(whole: Trajectory, path: Path, law: TimeLaw, machine: Machine, st
     if "polyline" in spec.needs and polyline is None:
         polyline = reference_polyline(path, machine)
     log = log_columns(run_log, whole) if run_log is not None else None
-    context = Context(machine=machine, period=law.period, poses=poses, polyline=polyline,
-                      run_log=log, options=dict(options))
+    context = Context(machine=machine.plant(), period=law.period, poses=poses,
+                      polyline=polyline, run_log=log, options=dict(options))
     try:
         return prewarp(whole.t, whole.values, strategy, context)
     except ValueError as exc:
@@ -101,8 +101,8 @@ def learned(whole: Trajectory, machine: Machine, period: float, learn_from) -> n
     from compensation.prewarp import axis_models, loop_target
 
     log = log_columns(learn_from, whole)
-    models = axis_models(machine)
-    target = loop_target(whole.values, machine, period)    # the feedback sees the loop's side
+    models = axis_models(machine.plant())
+    target = loop_target(whole.values, machine.plant(), period)  # the feedback: the loop's side
     out = np.array(whole.values, float)
     for i, name in enumerate(whole.names):
         if name not in models or name not in log or "feedback" not in log[name]:

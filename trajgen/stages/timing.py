@@ -41,7 +41,7 @@ def servo_widths(machine: Machine, period: float) -> tuple[float, ...]:
 
     from ..retime.smoothing import widths_for
 
-    models = axis_models(machine)
+    models = axis_models(machine.plant())
     if not models:
         return ()
     coef = np.max([np.abs(m.model.error_coefficients(4, actual=True)[1:])
