@@ -140,14 +140,13 @@ def test_identify_write_puts_the_estimate_into_the_machine_file(tmp_path):
     machine = tmp_path / "m.toml"
     original = (MACHINES / "sato_xyc.toml").read_text()
     machine.write_text(original)
-    before = tomllib.loads(original)["servo"]["X"]["Kpp"]
-    assert abs(before - value) > 1.0                       # so that the write shows
+    before, R = (tomllib.loads(original)["servo"]["X"][k] for k in ("Kpp", "R"))
+    assert abs(before - value / R) > 1.0                   # so that the write shows
     proc = run("identify", str(log), "--axis", "X", "--test", "ramp", "-m", machine, "--write")
     assert proc.returncode == 0, proc.stderr
     assert f"wrote {machine}" in proc.stdout
     table = tomllib.loads(machine.read_text())
     # a cascade axis's Kpp is written in machine-file terms, rad/(mm s): the loop's 1/s over R
-    R = table["servo"]["X"]["R"]
     assert table["servo"]["X"]["Kpp"] == pytest.approx(value / R, rel=1e-2)
     assert "# trajgen identify" in machine.read_text().split("[servo.X]")[1].split("[")[0]
     assert table["servo"]["Y"] == tomllib.loads(original)["servo"]["Y"]
