@@ -15,8 +15,14 @@ A machine file::
     j_max = 40000.0              # units/s^3
     min = -200.0                 # optional stroke, units
     max = 200.0
-    [servo.X]                    # optional servo model (see compensation.servo)
+    [servo.X]                    # optional servo model (compensation.servo, by ``model``)
     model = "cascade"
+    [twin.X]                     # optional drive train of the twin (compensation.twin)
+    [compensation.C]             # optional Sato S1/S2 (compensation.sato)
+
+The ``servo``, ``twin`` and ``compensation`` tables are typed (pydantic models next to the class
+each configures: ``CascadeConfig`` / ``ThreeLoopConfig`` by ``model``, ``TwinConfig``,
+``SatoConfig``); a key left out takes that class's default, an unknown key is an error.
 
 Errors name the file, the field and the problem: ``sato_xyc.toml: axes.C.j_max: must be > 0``.
 """
@@ -172,6 +178,22 @@ class Machine:
         q = np.asarray(q, dtype=float)
         return self.kinematics.inverse(self.poses(q), guess=self.kinematics.program_hint(q))
 
+    def plant(self):
+        """The machine as :mod:`compensation` takes it: a :class:`compensation.plant.Plant`
+        of plain data (axis names and units, limits, kinematics, the servo, twin and
+        compensation tables); built once per machine."""
+        cached = self.__dict__.get("_plant")
+        if cached is None:
+            from compensation.plant import Plant
+
+            v, a, j = self.limit_arrays()
+            cached = Plant(axis_names=self.axis_names,
+                           axis_units=tuple(self.kinematics.axis_units), v_max=v, a_max=a,
+                           j_max=j, kinematics=self.kinematics, servo=self.servo,
+                           twin=self.twin, compensation=self.compensation, name=self.name)
+            object.__setattr__(self, "_plant", cached)
+        return cached
+
     def limit_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(v_max, a_max, j_max) per axis, internal units, in axis order."""
         lim = [self.axes[a] for a in self.axis_names]
@@ -249,36 +271,42 @@ def default_machine() -> Machine:
     return load_machine(data_path("machines", DEFAULT_MACHINE))
 
 
-def machine_from_dict(table: dict, name: str = "<dict>") -> Machine:
-    """Build a machine from a table shaped like the TOML file."""
+def machine_from_dict(table: dict, name: str = "<dict>", base_dir=None) -> Machine:
+    """Build a machine from a table shaped like the TOML file (``base_dir``: the folder
+    relative file names in it, a URDF's, are read from; default the working folder)."""
     text = repr(sorted(table.items(), key=lambda kv: kv[0]))
-    return _build(table, name, hashlib.sha256(text.encode()).hexdigest())
+    return _build(table, name, hashlib.sha256(text.encode()).hexdigest(), base_dir)
 
 
 def _check_servo(name: str, spec: _MachineFile, model) -> None:
-    """Every ``[servo.<axis>]`` builds its model and every ``[twin.<axis>]`` is valid."""
-    from compensation.servo import ServoConfigError
-    from compensation.twin import axis_twin
+    """Every ``[servo.<axis>]``, ``[twin.<axis>]`` and ``[compensation.<axis>]`` table
+    validates as the typed model next to the class it configures
+    (:func:`compensation.servo.servo_config` and the model it builds,
+    :func:`compensation.twin.twin_config`, :func:`compensation.sato.sato_config`): unknown keys
+    refused, the error's field the true path (``servo.C.wn``)."""
+    from compensation.sato import sato_config
+    from compensation.servo import ServoConfigError, from_config
+    from compensation.twin import twin_config
 
-    for section, tables in (("servo", spec.servo), ("twin", spec.twin)):
+    sections = (("servo", spec.servo, from_config), ("twin", spec.twin, twin_config),
+                ("compensation", spec.compensation, sato_config))
+    for section, tables, _ in sections:
         for axis, table in tables.items():
             if axis not in model.axis_names:
                 raise MachineConfigError(name, f"{section}.{axis}",
                                          f"not an axis of the {model.type} kinematics")
             if not isinstance(table, dict):
                 raise MachineConfigError(name, f"{section}.{axis}", "must be a table")
-    for axis, table in spec.twin.items():
+    for axis in spec.twin:
         if axis not in spec.servo:
             raise MachineConfigError(name, f"twin.{axis}", f"needs a [servo.{axis}] model")
-    units = dict(zip(model.axis_names, model.axis_units))
-    for axis, table in spec.servo.items():
-        try:
-            axis_twin(axis, table, spec.twin.get(axis), rotary=units[axis] == "rad")
-        except ServoConfigError as exc:
-            where = exc.field if exc.field.startswith("twin.") else f"servo.{axis}.{exc.field}"
-            if where.startswith("twin."):
-                where = f"twin.{axis}.{exc.field[5:]}"
-            raise MachineConfigError(name, where, exc.msg) from None
+    for section, tables, validate in sections:
+        for axis, table in tables.items():
+            try:
+                validate(table)
+            except ServoConfigError as exc:
+                where = ".".join(x for x in (section, axis, exc.field) if x)
+                raise MachineConfigError(name, where, exc.msg) from None
 
 
 def _build(table: dict, name: str, sha: str, base_dir=None) -> Machine:

@@ -71,8 +71,8 @@ def compensate(whole: Trajectory, path: Path, law: TimeLaw, machine: Machine, st
     if "polyline" in spec.needs and polyline is None:
         polyline = reference_polyline(path, machine)
     log = log_columns(run_log, whole) if run_log is not None else None
-    context = Context(machine=machine, period=law.period, poses=poses, polyline=polyline,
-                      run_log=log, options=dict(options))
+    context = Context(machine=machine.plant(), period=law.period, poses=poses,
+                      polyline=polyline, run_log=log, options=dict(options))
     try:
         return prewarp(whole.t, whole.values, strategy, context)
     except ValueError as exc:
@@ -83,7 +83,9 @@ def compensate(whole: Trajectory, path: Path, law: TimeLaw, machine: Machine, st
 
 def log_columns(run_log, whole: Trajectory) -> dict:
     """A run log's columns by axis, checked against the commands (same samples and axes)."""
-    from compensation.identify import Log, read_log
+    from compensation.identify import Log
+
+    from ..io import read_log
 
     log = run_log if isinstance(run_log, Log) else read_log(run_log)
     if log.t.size != whole.t.size:
@@ -99,8 +101,8 @@ def learned(whole: Trajectory, machine: Machine, period: float, learn_from) -> n
     from compensation.prewarp import axis_models, loop_target
 
     log = log_columns(learn_from, whole)
-    models = axis_models(machine)
-    target = loop_target(whole.values, machine, period)    # the feedback sees the loop's side
+    models = axis_models(machine.plant())
+    target = loop_target(whole.values, machine.plant(), period)  # the feedback: the loop's side
     out = np.array(whole.values, float)
     for i, name in enumerate(whole.names):
         if name not in models or name not in log or "feedback" not in log[name]:
