@@ -17,6 +17,9 @@ from conftest import ROOT, toolpath
 
 EXE = shutil.which("trajgen") or str(Path(sys.executable).parent / "trajgen")
 SHORT = "G21 G90\nG0 X0 Y0 Z0 C0\nG1 X10 Y5 F600\nG1 X20 C30\nM2\n"
+#: for the tests of naming, errors and the terminal: no pre-warp (the defaults are tested by
+#: the tests of the default run, tests/test_defaults.py, and the README's commands here)
+FAST = ("--compensate", "none")
 
 
 def run(*args, cwd=None, env=None):
@@ -54,7 +57,7 @@ def test_batch_output_folder_that_cannot_be_made_is_one_line(tmp_path, short):
 def test_a_stroke_error_names_its_input(tmp_path, short):
     far = tmp_path / "far.nc"
     far.write_text("G21 G90\nG1 X0 Y0 F600\nG1 X900 F600\nM2\n")
-    r = run("convert", far, short, "-o", tmp_path / "out", "--period", "0.01")
+    r = run("convert", far, short, "-o", tmp_path / "out", "--period", "0.01", *FAST)
     line = one_line_error(r)
     assert line.startswith(f"{far}: axis X: position 900 mm exceeds the limit 200 mm")
     assert (tmp_path / "out" / "short.csv").exists()      # the other input went on
@@ -89,7 +92,7 @@ def test_missing_argument_is_one_line():
 
 def test_convert_to_a_file_name_writes_that_file(tmp_path, short):
     for name, head in (("new.csv", b"# format"), ("new.npz", b"PK"), ("new.ngc", b"(format")):
-        r = run("convert", short, "-o", tmp_path / name, "--period", "0.01", "-q")
+        r = run("convert", short, "-o", tmp_path / name, "--period", "0.01", *FAST, "-q")
         assert r.returncode == 0, r.stderr
         target = tmp_path / name
         assert target.is_file() and target.read_bytes().startswith(head)
@@ -97,7 +100,7 @@ def test_convert_to_a_file_name_writes_that_file(tmp_path, short):
     assert "names one file, but there are 2 programs" in line
     line = one_line_error(run("convert", short, "-o", tmp_path / "x.csv", "--format", "npz"))
     assert "the extension .csv is csv, not --format npz" in line
-    r = run("convert", short, "-o", tmp_path / "folder", "--period", "0.01", "-q")
+    r = run("convert", short, "-o", tmp_path / "folder", "--period", "0.01", *FAST, "-q")
     assert (tmp_path / "folder" / "short.csv").is_file()
 
 
@@ -113,22 +116,27 @@ def test_no_empty_output_folder_after_an_input_error(tmp_path):
     assert out.is_dir()
 
 
-def test_header_duration_and_samples_match_the_data(tmp_path):
-    import trajgen
-
-    out = tmp_path / "c.csv"
+@pytest.fixture(scope="module")
+def default_circle(tmp_path_factory) -> Path:
+    """The X-C circle converted by the CLI with every default, once for this module."""
+    out = tmp_path_factory.mktemp("default") / "c.csv"
     r = run("convert", toolpath("sato_xc_circle"), "-o", out, "-q")
     assert r.returncode == 0, r.stderr
-    traj = trajgen.read(out)
+    return out
+
+
+def test_header_duration_and_samples_match_the_data(default_circle):
+    import trajgen
+
+    traj = trajgen.read(default_circle)
     assert int(traj.metadata["samples"]) == traj.t.size
     assert float(traj.metadata["duration_s"]) == pytest.approx(traj.t[-1], abs=1e-9)
     period = float(traj.metadata["period_s"])
     assert np.allclose(np.diff(traj.t), period)
 
 
-def test_max_samples_counts_what_the_file_would_have(tmp_path):
-    out = tmp_path / "c.csv"
-    assert run("convert", toolpath("sato_xc_circle"), "-o", out, "-q").returncode == 0
+def test_max_samples_counts_what_the_file_would_have(tmp_path, default_circle):
+    out = default_circle
     n = sum(1 for line in out.read_text().splitlines()
             if line and not line.startswith(("#", "t,")))
     line = one_line_error(run("convert", toolpath("sato_xc_circle"), "-o", tmp_path / "o",
@@ -260,15 +268,14 @@ def _run_on_a_terminal(*args, delay="0"):
 
 def test_cli_shows_the_bar_on_a_terminal_only(tmp_path, short):
     code, out, err = _run_on_a_terminal("convert", toolpath("sato_ellipse"), "-o",
-                                        tmp_path, "--retime", "toppra", "--period", "0.005")
+                                        tmp_path, "--period", "0.005", *FAST)
     assert code == 0, err
     assert "sato_ellipse.nc: retime" in err               # the bar, on the terminal
     assert out.startswith(str(tmp_path / "sato_ellipse.csv"))   # stdout untouched
     code, out, err = _run_on_a_terminal("convert", toolpath("sato_ellipse"), "-o",
-                                        tmp_path, "--retime", "toppra", "--period", "0.005",
-                                        "-q")
+                                        tmp_path, "--period", "0.005", *FAST, "-q")
     assert code == 0 and out == "" and err == ""
-    r = run("convert", short, "-o", tmp_path, "--period", "0.01",
+    r = run("convert", short, "-o", tmp_path, "--period", "0.01", *FAST,
             env={**os.environ, "TRAJGEN_PROGRESS_DELAY": "0"})
     assert r.returncode == 0 and r.stderr == ""            # piped stderr: no bar
 
@@ -328,12 +335,16 @@ def test_readme_command_line_examples(tmp_path):
     assert r.returncode == 0, r.stderr
     assert (folder / "out" / "sato_xc_circle.csv").is_file()
     for machine in ("sato_xyc", "pmm"):
+        # (the default batch's pre-warp and limits: tests/test_batch.py)
         r = _cli("batch", f"data/toolpaths/{machine}", "-m", f"data/machines/{machine}.toml",
-                 "-o", f"out/{machine}", "--period", "0.01", cwd=folder)
+                 "-o", f"out/{machine}", "--period", "0.01", "--compensate", "none",
+                 cwd=folder)
         assert r.returncode == 0, r.stdout + r.stderr
         assert " 0 failed" in r.stdout
+    # halstreamer on the five limbs (the default pre-warp of the rabbit is the bench's)
     r = _cli("convert", "data/toolpaths/pmm/pmm_rabbit.nc", "-m", "data/machines/pmm.toml",
-             "-o", "out/rabbit.stream", "-q", cwd=folder)
+             "-o", "out/rabbit.stream", "--period", "0.01", "--compensate", "none", "-q",
+             cwd=folder)
     assert r.returncode == 0, r.stderr
     assert {p.name for p in (folder / "out").glob("rabbit.*")} == {
         "rabbit.stream", "rabbit.hal", "rabbit.json"}

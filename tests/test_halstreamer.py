@@ -95,7 +95,7 @@ def test_too_many_joints_is_refused(tmp_path):
 
 def test_cli_format_and_extension(tmp_path):
     r = subprocess.run([EXE, "convert", toolpath("sato_ellipse"), "-o", tmp_path,
-                        "--format", "halstreamer", "--period", "0.01", "-q"],
+                        "--format", "halstreamer", "--period", "0.01", "--compensate", "none", "-q"],
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     assert {p.name for p in tmp_path.iterdir()} == {"sato_ellipse.stream", "sato_ellipse.hal",

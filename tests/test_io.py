@@ -271,6 +271,6 @@ def test_fsspec_failed_write_leaves_no_key_and_keeps_the_old_one():
 
 
 def test_write_to_folder_names_the_file_after_the_source(tmp_path):
-    result = trajgen.convert("G21 G1 X1 Y1 F600\nG1 X2\nM2")
+    result = trajgen.convert("G21 G1 X1 Y1 F600\nG1 X2\nM2", compensate="none")
     f = result.write(tmp_path, "npz")
     assert f.name == "program.npz"
