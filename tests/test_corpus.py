@@ -15,7 +15,7 @@ import pytest
 import trajgen
 from trajgen import GCodeError
 
-from conftest import corpus_dir
+from conftest import MACHINES, corpus_dir
 
 CORPUS = corpus_dir()
 pytestmark = pytest.mark.skipif(CORPUS is None, reason="shared corpus not found")
@@ -49,11 +49,45 @@ def test_reference_interpreter_bad_files_rejected_good_accepted():
         trajgen.parse(p)
 
 
+def _machine_for(path) -> str:
+    """The shipped machine whose axes fit the program (as bench/bench_corpus_retime.py picks):
+    XYZ and XYZC on vmc_xyc, A / AC on trt_ac, B / BC on trt_bc."""
+    import numpy as np
+
+    from trajgen.gcode import AXES
+
+    try:
+        prog = trajgen.parse(path)
+    except GCodeError:
+        return "vmc_xyc"
+    used = {w for j, w in enumerate(AXES)
+            if len(prog) and (np.any(prog.start[:, j] != 0) or np.any(prog.end[:, j] != 0))}
+    return "trt_bc" if "B" in used else "trt_ac" if "A" in used else "vmc_xyc"
+
+
 def test_cli_check_over_the_corpus_never_prints_a_traceback():
+    """Every program through the default retimer and the checks on a machine that fits it, or
+    one line each naming the program. Bounded to what the suite can afford: programs that
+    need over 20,000 samples (20 s of motion at the feed and the axes' velocity limits) are
+    refused by --max-samples before retiming (one line each, checked too), and the pre-warp
+    is left out (it runs on the project's own programs in tests/test_programs.py;
+    bench/bench_corpus_retime.py converts the whole corpus)."""
     exe = shutil.which("trajgen") or str(Path(sys.executable).parent / "trajgen")
-    files = [str(p) for p in programs()]
-    r = subprocess.run([exe, "check", "-q", *files], capture_output=True, text=True, timeout=600)
-    assert r.returncode in (0, 2)
-    assert "Traceback" not in r.stderr and "internal error" not in r.stderr
-    for line in r.stderr.splitlines():
-        assert line.count(": ") >= 1
+    groups: dict[str, list[str]] = {}
+    for p in programs():
+        groups.setdefault(_machine_for(p), []).append(str(p))
+    named, checked = set(), 0
+    for machine, files in sorted(groups.items()):
+        r = subprocess.run([exe, "check", "-q", "-m", str(MACHINES / f"{machine}.toml"),
+                            "--max-samples", "20000", "--compensate", "none", *files],
+                           capture_output=True, text=True, timeout=600)
+        assert r.returncode in (0, 2), r.stderr
+        assert "Traceback" not in r.stderr and "internal error" not in r.stderr
+        for line in r.stderr.splitlines():
+            assert line.count(": ") >= 1
+            mine = [f for f in files if line.startswith(f + ":")]
+            assert mine, line                                   # names its program
+            named.update(mine)
+        checked += len(files)
+    assert checked == len(programs())
+    assert len(named) < checked - 3       # several programs pass the check, not all refused
