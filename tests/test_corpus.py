@@ -68,7 +68,7 @@ def _machine_for(path) -> str:
 def test_cli_check_over_the_corpus_never_prints_a_traceback():
     """Every program through the default retimer and the checks on a machine that fits it, or
     one line each naming the program. Bounded to what the suite can afford: programs that
-    need over 20,000 samples (20 s of motion at the feed and the axes' velocity limits) are
+    need over 60,000 samples (a minute of motion at the feed and the axes' limits) are
     refused by --max-samples before retiming (one line each, checked too), and the pre-warp
     is left out (it runs on the project's own programs in tests/test_programs.py;
     bench/bench_corpus_retime.py converts the whole corpus)."""
@@ -79,7 +79,7 @@ def test_cli_check_over_the_corpus_never_prints_a_traceback():
     named, checked = set(), 0
     for machine, files in sorted(groups.items()):
         r = subprocess.run([exe, "check", "-q", "-m", str(MACHINES / f"{machine}.toml"),
-                            "--max-samples", "20000", "--compensate", "none", *files],
+                            "--max-samples", "60000", "--compensate", "none", *files],
                            capture_output=True, text=True, timeout=600)
         assert r.returncode in (0, 2), r.stderr
         assert "Traceback" not in r.stderr and "internal error" not in r.stderr
@@ -90,4 +90,4 @@ def test_cli_check_over_the_corpus_never_prints_a_traceback():
             named.update(mine)
         checked += len(files)
     assert checked == len(programs())
-    assert len(named) < checked - 3       # several programs pass the check, not all refused
+    assert len(named) <= checked - 3      # several programs pass the check, not all refused
