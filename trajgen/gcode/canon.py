@@ -110,6 +110,15 @@ def _words(raw: str, line: int) -> list[tuple[str, float, int]]:
     return lex_line(raw, line)
 
 
+# a straight move of plain words: an optional N, an optional G0 / G1, then axis and F words only.
+# Such a line needs none of the interpreter's checks (it has no word that a check is about), so
+# _Canon.fast_line moves it without building a _Block (the bulk of a program that uses offsets)
+_SIMPLE_MOVE = re.compile(
+    r"[ \t]*(?:[Nn][ \t]*\d+[ \t]*)?(?:[Gg][ \t]*0*([01])(?![\d.])[ \t]*)?"
+    r"((?:[XYZABCFxyzabcf][ \t]*[+-]?(?:\d+\.?\d*|\.\d+)[ \t]*)+)(?:\([^()]*\)[ \t]*|;.*)?")
+_AXIS_INDEX = {a: k for k, a in enumerate(AXES)}
+
+
 def _rot(x: float, y: float, deg: float) -> tuple[float, float]:
     if deg == 0.0:
         return x, y
@@ -197,6 +206,7 @@ class _Canon:
         self._flushing = False
         self.last_spline_pq: tuple[float, float] | None = None
         self.prev_motion: int | None = None
+        self.verbatim = False  # see fast_line: the source line is its lowered line
 
     # ------------------------------------------------------------------ frames
     def machine(self, p) -> list[float]:
@@ -215,8 +225,7 @@ class _Canon:
     def to_out(self, p) -> list[float]:
         """Program point ``p`` in the frame of the program's start (see the module docstring)."""
         off0, rot0, g920 = self.frame0
-        if self.g92 == g920 and self.g5x[self.system] == off0 and \
-                self.rotation[self.system] == rot0:
+        if self.in_start_frame():
             return list(p)  # the frame of the start (the common case): nothing to transform
         m = self.machine(p)
         x, y = _rot(m[0] - off0[0], m[1] - off0[1], -rot0)
@@ -265,6 +274,8 @@ class _Canon:
             if self.ended:
                 self.emit(raw)
                 continue
+            if self.fast_line(raw):
+                continue
             words = _words(raw, n + 1)
             if not words:
                 self.emit(raw)
@@ -282,7 +293,64 @@ class _Canon:
         self.map.insert(0, 1)
         return self.out, self.map
 
+    def fast_line(self, raw: str) -> bool:
+        """Move a straight G0 / G1 line of axis and F words the short way; False: not such a line.
+
+        The same lowered line as :meth:`block` gives (tests/test_gcode_fastpath.py compares both
+        paths): :meth:`move`, and after it, while the frame is the start's, the units mm and
+        every axis where its last lowered value says, the source line itself.
+        """
+        match = _SIMPLE_MOVE.fullmatch(raw)
+        if match is None or self.comp_side or self.comp_buf is not None or self.incremental:
+            return False
+        code = self.motion if match.group(1) is None else int(match.group(1)) * 10
+        if code not in (G.RAPID, G.LINE):
+            return False
+        words = _PLAIN_WORD.findall(match.group(2))
+        given = {}
+        feed = None
+        for letter, value in words:
+            letter = letter.upper()
+            if letter == "F":
+                if feed is not None:
+                    return False
+                feed = float(value)
+            elif _AXIS_INDEX[letter] in given:
+                return False  # a repeated word: the vectorised passes report it
+            else:
+                given[_AXIS_INDEX[letter]] = float(value)
+        if not given:
+            return False
+        self.prev_motion = self.motion
+        self.motion = code
+        self.comp_exit = False
+        if feed is not None:
+            self.feed = feed
+        end = list(self.pos)
+        if self.verbatim:  # stays so until a line of block() runs
+            for k, v in given.items():
+                end[k] = v
+                self.last_out[k] = v
+            self.pos = end
+            self.out.append(raw[:match.end(2)])  # a comment would not be kept by block()
+            self.map.append(self.line)
+            return True
+        for k, v in given.items():
+            end[k] = v if _ROTARY[k] else v * self.scale
+        self.move(code, end, "" if feed is None else "F" + format_number(feed), tuple(given))
+        # from here the source lines are their lowered lines while they are such lines: the
+        # lowered motion mode is this line's (move() wrote its G code), the frame is the start's
+        self.verbatim = self.scale == 1.0 and self.in_start_frame() and all(
+            v is None or v == p for v, p in zip(self.last_out, self.pos))
+        return True
+
+    def in_start_frame(self) -> bool:
+        off0, rot0, g920 = self.frame0
+        return self.g92 == g920 and self.g5x[self.system] == off0 and \
+            self.rotation[self.system] == rot0
+
     def block(self, b: _Block):
+        self.verbatim = False
         codes = b.codes()
         w = b.w
         words = []   # words passed through to the lowered line
