@@ -1,13 +1,19 @@
-"""Parse speed: trajgen against gcodeparser on the same generated 1,000,000-line program.
+"""Parse speed: trajgen against gcodeparser on the same generated 1,000,000-line programs.
 
 Run: ``python bench/bench_parse.py [n_lines]``. Prints lines/s of both, their ratio (target: at
 least 5x) and trajgen's peak memory for the file (target: under 1 GiB). trajgen interprets the
 modal state (motion, units, distance modes, feed); gcodeparser only splits words, drops modal
 continuation lines and reads G91.1 as G91.
+
+A second program of the same length uses work offsets (G54-G57, with offsets from a parameter
+set), G92 / G92.1, G43 tool lengths, G28 and canned cycles G81 / G83 but no O-words: it takes
+the sequential front end (:mod:`trajgen.gcode.canon`) and its short paths (target: at least 1x
+gcodeparser). Both ratios are measured in the same run, with the load average printed.
 """
 
 from __future__ import annotations
 
+import os
 import resource
 import sys
 import tracemalloc
@@ -15,17 +21,28 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).parent))
 
-from gen_program import cam_like_program  # noqa: E402
+from gen_program import cam_like_program, offsets_program  # noqa: E402
 from timing import best_of  # noqa: E402
 
 import trajgen  # noqa: E402
 
 
-def main(n_lines: int = 1_000_000) -> None:
-    text = cam_like_program(n_lines)
-    print(f"program: {n_lines} lines, {len(text) / 1e6:.1f} MB")
-    t_ours = best_of(lambda: trajgen.parse(text), 3)
-    program = trajgen.parse(text)
+def _setup():
+    """G54-G57 offsets (mm) and tool 2's length (mm), as a parameter file and tool table give."""
+    from trajgen.gcode import MachineSetup, Tool
+    from trajgen.gcode.setup import G5X_BASE
+
+    params = {}
+    for n, off in enumerate([(1.5, -2.25, 0.5), (10.125, 3.3, -1.7), (-7.1, 0.2, 2.0),
+                             (0.3, 0.4, 0.5)], start=1):
+        for k, v in enumerate(off):
+            params[G5X_BASE + 20 * (n - 1) + k] = v
+    return MachineSetup(params, {2: Tool(2, (0.0, 0.0, 12.7, 0.0, 0.0, 0.0), 6.0)}, [])
+
+
+def _compare(label: str, text: str, n_lines: int, parse, repeat: int) -> None:
+    t_ours = best_of(lambda: parse(text), repeat)
+    program = parse(text)
     try:
         from gcodeparser import parse_gcode_lines
     except ImportError:
@@ -33,16 +50,31 @@ def main(n_lines: int = 1_000_000) -> None:
         t_peer = float("nan")
     else:
         t_peer = best_of(lambda: list(parse_gcode_lines(text)), 1)
+    print(f"{label}: {n_lines} lines, {len(text) / 1e6:.1f} MB")
+    print(f"  trajgen.parse : {n_lines / t_ours:12,.0f} lines/s  ({t_ours:.2f} s, "
+          f"{len(program)} moves)")
+    print(f"  gcodeparser   : {n_lines / t_peer:12,.0f} lines/s  ({t_peer:.2f} s)")
+    print(f"  ratio         : {t_peer / t_ours:.1f}x")
+
+
+def main(n_lines: int = 1_000_000) -> None:
+    print(f"load average: {' '.join(f'{v:.2f}' for v in os.getloadavg())} "
+          f"({os.cpu_count()} CPUs)")
+    text = cam_like_program(n_lines)
+    _compare("plain program (vectorised path; target >= 5x)", text, n_lines, trajgen.parse, 3)
     tracemalloc.start()
     trajgen.parse(text)
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    print(f"trajgen.parse : {n_lines / t_ours:12,.0f} lines/s  ({t_ours:.2f} s, {len(program)} moves)")
-    print(f"gcodeparser   : {n_lines / t_peer:12,.0f} lines/s  ({t_peer:.2f} s)")
-    print(f"ratio         : {t_peer / t_ours:.1f}x  (target >= 5x)")
-    print(f"peak memory of trajgen.parse (numpy + Python allocations): {peak / 2**20:.0f} MiB "
+    print(f"  peak memory of trajgen.parse (numpy + Python allocations): {peak / 2**20:.0f} MiB "
           f"(target < 1024 MiB); process max RSS {rss:.0f} MiB")
+    del text
+    setup = _setup()
+    offsets = offsets_program(n_lines)
+    _compare("offsets / G92 / G43 / G28 / cycles program, no O-words (sequential front end; "
+             "target >= 1x)", offsets, offsets.count("\n"),
+             lambda t: trajgen.parse(t, setup=setup), 2)
 
 
 if __name__ == "__main__":

@@ -117,6 +117,22 @@ _SIMPLE_MOVE = re.compile(
     r"[ \t]*(?:[Nn][ \t]*\d+[ \t]*)?(?:[Gg][ \t]*0*([01])(?![\d.])[ \t]*)?"
     r"((?:[XYZABCFxyzabcf][ \t]*[+-]?(?:\d+\.?\d*|\.\d+)[ \t]*)+)(?:\([^()]*\)[ \t]*|;.*)?")
 _AXIS_INDEX = {a: k for k, a in enumerate(AXES)}
+_NUM = r"[ \t]*[+-]?(?:\d+\.?\d*|\.\d+)[ \t]*"
+# lines of _SIMPLE_MOVE with an axis word and no comment, one after another
+_VERBATIM_RUN = re.compile(
+    r"(?:[ \t]*(?:[Nn][ \t]*\d+[ \t]*)?(?:[Gg][ \t]*0*[01](?![\d.])[ \t]*)?"
+    rf"(?:[Ff]{_NUM})?[XYZABCxyzabc]{_NUM}(?:[XYZABCFxyzabcf]{_NUM})*"
+    r"(?:\([^()\n]*\)[ \t]*|;[^\n]*)?\n)+")
+_COMMENT = re.compile(r"\([^()\n]*\)|;[^\n]*")
+# a letter twice on one line of an upper-case run without comments (its only other letters: N G)
+_REPEATED_WORD = re.compile("|".join(f"{a}[^\\n{a}]*{a}" for a in "XYZABCF"))
+_RUN_WORD = re.compile(r"([XYZABCF])[ \t]*([+-]?(?:\d+\.?\d*|\.\d+))")  # of an upper run
+_AXIS_WORD_SPLIT = re.compile(r"([XYZABC])[ \t]*([+-]?(?:\d+\.?\d*|\.\d+))")  # upper run
+_FEED_WORD = re.compile(r"F[ \t]*([+-]?(?:\d+\.?\d*|\.\d+))")
+_LETTER_AXIS = np.zeros(128, dtype=np.intp)
+_LETTER_AXIS[[ord(a) for a in AXES]] = np.arange(6)
+_ROTARY_MASK = np.array(_ROTARY)
+_MOTION_WORD = re.compile(r"G[ \t]*0*([01])(?![\d.])")
 
 
 def _rot(x: float, y: float, deg: float) -> tuple[float, float]:
@@ -206,7 +222,8 @@ class _Canon:
         self._flushing = False
         self.last_spline_pq: tuple[float, float] | None = None
         self.prev_motion: int | None = None
-        self.verbatim = False  # see fast_line: the source line is its lowered line
+        self.verbatim: str | bool = False  # see fast_line and verbatim_run
+        self.moves = 0                # moves written by move()
 
     # ------------------------------------------------------------------ frames
     def machine(self, p) -> list[float]:
@@ -260,6 +277,7 @@ class _Canon:
                 self.emit(words)
             return
         text = g_name(code) + "".join(self.value(k, out[k]) for k in axes)
+        self.moves += 1
         self.emit(text + arc + words)
         for k in axes:
             self.last_out[k] = out[k]
@@ -269,29 +287,118 @@ class _Canon:
 
     # ------------------------------------------------------------------ main loop
     def run(self, lines):
-        for n, raw in enumerate(lines):
+        text = "\n".join(lines) + "\n"
+        at = 0        # offset of line n in text
+        n = 0
+        while n < len(lines):
+            raw = lines[n]
             self.line = n + 1
             if self.ended:
                 self.emit(raw)
+                at += len(raw) + 1
+                n += 1
                 continue
+            if self.verbatim:
+                count, at, lowered = self.verbatim_run(text, at)
+                if count:
+                    self.out.extend(lowered)
+                    self.map.extend(range(n + 1, n + count + 1))
+                    n += count
+                    continue
+            at += len(raw) + 1
+            n += 1
             if self.fast_line(raw):
                 continue
-            words = _words(raw, n + 1)
+            words = _words(raw, n)
             if not words:
                 self.emit(raw)
                 continue
-            block = _Block(words, n + 1)
+            block = _Block(words, n)
             unsupported = [c for c in block.codes() if c not in _MOTION | _PASS_G | set(
                 _AXIS_USERS) | _OTHER_G | set(_COMP) and c not in _WORK_SYSTEMS]
             foreign = set(block.w) - set(_LETTERS)
             if block.repeated or unsupported or foreign:
                 self.emit(raw)  # the vectorised passes report it in their words
+                self.verbatim = False
                 continue
             self.block(block)
         self.comp_flush()
         self.out.insert(0, "G90 G91.1")
         self.map.insert(0, 1)
         return self.out, self.map
+
+    def verbatim_run(self, text: str, at: int) -> tuple[int, int, list[str]]:
+        """Take the lines of ``text`` from offset ``at`` that need no more than a shift.
+
+        While :attr:`verbatim` holds (see :meth:`fast_line`), a run of G0 / G1 lines of axis and
+        F words without comments is lowered as a whole: copied as it is (``"copy"``: the frame of
+        the start, mm) or with each axis word moved into the start frame by the same arithmetic
+        as :meth:`to_out` (``"shift"``: frames without XY rotation). Only the state after its
+        last line is read, by regular expressions over the run. Returns ``(number of lines,
+        offset after, lowered lines)``.
+        """
+        match = _VERBATIM_RUN.match(text, at)
+        if match is None:
+            return 0, at, []
+        source = match.group()
+        run = source.upper()
+        if "(" in run or ";" in run:
+            run = _COMMENT.sub("", run)  # as block() writes the lowered line
+        end = match.end()
+        repeated = _REPEATED_WORD.search(run)
+        if repeated is not None:  # up to the line with a repeated word (block() emits it)
+            run = run[:run.rfind("\n", 0, repeated.start()) + 1]
+            end = at + len("".join(source.splitlines(True)[:run.count("\n")]))
+        count = run.count("\n")
+        if not count:
+            return 0, at, []
+        if self.verbatim == "shift":
+            run_out = self.shift_run(run)
+        else:
+            run_out = run
+            for letter, value in dict(_RUN_WORD.findall(run)).items():  # the last of each
+                if letter != "F":
+                    k = _AXIS_INDEX[letter]
+                    self.pos[k] = self.last_out[k] = float(value)
+        feeds = _FEED_WORD.findall(run)
+        if feeds:
+            self.feed = float(feeds[-1])
+        codes = _MOTION_WORD.findall(run)
+        if codes:
+            self.motion = int(codes[-1]) * 10
+        self.comp_exit = False
+        return count, end, run_out.split("\n")[:-1]
+
+    def shift_run(self, run: str) -> str:
+        """``run`` (upper case) with its axis words in the start frame; updates the position.
+
+        :meth:`word`, :meth:`to_out` and :meth:`value` over all the words at once, in the same
+        order of operations (so to the same bits), for frames without XY rotation.
+        """
+        parts = _AXIS_WORD_SPLIT.split(run)  # text, letter, number, text, letter, number, ...
+        letters, numbers = parts[1::3], parts[2::3]
+        if not letters:
+            return run
+        k = _LETTER_AXIS[np.frombuffer("".join(letters).encode(), dtype=np.uint8)]
+        scale = np.where(_ROTARY_MASK, 1.0, self.scale)[k]
+        p = np.array(list(map(float, numbers))) * scale
+        if self.in_start_frame():
+            out = p
+        else:
+            off0, _, g920 = self.frame0
+            g92, off = np.array(self.g92), np.array(self.g5x[self.system])
+            out = (((p + g92[k]) + off[k]) - np.array(off0)[k]) - np.array(g920)[k]
+        texts = list(map(repr, (out / scale).tolist()))
+        joined = " ".join(texts)
+        if "e" in joined or "n" in joined:  # _number's exceptions, rare
+            texts = [_number(float(t)) for t in texts]
+        parts[2::3] = texts
+        last = dict(zip(letters, range(len(letters))))  # the last word of each letter
+        p_list, out_list = p.tolist(), out.tolist()
+        for letter, i in last.items():
+            self.pos[_AXIS_INDEX[letter]] = p_list[i]
+            self.last_out[_AXIS_INDEX[letter]] = out_list[i]
+        return "".join(parts)
 
     def fast_line(self, raw: str) -> bool:
         """Move a straight G0 / G1 line of axis and F words the short way; False: not such a line.
@@ -327,7 +434,7 @@ class _Canon:
         if feed is not None:
             self.feed = feed
         end = list(self.pos)
-        if self.verbatim:  # stays so until a line of block() runs
+        if self.verbatim == "copy":  # stays so until a line of block() runs
             for k, v in given.items():
                 end[k] = v
                 self.last_out[k] = v
@@ -338,11 +445,25 @@ class _Canon:
         for k, v in given.items():
             end[k] = v if _ROTARY[k] else v * self.scale
         self.move(code, end, "" if feed is None else "F" + format_number(feed), tuple(given))
-        # from here the source lines are their lowered lines while they are such lines: the
-        # lowered motion mode is this line's (move() wrote its G code), the frame is the start's
-        self.verbatim = self.scale == 1.0 and self.in_start_frame() and all(
-            v is None or v == p for v, p in zip(self.last_out, self.pos))
+        # from here the lowered motion mode is this line's (move() wrote its G code)
+        self.verbatim = self.verbatim_mode()
         return True
+
+    def verbatim_mode(self) -> str | bool:
+        """How :meth:`verbatim_run` may lower the next lines (False: it may not).
+
+        Valid only where the lowered lines so far leave the motion mode at :attr:`motion`.
+        """
+        if self.comp_side or self.comp_buf is not None or self.incremental or self.ended or \
+                self.motion not in (G.RAPID, G.LINE):
+            return False
+        if not all(v is None or v == o for v, o in zip(self.last_out, self.pos_out())):
+            return False  # a lowered line would carry an axis the source line does not give
+        if self.scale == 1.0 and self.in_start_frame():
+            return "copy"
+        if self.rotation[self.system] == 0.0 and self.frame0[1] == 0.0:
+            return "shift"
+        return False
 
     def in_start_frame(self) -> bool:
         off0, rot0, g920 = self.frame0
@@ -350,7 +471,14 @@ class _Canon:
             self.rotation[self.system] == rot0
 
     def block(self, b: _Block):
+        verbatim, moves, motion = self.verbatim, self.moves, self.motion
         self.verbatim = False
+        self.block_body(b)
+        if verbatim and self.moves == moves and self.motion == motion:
+            # no move and no motion mode written (S, M, T, G17, G43, G92 lines): still valid
+            self.verbatim = self.verbatim_mode()
+
+    def block_body(self, b: _Block):
         codes = b.codes()
         w = b.w
         words = []   # words passed through to the lowered line
