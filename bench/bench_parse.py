@@ -8,7 +8,8 @@ continuation lines and reads G91.1 as G91.
 A second program of the same length uses work offsets (G54-G57, with offsets from a parameter
 set), G92 / G92.1, G43 tool lengths, G28 and canned cycles G81 / G83 but no O-words: it takes
 the sequential front end (:mod:`trajgen.gcode.canon`) and its short paths (target: at least 1x
-gcodeparser). Both ratios are measured in the same run, with the load average printed.
+gcodeparser). Both ratios are measured in the same run, with the load average printed, on the
+wall clock and on CPU time (the machine's load moves the first, hardly the second).
 """
 
 from __future__ import annotations
@@ -16,13 +17,13 @@ from __future__ import annotations
 import os
 import resource
 import sys
+import time
 import tracemalloc
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).parent))
 
 from gen_program import cam_like_program, offsets_program  # noqa: E402
-from timing import best_of  # noqa: E402
 
 import trajgen  # noqa: E402
 
@@ -40,21 +41,36 @@ def _setup():
     return MachineSetup(params, {2: Tool(2, (0.0, 0.0, 12.7, 0.0, 0.0, 0.0), 6.0)}, [])
 
 
+def _best(fn, repeat: int) -> tuple[float, float]:
+    """The shortest wall-clock and the shortest CPU time (this process) of ``repeat`` runs, s.
+
+    Both parsers are single-threaded, so the CPU time is what the machine's load leaves out.
+    """
+    wall, cpu = [], []
+    for _ in range(repeat):
+        w0, c0 = time.perf_counter(), time.process_time()
+        fn()
+        wall.append(time.perf_counter() - w0)
+        cpu.append(time.process_time() - c0)
+    return min(wall), min(cpu)
+
+
 def _compare(label: str, text: str, n_lines: int, parse, repeat: int) -> None:
-    t_ours = best_of(lambda: parse(text), repeat)
+    t_ours, c_ours = _best(lambda: parse(text), repeat)
     program = parse(text)
     try:
         from gcodeparser import parse_gcode_lines
     except ImportError:
         print("gcodeparser is not installed (pip install gcodeparser): no ratio")
-        t_peer = float("nan")
+        t_peer = c_peer = float("nan")
     else:
-        t_peer = best_of(lambda: list(parse_gcode_lines(text)), 1)
+        t_peer, c_peer = _best(lambda: list(parse_gcode_lines(text)), 1)
     print(f"{label}: {n_lines} lines, {len(text) / 1e6:.1f} MB")
-    print(f"  trajgen.parse : {n_lines / t_ours:12,.0f} lines/s  ({t_ours:.2f} s, "
-          f"{len(program)} moves)")
-    print(f"  gcodeparser   : {n_lines / t_peer:12,.0f} lines/s  ({t_peer:.2f} s)")
-    print(f"  ratio         : {t_peer / t_ours:.1f}x")
+    print(f"  trajgen.parse : {n_lines / t_ours:12,.0f} lines/s  ({t_ours:.2f} s wall, "
+          f"{c_ours:.2f} s CPU, {len(program)} moves)")
+    print(f"  gcodeparser   : {n_lines / t_peer:12,.0f} lines/s  ({t_peer:.2f} s wall, "
+          f"{c_peer:.2f} s CPU)")
+    print(f"  ratio         : {t_peer / t_ours:.1f}x wall clock, {c_peer / c_ours:.1f}x CPU time")
 
 
 def main(n_lines: int = 1_000_000) -> None:
