@@ -331,7 +331,7 @@ class _Canon:
         """Take the lines of ``text`` from offset ``at`` that need no more than a shift.
 
         While :attr:`verbatim` holds (see :meth:`fast_line`), a run of G0 / G1 lines of axis and
-        F words without comments is lowered as a whole: copied as it is (``"copy"``: the frame of
+        F words (a comment on them is dropped, as :meth:`block` drops it) is lowered as a whole: copied as it is (``"copy"``: the frame of
         the start, mm) or with each axis word moved into the start frame by the same arithmetic
         as :meth:`to_out` (``"shift"``: frames without XY rotation). Only the state after its
         last line is read, by regular expressions over the run. Returns ``(number of lines,
