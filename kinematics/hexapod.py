@@ -15,7 +15,8 @@ import numpy as np
 
 from .base import KinematicsConfigError, as_poses, number, vector
 from .limbs import LimbMachine
-from .orientation import rotvec_to_matrix, rpy_from_matrix, rpy_matrix
+from .orientation import (rotvec_to_matrix, rotvec_to_matrix_rows, rpy_from_matrix,
+                          rpy_matrix)
 from .pmm import limbs_from_config, side_from_config, workspace_from_config
 
 __all__ = ["Hexapod"]
@@ -39,6 +40,30 @@ class _Multiplicative:
     @staticmethod
     def distance(R1, R2):
         return np.linalg.norm((R1 - R2).reshape(-1, 9), axis=1) / np.sqrt(2.0)
+
+    @staticmethod
+    def to_rows(R):
+        return np.ascontiguousarray(R.reshape(-1, 9).T)
+
+    @staticmethod
+    def from_rows(rows, R):
+        return rows.T.reshape(-1, 3, 3)
+
+    @staticmethod
+    def matrix_rows(rows, out):
+        out[:] = rows
+
+    @staticmethod
+    def retract_rows(rows, step):
+        """``R <- exp([step]x) R`` on rows."""
+        E = rotvec_to_matrix_rows(step, np.empty_like(rows))
+        old = rows.copy()
+        for i in range(3):
+            for j in range(3):
+                o = rows[3 * i + j]
+                np.multiply(E[3 * i], old[j], out=o)
+                o += E[3 * i + 1] * old[3 + j]
+                o += E[3 * i + 2] * old[6 + j]
 
 
 class Hexapod(LimbMachine):

@@ -187,8 +187,11 @@ def newton(target: np.ndarray, p: np.ndarray, rot, limbs: LimbSet, model, *, tol
     target : (n, L) limb lengths, mm.
     p, rot : starting positions (n, 3) and rotation parameters (model-specific).
     model : object with ``matrix(rot) -> R``, ``tangent(rot) -> (n, 3, k)`` (``dw`` per
-        parameter step), ``retract(rot, step) -> rot`` and ``distance(rot, rot) -> (n,)``
-        (about the rotation angle between two, rad).
+        parameter step), ``distance(rot, rot) -> (n,)`` (about the rotation angle between two,
+        rad), and the same on rows (samples along the last axis) for the iteration:
+        ``to_rows(rot) -> (q, n)``, ``from_rows(rows, rot) -> rot`` (``rot`` the samples'
+        starts, for what the rows leave out), ``matrix_rows(rows, out (9, n))`` and
+        ``retract_rows(rows, step (k, n))`` (in place).
     tol : largest allowed |length residual|, mm (1e-11 by default, so that poses come out
         within 1e-9 mm even where the Jacobian is poorly conditioned).
     max_step_mm, max_step_rad : step limits (the whole step is scaled down to respect both).
@@ -222,74 +225,104 @@ NEAR_RAD = 0.02
 def _newton_block(target, p, rot, limbs, model, tol, max_iter, max_step_mm, max_step_rad):
     """Newton with the Jacobian inverse kept while it works (a chord step), refreshed for a
     sample when its residual falls by less than 20x in a step; the condition number comes
-    with each inverse. The first inverse of a sample near its anchor is the anchor's."""
+    with each inverse. The first inverse of a sample near its anchor is the anchor's.
+
+    The iteration runs on rows (one contiguous row per coordinate, rotation entry, limb and
+    inverse entry, samples along it: every operation is one long vector operation), and only
+    on the samples not yet converged: the converged ones leave the working set at once.
+    """
     n, L = target.shape
-    k = 3 + model.tangent(rot[:1]).shape[2]
-    inv = np.empty((n, k, L))
-    cond = np.full(n, np.nan)
-    _first_inverses(p, rot, limbs, model, inv, cond)
-    previous = np.full(n, np.inf)   # max |residual| at the last iteration
+    inv, cond = _first_inverses(p, rot, limbs, model)      # inv (k, L, n)
+    k = inv.shape[0]
+    p_out, rot_out = p.copy(), rot.copy()
     converged = np.ones(n, dtype=bool)
-    active = np.arange(n)
+    idx = np.arange(n)                       # block indices of the working set
+    P = np.ascontiguousarray(p.T)            # (3, m)
+    Q = model.to_rows(rot)                   # rotation parameters, (q, m)
+    target_rows = np.ascontiguousarray(target.T)
+    previous = np.full(n, np.inf)            # max |residual| at the last iteration
+    F = np.empty((16, n))
+    step = np.empty((k, n))
     for iterations in range(1, max_iter + 2):  # max_iter steps, then a last residual check
-        whole = active.size == n
-        pa, ra = (p, rot) if whole else (p[active], rot[active])
-        R = model.matrix(ra)
-        res = limbs.lengths(pa, R)
-        res -= target if whole else target[active]
-        worst = np.max(np.abs(res), axis=1)
-        todo = np.flatnonzero(~(worst <= tol))
-        if todo.size == 0 or iterations > max_iter:
-            converged[active[todo]] = False
+        m = idx.size
+        Fm = F[:, :m]
+        Fm[1:4] = P
+        model.matrix_rows(Q, Fm[7:16])
+        res = limbs.lengths_rows(Fm)
+        res -= target_rows
+        worst = np.abs(res).max(axis=0)
+        todo = ~(worst <= tol)
+        if not todo.any() or iterations > max_iter:
+            converged[idx[todo]] = False
             break
         if iterations > 1:
-            refresh = todo[~(worst[todo] <= 0.05 * previous[active[todo]])]
+            refresh = np.flatnonzero(todo & ~(worst <= 0.05 * previous))
             if refresh.size:
-                _, Jr = limbs.jacobian(pa[refresh], R[refresh], model.tangent(ra[refresh]))
-                inv_r, ok = _inverse(Jr)
-                inv[active[refresh]] = inv_r
-                cond[active[refresh]] = np.where(ok, _cond(Jr, inv_r), np.inf)
-        previous[active] = worst
-        if todo.size == active.size:      # no gathers while every sample is still iterating
-            step = np.einsum("nkl,nl->nk", inv if whole else inv[active], res)
-            pa_t, ra_t = pa, ra
-        else:
-            active = active[todo]
-            step = np.einsum("nkl,nl->nk", inv[active], res[todo])
-            pa_t, ra_t = pa[todo], ra[todo]
-        np.nan_to_num(step, copy=False)
-        dp, dr = step[:, :3], step[:, 3:]
-        scale = np.minimum(1.0, np.minimum(
-            max_step_mm / np.maximum(np.sqrt(np.einsum("ni,ni->n", dp, dp)), 1e-300),
-            max_step_rad / np.maximum(np.sqrt(np.einsum("ni,ni->n", dr, dr)), 1e-300)))
-        step *= -scale[:, None]
-        p[active] = pa_t + step[:, :3]
-        rot[active] = model.retract(ra_t, step[:, 3:])
-    return p, rot, converged, cond
+                R = Fm[7:16, refresh].T.reshape(-1, 3, 3)
+                rr = model.from_rows(Q[:, refresh], rot[idx[refresh]])
+                _, Jr = limbs.jacobian(np.ascontiguousarray(P[:, refresh].T), R,
+                                       model.tangent(rr))
+                inv_r, ok = _inverse_rows(Jr)
+                inv[:, :, refresh] = inv_r
+                cond[idx[refresh]] = np.where(ok, _cond(Jr, inv_r.transpose(2, 0, 1)), np.inf)
+        hold = None
+        if not todo.all():
+            keep = np.flatnonzero(todo)
+            if 2 * keep.size <= m:           # the converged samples leave the working set
+                done = np.flatnonzero(~todo)
+                p_out[idx[done]] = P[:, done].T
+                rot_out[idx[done]] = model.from_rows(Q[:, done], rot[idx[done]])
+                idx, P, Q, res = idx[keep], P[:, keep], Q[:, keep], res[:, keep]
+                target_rows, inv, worst = target_rows[:, keep], inv[:, :, keep], worst[keep]
+                m = idx.size
+            else:                            # cheaper than the gathers: a zero step for them
+                hold = ~todo
+        previous = worst
+        st = np.einsum("kln,ln->kn", inv, res, out=step[:, :m])
+        np.nan_to_num(st, copy=False)
+        if hold is not None:
+            st[:, hold] = 0.0
+        dp2 = st[0] * st[0] + st[1] * st[1] + st[2] * st[2]
+        dr2 = st[3] * st[3]
+        for i in range(4, k):
+            dr2 += st[i] * st[i]
+        if dp2.max() > max_step_mm ** 2 or dr2.max() > max_step_rad ** 2:
+            scale = np.minimum(1.0, np.minimum(max_step_mm / np.maximum(np.sqrt(dp2), 1e-300),
+                                               max_step_rad / np.maximum(np.sqrt(dr2), 1e-300)))
+            st *= scale
+        P -= st[:3]
+        np.negative(st[3:], out=st[3:])
+        model.retract_rows(Q, st[3:])
+    p_out[idx] = P.T
+    rot_out[idx] = model.from_rows(Q, rot[idx])
+    return p_out, rot_out, converged, cond
 
 
-def _first_inverses(p, rot, limbs, model, inv, cond):
-    """Jacobian inverses (and condition numbers) at the starts: computed at the anchors and at
-    the samples far from theirs, copied from the anchor for the others."""
+def _first_inverses(p, rot, limbs, model):
+    """Jacobian inverses (k, L, n) and condition numbers (n,) at the starts: computed at the
+    anchors and at the samples far from theirs, repeated from the anchor for the others."""
     n = p.shape[0]
-    owner = np.arange(n) // ANCHOR
     anchors = np.arange(0, n, ANCHOR)
-    near = (np.abs(p - p[anchors][owner]).max(axis=1) <= NEAR_MM) & \
-        (model.distance(rot, rot[anchors][owner]) <= NEAR_RAD)
+    near = (np.abs(p - np.repeat(p[anchors], ANCHOR, axis=0)[:n]).max(axis=1) <= NEAR_MM) & \
+        (model.distance(rot, np.repeat(rot[anchors], ANCHOR, axis=0)[:n]) <= NEAR_RAD)
     near[anchors] = False
     own = np.flatnonzero(~near)
     R = model.matrix(rot[own])
     _, J = limbs.jacobian(p[own], R, model.tangent(rot[own]))
-    inv_o, ok = _inverse(J)
-    inv[own] = inv_o
-    cond[own] = np.where(ok, _cond(J, inv_o), np.inf)
-    shared = np.flatnonzero(near)
-    inv[shared] = inv[anchors[owner[shared]]]
-    cond[shared] = cond[anchors[owner[shared]]]
+    inv_o, ok = _inverse_rows(J)
+    cond_o = np.where(ok, _cond(J, inv_o.transpose(2, 0, 1)), np.inf)
+    if own.size == n:
+        return inv_o, cond_o
+    at = np.searchsorted(own, anchors)       # the anchors are own samples
+    inv = np.repeat(inv_o[:, :, at], ANCHOR, axis=2)[:, :, :n]
+    cond = np.repeat(cond_o[at], ANCHOR)[:n]
+    inv[:, :, own] = inv_o
+    cond[own] = cond_o
+    return inv, cond
 
 
-def _inverse(J: np.ndarray):
-    """Inverses of small square Jacobians (n, k, k) and which of them exist.
+def _inverse_rows(J: np.ndarray):
+    """Inverses of small square Jacobians (n, k, k), laid out (k, k, n), and which exist.
 
     Gauss-Jordan elimination with partial pivoting, vectorised over the samples (the matrices
     are laid out as (k, 2k, n) so each row operation is one long vector operation): about 1.5x
@@ -319,8 +352,9 @@ def _inverse(J: np.ndarray):
         for r in range(k):
             if r != c:
                 A[r] -= A[r, c] * A[c]
-    inv = A[:, k:, :].transpose(2, 0, 1)
-    inv[~ok] = 0.0
+    inv = A[:, k:, :]
+    if not ok.all():
+        inv[:, :, ~ok] = 0.0
     return inv, ok
 
 

@@ -202,3 +202,53 @@ def rpy_from_matrix(R: np.ndarray):
     b = np.arctan2(-R[..., 2, 0], np.hypot(R[..., 2, 1], R[..., 2, 2]))
     c = np.arctan2(R[..., 1, 0], R[..., 0, 0])
     return a, b, c
+
+
+def rotvec_to_matrix_rows(r: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """Rodrigues on rows: rotation vectors ``r`` (3, n) (or (2, n): zero z) -> ``out`` (9, n),
+    row-major entries ``R_00, R_01 .. R_22``; the same matrices as :func:`rotvec_to_matrix`.
+
+    ``a = sin t / t`` and ``b = (1 - cos t) / t^2 = 2 (sin(t/2) / t)^2`` with no series: below
+    about 1e-8 rad ``sin t == t`` in floating point, and ``t = 0`` is replaced by a tiny angle.
+    """
+    x, y = r[0], r[1]
+    z = r[2] if r.shape[0] > 2 else None
+    t2 = x * x + y * y
+    if z is not None:
+        t2 += z * z
+    t = np.sqrt(t2)
+    np.maximum(t, 1e-150, out=t)
+    a = np.sin(t) / t
+    b = np.sin(0.5 * t) / t
+    b *= b
+    b *= 2.0
+    bx, by = b * x, b * y
+    np.multiply(bx, x, out=out[4])        # b x^2
+    np.multiply(by, y, out=out[0])        # b y^2
+    np.multiply(bx, y, out=out[1])        # b x y
+    ax, ay = a * x, a * y
+    if z is None:
+        np.subtract(1.0, out[0], out=out[0])
+        np.subtract(1.0, out[4], out=out[4])
+        out[3] = out[1]
+        out[2] = ay
+        np.negative(ax, out=out[5])
+        np.negative(ay, out=out[6])
+        out[7] = ax
+        np.multiply(b, t2, out=out[8])
+        np.subtract(1.0, out[8], out=out[8])
+        return out
+    bz, az = b * z, a * z
+    bzz = bz * z
+    out[8] = 1.0 - (out[0] + out[4])      # 1 - b (x^2 + y^2)
+    out[0] = 1.0 - (out[0] + bzz)         # 1 - b (y^2 + z^2)
+    out[4] = 1.0 - (out[4] + bzz)         # 1 - b (x^2 + z^2)
+    bxy = out[1].copy()
+    np.subtract(bxy, az, out=out[1])
+    np.add(bxy, az, out=out[3])
+    bxz, byz = bx * z, by * z
+    np.add(bxz, ay, out=out[2])
+    np.subtract(bxz, ay, out=out[6])
+    np.subtract(byz, ax, out=out[5])
+    np.add(byz, ax, out=out[7])
+    return out

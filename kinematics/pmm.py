@@ -26,8 +26,8 @@ import numpy as np
 
 from .base import KinematicsConfigError, as_poses, number, vector
 from .limbs import LimbMachine, LimbSet
-from .orientation import (left_jacobian, rotvec_from_tt, rotvec_to_matrix, tool_axis, tt_from_axis,
-                          tt_from_rotvec)
+from .orientation import (left_jacobian, rotvec_from_tt, rotvec_to_matrix, rotvec_to_matrix_rows,
+                          tool_axis, tt_from_axis, tt_from_rotvec)
 
 __all__ = ["PMM", "limbs_from_config", "tt_rotation", "TOOL_AXIS_WORDS"]
 
@@ -54,6 +54,22 @@ class _TorsionFree:
     @staticmethod
     def distance(r1, r2):
         return np.linalg.norm(r1 - r2, axis=1)
+
+    @staticmethod
+    def to_rows(r):
+        return np.ascontiguousarray(r.T)
+
+    @staticmethod
+    def from_rows(rows, r):
+        return np.ascontiguousarray(rows.T)
+
+    @staticmethod
+    def matrix_rows(rows, out):
+        rotvec_to_matrix_rows(rows if rows[2].any() else rows[:2], out)
+
+    @staticmethod
+    def retract_rows(rows, step):
+        rows[:2] += step
 
 
 def tt_rotation(phi, theta) -> np.ndarray:
