@@ -299,12 +299,25 @@ def _newton_block(target, p, rot, limbs, model, tol, max_iter, max_step_mm, max_
 
 
 def _first_inverses(p, rot, limbs, model):
-    """Jacobian inverses (k, L, n) and condition numbers (n,) at the starts: computed at the
-    anchors and at the samples far from theirs, repeated from the anchor for the others."""
+    """Jacobian inverses (k, L, n) and condition numbers (n,) at the starts.
+
+    Computed at the anchors (every ANCHOR-th sample and the last) and at the samples far from
+    their two anchors; for the others, the inverse interpolated linearly between the two
+    anchors (along the sample index: second order in the distance on a smooth trajectory,
+    where the anchor's own inverse is first order, so the chord steps contract about as fast
+    as Newton's) and the condition number of the anchor before.
+    """
     n = p.shape[0]
-    anchors = np.arange(0, n, ANCHOR)
-    near = (np.abs(p - np.repeat(p[anchors], ANCHOR, axis=0)[:n]).max(axis=1) <= NEAR_MM) & \
-        (model.distance(rot, np.repeat(rot[anchors], ANCHOR, axis=0)[:n]) <= NEAR_RAD)
+    i = np.arange(n)
+    anchors = np.unique(np.append(np.arange(0, n, ANCHOR), n - 1))
+    lo = np.append(anchors[:-1], anchors[-1])             # the anchors before, a group each
+    hi = np.append(anchors[1:], anchors[-1])              # and after
+    a0 = np.repeat(lo, ANCHOR)[:n]
+    a1 = np.repeat(hi, ANCHOR)[:n]
+    near = np.ones(n, dtype=bool)
+    for a in (lo, hi):
+        near &= np.abs(p - np.repeat(p[a], ANCHOR, axis=0)[:n]).max(axis=1) <= NEAR_MM
+        near &= model.distance(rot, np.repeat(rot[a], ANCHOR, axis=0)[:n]) <= NEAR_RAD
     near[anchors] = False
     own = np.flatnonzero(~near)
     R = model.matrix(rot[own])
@@ -313,11 +326,17 @@ def _first_inverses(p, rot, limbs, model):
     cond_o = np.where(ok, _cond(J, inv_o.transpose(2, 0, 1)), np.inf)
     if own.size == n:
         return inv_o, cond_o
-    at = np.searchsorted(own, anchors)       # the anchors are own samples
-    inv = np.repeat(inv_o[:, :, at], ANCHOR, axis=2)[:, :, :n]
-    cond = np.repeat(cond_o[at], ANCHOR)[:n]
-    inv[:, :, own] = inv_o
+    cond = np.empty(n)
     cond[own] = cond_o
+    Ha = np.repeat(inv_o[:, :, np.searchsorted(own, lo)], ANCHOR, axis=2)[:, :, :n]
+    Hb = np.repeat(inv_o[:, :, np.searchsorted(own, hi)], ANCHOR, axis=2)[:, :, :n]
+    t = (i - a0) / np.maximum(a1 - a0, 1)
+    inv = Hb - Ha
+    inv *= t
+    inv += Ha
+    inv[:, :, own] = inv_o
+    shared = np.flatnonzero(near)
+    cond[shared] = cond[a0[shared]]
     return inv, cond
 
 
