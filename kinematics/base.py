@@ -113,6 +113,8 @@ def as_poses(values, width: int) -> np.ndarray:
         arr = arr[None, :]
     if arr.ndim != 2 or arr.shape[1] != width:
         raise KinematicsError(None, f"expected an array of shape (n, {width}), got {arr.shape}")
+    if np.isfinite(arr @ np.ones(width)).all():   # one product finds any NaN or inf
+        return arr
     bad = ~np.all(np.isfinite(arr), axis=1)
     if bad.any():
         raise KinematicsError(int(np.argmax(bad)), "value is not finite (NaN or infinite)")

@@ -16,7 +16,7 @@ import numpy as np
 from .base import KinematicsConfigError, as_poses, number, vector
 from .limbs import LimbMachine
 from .orientation import (rotvec_to_matrix, rotvec_to_matrix_rows, rpy_from_matrix,
-                          rpy_matrix)
+                          rpy_matrix, wrap)
 from .pmm import limbs_from_config, side_from_config, workspace_from_config
 
 __all__ = ["Hexapod"]
@@ -38,8 +38,8 @@ class _Multiplicative:
         return rotvec_to_matrix(step) @ R
 
     @staticmethod
-    def distance(R1, R2):
-        return np.linalg.norm((R1 - R2).reshape(-1, 9), axis=1) / np.sqrt(2.0)
+    def distance_rows(d):
+        return np.sqrt(0.5 * np.einsum("in,in->n", d, d))
 
     @staticmethod
     def to_rows(R):
@@ -125,13 +125,15 @@ class Hexapod(LimbMachine):
             self.check_angle(poses[:, j], key, key[0])
 
     def start_rotation(self, poses):
-        return rpy_matrix(poses[:, 3], poses[:, 4], poses[:, 5])
+        rows = np.empty((9, poses.shape[0]))
+        self.rotation_rows(poses, rows)
+        return rows.T.reshape(-1, 3, 3)
 
     def angles(self, R, reference, per_sample: bool):
         angles = np.column_stack(rpy_from_matrix(R))
         if per_sample:
             ref = reference[:, 3:]
-            return ref + np.angle(np.exp(1j * (angles - ref)))
+            return ref + wrap(angles - ref)
         out = np.unwrap(angles, axis=0)
         first = reference[0, 3:]
         return out + 2 * np.pi * np.round((first - out[0]) / (2 * np.pi))

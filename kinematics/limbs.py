@@ -187,11 +187,11 @@ def newton(target: np.ndarray, p: np.ndarray, rot, limbs: LimbSet, model, *, tol
     target : (n, L) limb lengths, mm.
     p, rot : starting positions (n, 3) and rotation parameters (model-specific).
     model : object with ``matrix(rot) -> R``, ``tangent(rot) -> (n, 3, k)`` (``dw`` per
-        parameter step), ``distance(rot, rot) -> (n,)`` (about the rotation angle between two,
-        rad), and the same on rows (samples along the last axis) for the iteration:
+        parameter step), and on rows (samples along the last axis) for the iteration:
         ``to_rows(rot) -> (q, n)``, ``from_rows(rows, rot) -> rot`` (``rot`` the samples'
-        starts, for what the rows leave out), ``matrix_rows(rows, out (9, n))`` and
-        ``retract_rows(rows, step (k, n))`` (in place).
+        starts, for what the rows leave out), ``matrix_rows(rows, out (9, n))``,
+        ``retract_rows(rows, step (k, n))`` (in place) and ``distance_rows(difference of
+        rows) -> (n,)`` (about the rotation angle between two, rad).
     tol : largest allowed |length residual|, mm (1e-11 by default, so that poses come out
         within 1e-9 mm even where the Jacobian is poorly conditioned).
     max_step_mm, max_step_rad : step limits (the whole step is scaled down to respect both).
@@ -315,9 +315,12 @@ def _first_inverses(p, rot, limbs, model):
     a0 = np.repeat(lo, ANCHOR)[:n]
     a1 = np.repeat(hi, ANCHOR)[:n]
     near = np.ones(n, dtype=bool)
+    P, Q = np.ascontiguousarray(p.T), model.to_rows(rot)
     for a in (lo, hi):
-        near &= np.abs(p - np.repeat(p[a], ANCHOR, axis=0)[:n]).max(axis=1) <= NEAR_MM
-        near &= model.distance(rot, np.repeat(rot[a], ANCHOR, axis=0)[:n]) <= NEAR_RAD
+        d = P - np.repeat(P[:, a], ANCHOR, axis=1)[:, :n]
+        near &= np.abs(d, out=d).max(axis=0) <= NEAR_MM
+        d = Q - np.repeat(Q[:, a], ANCHOR, axis=1)[:, :n]
+        near &= model.distance_rows(d) <= NEAR_RAD
     near[anchors] = False
     own = np.flatnonzero(~near)
     R = model.matrix(rot[own])

@@ -252,3 +252,9 @@ def rotvec_to_matrix_rows(r: np.ndarray, out: np.ndarray) -> np.ndarray:
     np.subtract(byz, ax, out=out[5])
     np.add(byz, ax, out=out[7])
     return out
+
+
+def wrap(angle):
+    """Angles (rad) wrapped into [-pi, pi) by whole turns (``np.angle(exp(1j angle))`` without
+    the complex numbers)."""
+    return np.remainder(np.asarray(angle, dtype=float) + np.pi, 2 * np.pi) - np.pi

@@ -27,7 +27,7 @@ import numpy as np
 from .base import KinematicsConfigError, as_poses, number, vector
 from .limbs import LimbMachine, LimbSet
 from .orientation import (left_jacobian, rotvec_from_tt, rotvec_to_matrix, rotvec_to_matrix_rows,
-                          tool_axis, tt_from_axis, tt_from_rotvec)
+                          tool_axis, tt_from_axis, tt_from_rotvec, wrap)
 
 __all__ = ["PMM", "limbs_from_config", "tt_rotation", "TOOL_AXIS_WORDS"]
 
@@ -52,8 +52,8 @@ class _TorsionFree:
         return out
 
     @staticmethod
-    def distance(r1, r2):
-        return np.linalg.norm(r1 - r2, axis=1)
+    def distance_rows(d):
+        return np.sqrt(np.einsum("in,in->n", d, d))
 
     @staticmethod
     def to_rows(r):
@@ -247,7 +247,7 @@ class PMM(LimbMachine):
 
 def _nearest(angle, ref, theta, eps=1e-12):
     """``angle`` shifted by turns to lie nearest ``ref``; ``ref`` where theta = 0 (undefined)."""
-    out = ref + np.angle(np.exp(1j * (angle - ref)))
+    out = ref + wrap(angle - ref)
     return np.where(np.abs(theta) > eps, out, ref)
 
 
