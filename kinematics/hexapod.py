@@ -102,7 +102,7 @@ class Hexapod(LimbMachine):
 
     def rotation_rows(self, poses, out):
         """:func:`rpy_matrix` written into ``out`` (9, n), one contiguous row an entry."""
-        a, b, c = poses[:, 3], poses[:, 4], poses[:, 5]
+        a, b, c = np.ascontiguousarray(poses[:, 3:6].T)
         ca, sa, cb, sb, cc, sc = np.cos(a), np.sin(a), np.cos(b), np.sin(b), np.cos(c), np.sin(c)
         np.multiply(cc, cb, out=out[0])
         t = cc * sb

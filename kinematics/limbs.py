@@ -331,12 +331,13 @@ def _first_inverses(p, rot, limbs, model):
         return inv_o, cond_o
     cond = np.empty(n)
     cond[own] = cond_o
-    Ha = np.repeat(inv_o[:, :, np.searchsorted(own, lo)], ANCHOR, axis=2)[:, :, :n]
-    Hb = np.repeat(inv_o[:, :, np.searchsorted(own, hi)], ANCHOR, axis=2)[:, :, :n]
-    t = (i - a0) / np.maximum(a1 - a0, 1)
-    inv = Hb - Ha
-    inv *= t
-    inv += Ha
+    Ha = inv_o[:, :, np.searchsorted(own, lo)]           # (k, L, groups)
+    D = inv_o[:, :, np.searchsorted(own, hi)] - Ha
+    t = np.zeros(lo.size * ANCHOR)
+    t[:n] = (i - a0) / np.maximum(a1 - a0, 1)
+    inv4 = np.multiply(D[..., None], t.reshape(lo.size, ANCHOR))  # by groups of samples
+    inv4 += Ha[..., None]
+    inv = inv4.reshape(D.shape[:2] + (-1,))[:, :, :n]
     inv[:, :, own] = inv_o
     shared = np.flatnonzero(near)
     cond[shared] = cond[a0[shared]]
