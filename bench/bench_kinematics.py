@@ -1,7 +1,9 @@
 """Kinematics speed: PMM and hexapod forward kinematics, vectorised Newton against a per-pose
 loop with scipy.optimize.root, and inverse kinematics, in one run.
 
-Run: ``python bench/bench_kinematics.py [n_poses]``. The poses follow a smooth trajectory
+Run: ``python bench/bench_kinematics.py [n_poses] [--peer TREE]``. With ``--peer``, forward
+kinematics of another source tree (for example the previous code, ``git worktree add
+/tmp/base main``) is timed on the same poses in alternating subprocesses, and the ratio printed. The poses follow a smooth trajectory
 sampled at 1 kHz; forward kinematics starts every sample from the previous sample's solution
 (the true pose of the sample before) and stops at max |length residual| <= 1e-10 mm, which keeps
 the poses within 1e-9 mm (also shown: trajgen's default, 1e-11 mm). Targets (issue 16) on the
@@ -99,6 +101,61 @@ def robot(n: int = 20_000, n_loop: int = 500) -> None:
           f"{n_loop / t_loop:14,.0f} samples/s   ({n / t_batch / (n_loop / t_loop):.0f}x)")
 
 
+FORWARD_RATES = """
+import sys, time
+import numpy as np
+from trajgen.machine import load_machine
+{trajectory}
+rates = []
+for name in ("pmm", "hexapod"):
+    k = load_machine({root!r} + "/data/machines/" + name + ".toml").kinematics
+    P = trajectory(name, {n})
+    L, previous = k.inverse(P), np.vstack([P[:1], P[:-1]])
+    k.fk_tol = 1e-10
+    best = np.inf
+    for _ in range(3):
+        t0 = time.perf_counter()
+        k.forward(L, guess=previous)
+        best = min(best, time.perf_counter() - t0)
+    rates.append({n} / best)
+import kinematics
+assert kinematics.__file__.startswith({root!r}), kinematics.__file__
+print(*rates)
+"""
+
+
+def forward_rates(tree: Path, n: int) -> np.ndarray:
+    """Forward poses/s of the PMM and the hexapod (tol 1e-10 mm) with the code of ``tree``."""
+    import inspect
+    import os
+    import subprocess
+    code = FORWARD_RATES.format(trajectory=inspect.getsource(trajectory), root=str(tree), n=n)
+    out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True,
+                         text=True, env={**os.environ, "PYTHONPATH": str(tree)}).stdout
+    return np.array(out.split(), dtype=float)
+
+
+def against_peer(peer: Path, n: int, rounds: int = 3) -> None:
+    """This tree's forward kinematics against ``peer``'s, alternating, best of each."""
+    ours, theirs = np.zeros(2), np.zeros(2)
+    for _ in range(rounds):
+        theirs = np.maximum(theirs, forward_rates(peer, n))
+        ours = np.maximum(ours, forward_rates(ROOT, n))
+    print(f"forward against {peer} ({rounds} alternating rounds, best of each, tol 1e-10):")
+    for i, name in enumerate(("pmm", "hexapod")):
+        print(f"  {name:8s}: {ours[i]:12,.0f} poses/s against {theirs[i]:12,.0f}   "
+              f"({ours[i] / theirs[i]:.2f}x)")
+
+
 if __name__ == "__main__":
-    main(int(sys.argv[1]) if len(sys.argv) > 1 else 1_000_000)
+    args = sys.argv[1:]
+    peer = None
+    if "--peer" in args:
+        at = args.index("--peer")
+        peer = Path(args[at + 1]).resolve()
+        del args[at:at + 2]
+    n_poses = int(args[0]) if args else 1_000_000
+    if peer is not None:
+        against_peer(peer, n_poses)
+    main(n_poses)
     robot()
