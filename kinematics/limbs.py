@@ -234,7 +234,7 @@ def _newton_block(target, p, rot, limbs, model, tol, max_iter, max_step_mm, max_
     n, L = target.shape
     inv, cond = _first_inverses(p, rot, limbs, model)      # inv (k, L, n)
     k = inv.shape[0]
-    p_out, rot_out = p.copy(), rot.copy()
+    p_out, rot_out = p, rot                  # newton's own copies, written in place
     converged = np.ones(n, dtype=bool)
     idx = np.arange(n)                       # block indices of the working set
     P = np.ascontiguousarray(p.T)            # (3, m)
