@@ -5,10 +5,11 @@ Run: ``python bench/bench_kinematics.py [n_poses] [--peer TREE]``. With ``--peer
 kinematics of another source tree (for example the previous code, ``git worktree add
 /tmp/base main``) is timed on the same poses in alternating subprocesses, and the ratio
 printed. The poses follow a smooth trajectory sampled at 1 kHz; forward kinematics starts
-every sample from the previous sample's solution (the true pose of the sample before) and stops at max |length residual| <= 1e-10 mm, which keeps
-the poses within 1e-9 mm (also shown: trajgen's default, 1e-11 mm). Targets (issue 16) on the
-2-core machine when it is quiet: forward >= 500,000 poses/s, inverse >= 5,000,000 poses/s; the
-machine is shared, so the ratios against the scipy loop measured in the same run are the figures
+every sample from the previous sample's solution (the true pose of the sample before) and
+stops at max |length residual| <= 1e-10 mm, which keeps the poses within 1e-9 mm (also shown:
+trajgen's default, 1e-11 mm). Targets (issue 16) on the 2-core machine when it is quiet:
+forward >= 500,000 poses/s, inverse >= 5,000,000 poses/s; the machine is shared, so the
+ratios against the peers measured in the same run are the figures
 to compare between runs.
 """
 
