@@ -214,9 +214,9 @@ def newton(target: np.ndarray, p: np.ndarray, rot, limbs: LimbSet, model, *, tol
     return p, rot, converged, cond
 
 
-#: samples of a block share the Jacobian inverse of their anchor (every ANCHOR-th sample) when
-#: they start within NEAR_MM and NEAR_RAD of it (a chord method across neighbouring samples of
-#: a trajectory: the inverse is the costly part of a step)
+#: samples of a block start from the Jacobian inverse interpolated between their two anchors
+#: (every ANCHOR-th sample and the last) when they start within NEAR_MM and NEAR_RAD of both (a
+#: chord method across neighbouring samples of a trajectory: the inverse is the costly part)
 ANCHOR = 16
 NEAR_MM = 2.0
 NEAR_RAD = 0.02
