@@ -15,7 +15,8 @@ import numpy as np
 
 from .base import KinematicsConfigError, as_poses, number, vector
 from .limbs import LimbMachine
-from .orientation import rotvec_to_matrix, rpy_from_matrix, rpy_matrix
+from .orientation import (rotvec_to_matrix, rotvec_to_matrix_rows, rpy_from_matrix,
+                          rpy_matrix, wrap)
 from .pmm import limbs_from_config, side_from_config, workspace_from_config
 
 __all__ = ["Hexapod"]
@@ -37,8 +38,32 @@ class _Multiplicative:
         return rotvec_to_matrix(step) @ R
 
     @staticmethod
-    def distance(R1, R2):
-        return np.linalg.norm((R1 - R2).reshape(-1, 9), axis=1) / np.sqrt(2.0)
+    def distance_rows(d):
+        return np.sqrt(0.5 * np.einsum("in,in->n", d, d))
+
+    @staticmethod
+    def to_rows(R):
+        return np.ascontiguousarray(R.reshape(-1, 9).T)
+
+    @staticmethod
+    def from_rows(rows, R):
+        return rows.T.reshape(-1, 3, 3)
+
+    @staticmethod
+    def matrix_rows(rows, out):
+        out[:] = rows
+
+    @staticmethod
+    def retract_rows(rows, step):
+        """``R <- exp([step]x) R`` on rows."""
+        E = rotvec_to_matrix_rows(step, np.empty_like(rows))
+        old = rows.copy()
+        for i in range(3):
+            for j in range(3):
+                o = rows[3 * i + j]
+                np.multiply(E[3 * i], old[j], out=o)
+                o += E[3 * i + 1] * old[3 + j]
+                o += E[3 * i + 2] * old[6 + j]
 
 
 class Hexapod(LimbMachine):
@@ -77,7 +102,7 @@ class Hexapod(LimbMachine):
 
     def rotation_rows(self, poses, out):
         """:func:`rpy_matrix` written into ``out`` (9, n), one contiguous row an entry."""
-        a, b, c = poses[:, 3], poses[:, 4], poses[:, 5]
+        a, b, c = np.ascontiguousarray(poses[:, 3:6].T)
         ca, sa, cb, sb, cc, sc = np.cos(a), np.sin(a), np.cos(b), np.sin(b), np.cos(c), np.sin(c)
         np.multiply(cc, cb, out=out[0])
         t = cc * sb
@@ -100,13 +125,15 @@ class Hexapod(LimbMachine):
             self.check_angle(poses[:, j], key, key[0])
 
     def start_rotation(self, poses):
-        return rpy_matrix(poses[:, 3], poses[:, 4], poses[:, 5])
+        rows = np.empty((9, poses.shape[0]))
+        self.rotation_rows(poses, rows)
+        return rows.T.reshape(-1, 3, 3)
 
     def angles(self, R, reference, per_sample: bool):
         angles = np.column_stack(rpy_from_matrix(R))
         if per_sample:
             ref = reference[:, 3:]
-            return ref + np.angle(np.exp(1j * (angles - ref)))
+            return ref + wrap(angles - ref)
         out = np.unwrap(angles, axis=0)
         first = reference[0, 3:]
         return out + 2 * np.pi * np.round((first - out[0]) / (2 * np.pi))
