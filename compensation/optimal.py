@@ -133,19 +133,21 @@ def _solver(w: int, tail: int, m: int, orders: tuple[int, ...], forders: tuple[i
     weights = ca.SX.sym("weights", 2)      # tangential (1: tj carries sqrt(mu_k)), lambda
     g, lbg, ubg = [], [], []
 
+    def shifted(x, j):
+        """``x`` delayed by ``j`` samples (zeros before the window)."""
+        return x if j == 0 else ca.vertcat(ca.SX.zeros(min(j, n)), x[:max(n - j, 0)])
+
     def filtered(out, inp, b, a, order):
-        """out = (b / a) inp, as equality constraints (zero initial state)."""
-        for k in range(n):
-            expr = out[k]
-            for j in range(1, order + 1):
-                if k - j >= 0:
-                    expr += a[j] * out[k - j]
-            for j in range(order + 1):
-                if k - j >= 0:
-                    expr -= b[j] * inp[k - j]
-            g.append(expr)
-            lbg.append(0.0)
-            ubg.append(0.0)
+        """out = (b / a) inp, as equality constraints (zero initial state), one per sample
+        (built as whole columns: the same expressions as sample by sample)."""
+        expr = out
+        for j in range(1, order + 1):
+            expr = expr + a[j] * shifted(out, j)
+        for j in range(order + 1):
+            expr = expr - b[j] * shifted(inp, j)
+        g.append(expr)
+        lbg.append(np.zeros(n))
+        ubg.append(np.zeros(n))
 
     scale = 1e3                            # mm -> um in the objective
     moved = dy
@@ -180,18 +182,17 @@ def _solver(w: int, tail: int, m: int, orders: tuple[int, ...], forders: tuple[i
             # motor's direction; a new reversal would move the table by the play)
             way, rest = ways[kept.index(i)]
             step = u[3:] - u[2:-1]
-            for k in range(w):
-                g.extend([way[k] * step[k] / lim[0, i],        # in v T: well scaled
-                          rest[k] * (du_ext[3 + k, i] - du_ext[2 + k, i]) / lim[0, i]])
-                lbg.extend([0.0, 0.0])
-                ubg.extend([np.inf, 0.0])
+            pairs = ca.horzcat(way * step / lim[0, i],            # in v T: well scaled
+                               rest * (du_ext[3:, i] - du_ext[2:-1, i]) / lim[0, i])
+            g.append(ca.vec(pairs.T))                             # sample by sample
+            lbg.append(np.zeros(2 * w))
+            ubg.append(np.tile([np.inf, 0.0], w))
         for order, diff in ((1, u[1:] - u[:-1]), (2, u[2:] - 2 * u[1:-1] + u[:-2]),
                             (3, u[3:] - 3 * u[2:-1] + 3 * u[1:-2] - u[:-3])):
-            diff = diff[-w:]
-            for k in range(w):             # IPOPT may overstep a bound by 1e-8: aim inside
-                g.append(diff[k] / lim[order - 1, i])
-                lbg.append(-1.0 + 1e-6)
-                ubg.append(1.0 - 1e-6)
+            # IPOPT may overstep a bound by 1e-8: aim inside
+            g.append(diff[-w:] / lim[order - 1, i])
+            lbg.append(np.full(w, -1.0 + 1e-6))
+            ubg.append(np.full(w, 1.0 - 1e-6))
     p = ca.vertcat(ca.vec(c), *[ca.vec(x) for x in M], ca.vec(tj), ct,
                    *[ca.vertcat(b, a) for b, a in coef], *[ca.vertcat(*x) for x in fcoef],
                    *[ca.vertcat(*x) for x in ways], ca.vec(hist), ca.vec(base), ca.vec(lim),
@@ -207,7 +208,7 @@ def _solver(w: int, tail: int, m: int, orders: tuple[int, ...], forders: tuple[i
     solver = ca.nlpsol("prewarp_optimal", "ipopt", nlp, opts)
     if len(_SOLVERS) > 16:
         _SOLVERS.clear()
-    _SOLVERS[key] = (solver, np.array(lbg), np.array(ubg))
+    _SOLVERS[key] = (solver, np.concatenate(lbg), np.concatenate(ubg))
     return _SOLVERS[key]
 
 
@@ -299,18 +300,21 @@ def optimise(u0: np.ndarray, predict, models, q_ref: np.ndarray, pj: np.ndarray,
     solved = 0
     with _one_blas_thread():
         for sweep in range(max(int(passes), 1)):
+            # the error of the whole command, measured once a pass and patched where a step
+            # is taken (the measure is per sample, given the accepted command before it: one
+            # call instead of one per window, which on the RTCP sweep's 800 windows was
+            # nearly all of the time)
+            error = np.array(measure(y, slice(0, n)), float)
             # the first pass visits every window; later ones only those near the peak, which
             # the windows' overlaps and the friction's nonlinearity leave for another step
-            floor = tolerance
-            if sweep:
-                floor = max(tolerance, focus * float(np.max(measure(y, slice(0, n)))))
+            floor = tolerance if not sweep else max(tolerance, focus * float(np.max(error)))
             for start, stop in _windows(n, window, keep):
                 ext = min(stop + tail, n)
                 over = not _within_limits(u, start, stop, fixed_lim)
-                if over or np.max(measure(y[start:ext], slice(start, ext))) > floor:
+                if over or np.max(error[start:ext]) > floor:
                     u, y, kept = _step(u, y, q_ref, pj, tj, models, free, fixed_lim, start,
                                        stop - start, ext - stop, lam, friction, held, predict,
-                                       settle, measure, over)
+                                       settle, measure, over, error)
                     solved += kept
     if info is not None:
         info["optimal_windows_solved"] = solved
@@ -332,9 +336,10 @@ def _windows(n: int, window: int, keep: int):
 
 
 def _step(u, y, q_ref, pj, tj, models, free, lim, start, w, tail, lam, friction, held,
-          predict, settle, measure, over):
+          predict, settle, measure, over, error):
     """One Gauss-Newton step on the window [start, start + w): ``(u, y, 1)`` with the step
-    taken, or ``(u, y, 0)`` when the prediction and the measure refuse it."""
+    taken (``error``, the measure of ``y`` per sample, updated over the stretch it reaches),
+    or ``(u, y, 0)`` when the prediction and the measure refuse it."""
     n = u.shape[0]
     stop = start + w
     du = _window(u, y, q_ref, pj, tj, models, free, lim, start, w, tail, lam, friction, held)
@@ -344,7 +349,7 @@ def _step(u, y, q_ref, pj, tj, models, free, lim, start, w, tail, lam, friction,
     # step where the linearisation reached too far (friction's slope at a reversal): within
     # the limits too, between two commands that keep them
     reach = slice(max(start - 4, 0), n if settle is None else min(stop + settle, n))
-    now = measure(y[reach], reach)
+    now = error[reach]
     for fraction in (1.0, 0.5, 0.25) if not over else (1.0,):
         trial = u.copy()
         trial[start:stop, free] += fraction * du
@@ -357,6 +362,7 @@ def _step(u, y, q_ref, pj, tj, models, free, lim, start, w, tail, lam, friction,
                     and _keeps_directions(trial, u, start, stop, held)):
             if hasattr(measure, "accept"):
                 measure.accept(y_trial[reach], reach)
+            error[reach] = new
             return trial, y_trial, 1
     return u, y, 0
 
@@ -409,10 +415,12 @@ def _window(u, y, q_ref, pj, tj, models, free, lim, start, w, tail, lam, frictio
             around = np.vstack([around, around[-1:]])
         slope = gain(around)[1:-1]
         # the friction's part only where its slope matters: near a reversal (away from one
-        # the Coulomb torque is flat, and the small viscous slope is left to the prediction)
+        # the Coulomb torque is flat, and the small viscous slope is left to the prediction).
+        # Elsewhere its slope is zeroed rather than its equations dropped: the same QP, and
+        # one solver to build for every window (each build took about 0.6 s)
         steepest = np.abs(gain(np.zeros((3, u.shape[1])))[1])
-        filters = [f if f is not None and np.max(np.abs(slope[:, i])) > 1e-2 * steepest[i]
-                   else None for i, f in enumerate(filters)]
+        flat = np.max(np.abs(slope), axis=0) <= 1e-2 * steepest
+        slope[:, flat] = 0.0
     forders = tuple(-1 if filters[i] is None else len(filters[i][0]) - 1 for i in free)
     kept = tuple(bool(held[i]) for i in free)
     solver, lbg, ubg = _solver(w, tail, len(free), orders, forders, kept)

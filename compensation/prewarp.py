@@ -185,11 +185,18 @@ def _optimal(t, values, context):
     offset = None if context.reference is None else values - context.reference
     measure = ContourMeasure(machine.kinematics, poses, context.polyline, offset, models, names,
                              predict(models, names, u0, period))
+    tolerance = opts.optimal_tolerance
+    if opts.optimal_fraction:
+        plain = predict(models, names, values, period)
+        error = ContourMeasure(machine.kinematics, poses, context.polyline, offset, models,
+                               names, plain)(plain, slice(0, plain.shape[0]))
+        tolerance = min(tolerance, opts.optimal_fraction * float(np.max(error)))
+    context.info["optimal_tolerance_mm"] = tolerance
     return optimise(u0, lambda u: predict(models, names, u, period),
                     discrete, values, pj, tj, (v, a, j), period,
                     friction=_friction_slopes(models, names, period),
                     held=[n in models and models[n].semi_closed for n in names],
-                    window=opts.optimal_window, tolerance=opts.optimal_tolerance,
+                    window=opts.optimal_window, tolerance=tolerance,
                     passes=opts.optimal_passes,
                     mu=corner_weights(poses[:, :3], mu), settle=_settling_samples(models, period),
                     measure=measure, info=context.info)

@@ -51,6 +51,9 @@ class OptimalOptions(InverseOptions):
     optimal_window: int = Field(150, ge=8, description="samples per QP window")
     optimal_tolerance: float = Field(1e-5, gt=0, description="mm of predicted contour error "
                                                              "below which a window is kept")
+    optimal_fraction: float | None = Field(
+        None, gt=0, lt=1, description="the window tolerance at most this fraction of the "
+                                      "largest contour error the models predict uncompensated")
     optimal_mu: float = Field(1e-2, ge=0, description="weight of the tangential error")
     optimal_passes: int = Field(3, ge=1, description="sweeps over the command")
 
@@ -95,9 +98,11 @@ STRATEGIES: dict[str, StrategySpec] = {
 #: (its residual is the friction glitch at a reversal, which a band-limited inverse cannot
 #: cancel); ``optimal`` solving only the windows whose predicted error exceeds 1 um reaches
 #: 95 % max / 99 % RMS on the X-C circle for a few seconds more than ``inverse``
-#: (``--compensate optimal``: every window down to 0.01 um, several times slower)
+#: (``--compensate optimal``: every window down to 0.01 um, several times slower). The
+#: tolerance falls to 8 % of the uncompensated error where that is below 12.5 um: the RTCP
+#: sweep's 3 um were cut by 87 % only with 1 um (every window left as ``inverse`` made it)
 DEFAULT_STRATEGY = "optimal"
-DEFAULT_OPTIONS = {"optimal_tolerance": 1e-3}
+DEFAULT_OPTIONS = {"optimal_tolerance": 1e-3, "optimal_fraction": 0.08}
 
 
 def strategy_spec(name: str) -> StrategySpec:
