@@ -445,10 +445,13 @@ def _window(u, y, q_ref, pj, tj, models, free, lim, start, w, tail, lam, frictio
     size = w * len(free) + n * len(free) + n * sum(o >= 0 for o in forders)
     lbx = np.full(size, -np.inf)
     ubx = np.full(size, np.inf)
-    if start + w < u.shape[0]:          # the window joins the command after it unchanged
-        for i in range(len(free)):
-            lbx[i * w + w - 3:i * w + w] = 0.0
-            ubx[i * w + w - 3:i * w + w] = 0.0
+    # the window joins the command after it unchanged; the last one ends as the start command
+    # does, at rest (the machine stays at the last sample after the file: a last window free
+    # to move its end made the tiny program of tests/test_defaults.py stop with 224x C's jerk,
+    # and the headroom loop then stretched its law 6.1x)
+    for i in range(len(free)):
+        lbx[i * w + w - 3:i * w + w] = 0.0
+        ubx[i * w + w - 3:i * w + w] = 0.0
     res = solver(x0=np.zeros(size), p=p, lbg=lbg, ubg=ubg, lbx=lbx, ubx=ubx)
     # an iterate cut off at the iteration limit is still a proposal: the caller predicts it
     # again and checks its limits exactly before keeping it
