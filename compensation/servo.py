@@ -35,7 +35,7 @@ Units: gains in SI with angles in rad (``Kpp`` 1/s or rad/(mm s) with ``R``, ``K
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Annotated, Literal, Union
 
 import numpy as np
@@ -54,6 +54,10 @@ class ServoConfigError(ValueError):
         self.field = field
         self.msg = msg
         super().__init__(f"{field}: {msg}")
+
+
+#: the discretisations of equal models (see ``ServoModel._cached``), keyed by their fields
+_DISCRETE: dict = {}
 
 
 def _series(num: np.ndarray, den: np.ndarray, terms: int) -> np.ndarray:
@@ -149,11 +153,27 @@ class ServoModel:
         cache = self.__dict__.setdefault(name, {})
         key = float(period)
         if key not in cache:
+            # shared between equal models too: every strategy call builds its models afresh
+            # from the machine (``axis_models``), and a discretisation (``cont2discrete``)
+            # cost about 0.1 s, 2.5 s of the RTCP sweep's compensation
+            try:
+                shared = (type(self), name, key, tuple((f.name, getattr(self, f.name))
+                                                       for f in fields(self)))
+                hash(shared)
+            except TypeError:
+                shared = None
+            if shared is not None and shared in _DISCRETE:
+                cache[key] = _DISCRETE[shared]
+                return cache[key]
             num, den = make()
             size = max(len(num), len(den))
             num = np.concatenate([num, np.zeros(size - len(num))])
             den = np.concatenate([den, np.zeros(size - len(den))])
             cache[key] = (num / den[0], den / den[0])
+            if shared is not None:
+                if len(_DISCRETE) > 256:
+                    _DISCRETE.clear()
+                _DISCRETE[shared] = cache[key]
         return cache[key]
 
     def disturbance_response(self, torque: np.ndarray, period: float) -> np.ndarray:
