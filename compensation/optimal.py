@@ -24,7 +24,8 @@ tracking error, which bounds the contour error, is the safe measure). The direct
 constraint keeps the drive train's play where Sato's S1/S2 expect it: a new reversal would
 move the table by the backlash. Windows overlap by a third and are solved in order, each from
 the command the previous ones left; later passes solve again the windows near the largest
-error left.
+error left. A window keeps its last three commands: it joins the command after it, and the
+last one ends as ``u0`` does, at rest (the machine holds the last sample after the file).
 
 A step is kept only when it keeps the limits and the directions and the full (nonlinear:
 friction) prediction agrees that it helps, by the contour error :func:`trajgen.simulate`
