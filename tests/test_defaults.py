@@ -49,10 +49,8 @@ def test_default_convert_is_jerk_limited_compensated_and_keeps_every_limit():
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="since the check sees the stop after the file's last "
-                   "sample, the headroom loop stretches this law 6.1x (the compensated command "
-                   "ends moving); the plain smoothed law at that scale leaves C's jerk by 1.9 % "
-                   "at sample 2228 (the averaging's spike at an exact stop)")
+# (was xfail: the corners of this program were exact stops where the smoothed law's averaging
+# spiked C's jerk by 1.9 % at 6.1x; G64 blends them by default now and it keeps every limit)
 def test_the_uncompensated_law_of_the_default_run_keeps_every_limit():
     machine = trajgen.default_machine()
     r = trajgen.convert(PROGRAM, period=0.002)

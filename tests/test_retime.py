@@ -41,8 +41,9 @@ PERIOD = 1e-3
 @functools.lru_cache(maxsize=None)
 def converted(name: str, method: str, period: float = PERIOD):
     machine = MACHINES / f"{TOOLPATHS_AND_MACHINES[name]}.toml"
+    # blended within 1 um and 1e-4 rad (G64 blends by default now: the tolerances explicit)
     return convert_plain(toolpath(name), machine, retime=method, compensate="none",
-                           period=period)
+                         period=period, blend_tol=1e-3, blend_tol_rot=1e-4)
 
 
 def machine_file(name: str):
@@ -149,7 +150,7 @@ def test_blending_stays_within_the_tolerance_of_the_corner():
     dist = np.linalg.norm(poses[:, :2] - corner, axis=1).min()
     assert 0.0 < dist <= 0.05 + 1e-9             # cut, but within 0.05 mm of the corner
     assert dist > 0.02                            # ... and not needlessly close
-    exact = convert_plain(text.replace("G64 P0.05", "G64"), retime="toppra", compensate="none")
+    exact = convert_plain(text.replace("G64 P0.05", "G61"), retime="toppra", compensate="none")
     assert exact.summary["duration_s"] > r.summary["duration_s"]   # the corner was a stop
     poses = exact.machine.kinematics.forward(exact.trajectory.values)
     assert np.linalg.norm(poses[:, :2] - corner, axis=1).min() < 1e-9

@@ -60,6 +60,13 @@ class _Axis(BaseModel):
         return self
 
 
+class _PathSection(BaseModel):
+    """``[path]``: corner blending (G64) defaults; see :mod:`trajgen.retime.blend`."""
+    model_config = ConfigDict(extra="forbid")
+    blend_tol: float = Field(default=0.01, ge=0, allow_inf_nan=False)      # mm
+    blend_tol_rot: float = Field(default=0.01, ge=0, allow_inf_nan=False)  # deg
+
+
 class _MachineFile(BaseModel):
     model_config = ConfigDict(extra="forbid")
     name: str
@@ -69,6 +76,7 @@ class _MachineFile(BaseModel):
     servo: dict[str, dict] = {}
     twin: dict = {}
     compensation: dict = {}
+    path: _PathSection = _PathSection()
 
 
 def _pydantic_message(err: dict) -> str:
@@ -153,6 +161,8 @@ class Machine:
     sha256: str = ""
     table: dict = field(default_factory=dict)
     base_dir: object = None
+    blend_tol: float = 0.01              # mm: G64 tolerance where the program sets none
+    blend_tol_rot: float = math.radians(0.01)   # rad, the same for the rotary axes
 
     @property
     def axis_names(self) -> tuple[str, ...]:
@@ -324,5 +334,7 @@ def _build(table: dict, name: str, sha: str, base_dir=None) -> Machine:
     _check_servo(name, spec, model)
     return Machine(name=spec.name, kinematics=model, axes=axes, servo=spec.servo,
                    twin=spec.twin, compensation=spec.compensation, program_map=program_map,
-                   source=name, sha256=sha, table=table, base_dir=base_dir)
+                   source=name, sha256=sha, table=table, base_dir=base_dir,
+                   blend_tol=spec.path.blend_tol,
+                   blend_tol_rot=math.radians(spec.path.blend_tol_rot))
 

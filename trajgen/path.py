@@ -7,7 +7,7 @@ whole program; zero-length moves are dropped, and dwells are attached to the end
 before them.
 
 A :class:`Path` holds the segments (analytic: lines and arcs, helical arcs included; smoothed
-spans, SEG_BLEND, are quintic splines made by :mod:`trajgen.retime.blend`) and a sample grid
+corners, SEG_BLEND, are quintic polynomials in s made by :mod:`trajgen.retime.blend`) and a sample grid
 over them: segment ends for lines, and arc points within
 the chord tolerance (0.5 um by default). ``Path.evaluate(s)`` gives the pose and its first three
 derivatives by ``s`` anywhere, so a time law can be sampled at any servo period without leaving
@@ -22,7 +22,7 @@ import numpy as np
 
 from .gcode import CCW, CW, DWELL, FEED_PER_MINUTE, PLANE_AXES, RAPID, Program
 
-__all__ = ["Path", "build_path", "SEG_RAPID", "SEG_LINE", "SEG_ARC", "SEG_BLEND"]
+__all__ = ["Path", "build_path", "poly_eval", "SEG_RAPID", "SEG_LINE", "SEG_ARC", "SEG_BLEND"]
 
 SEG_RAPID, SEG_LINE, SEG_ARC, SEG_BLEND = 0, 1, 2, 3
 #: corners sharper than this (deg between the tangents) count as direction reversals
@@ -78,8 +78,9 @@ class Path:
     blend_tol: np.ndarray | None = None
     dwell_before: float = 0.0
     chord_tol: float = 0.5e-3
-    splines: tuple = ()             # quintic B-splines of the SEG_BLEND segments, q(s)
-    spline_index: np.ndarray | None = None  # (m,) index into splines, -1 for other kinds
+    poly: np.ndarray | None = None  # (P, 6, 6) quintics of the SEG_BLEND segments: [power of
+    #                                 s - s0, pose coordinate]
+    poly_index: np.ndarray | None = None  # (m,) row of poly, -1 for other kinds
     original: "Path | None" = None  # the path before blending (same s)
     samples: dict = field(default_factory=dict)
 
@@ -184,12 +185,9 @@ class Path:
             out[d][rows, iv] = terms_v[d] * scale
 
     def _blend_terms(self, out, rows, k, s, order):
-        which = self.spline_index[k]
-        for j in np.unique(which):
-            mine = which == j
-            spline = self.splines[int(j)]
-            for d in range(order + 1):
-                out[d][rows[mine]] = spline(s[mine], nu=d)
+        terms = poly_eval(self.poly[self.poly_index[k]], s - self.s0[k], order)
+        for d in range(order + 1):
+            out[d][rows] = terms[d]
 
     def feed_at(self, s: np.ndarray, segment: np.ndarray | None = None) -> np.ndarray:
         """Programmed path-speed limit at ``s`` (s units/s; NaN on rapids)."""
@@ -201,6 +199,19 @@ class Path:
         if blended.any():
             feed[blended] = self.original.feed_at(s[blended])
         return feed
+
+
+def poly_eval(coef: np.ndarray, sigma: np.ndarray, order: int) -> list[np.ndarray]:
+    """Values and the first ``order`` derivatives of the quintics ``coef`` (n, 6 powers, c)
+    at ``sigma`` (n,), each (n, c)."""
+    out = []
+    for nu in range(order + 1):
+        acc = np.zeros((sigma.size, coef.shape[2]))
+        for p in range(coef.shape[1] - 1, nu - 1, -1):     # Horner on the nu-th derivative
+            f = float(np.prod(np.arange(p - nu + 1, p + 1))) if nu else 1.0
+            acc = acc * sigma[:, None] + f * coef[:, p, :]
+        out.append(acc)
+    return out
 
 
 def _tangents(path_kind, q0, q1, length, center, r0, r1, theta0, sweep, plane):

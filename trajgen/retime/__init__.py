@@ -15,6 +15,8 @@ specs; nothing else names a method. :data:`DEFAULT_METHOD` is the time law of a 
 - ``toppra``: time-optimal under every axis's velocity and acceleration (not jerk)
 - ``sato``: Sato & Tsutsumi's jerk-limited process on C (every axis on a machine without C)
 - ``jerk-optimal``: minimum time under every axis's velocity, acceleration and jerk
+- ``jerk-fir``: TOPP-RA's law averaged (a FIR filter) and slowed locally where a sample
+  exceeds a limit: every axis's velocity, acceleration and jerk, in linear passes
 
 A time law is a piecewise cubic polynomial in time; it is evaluated on the servo grid
 ``t_k = k * period`` in chunks, so that a long program never has to sit in memory whole.
@@ -50,6 +52,13 @@ class GridOptions(MethodOptions):
 class SatoOptions(GridOptions):
     sato_axes: tuple[str, ...] | None = Field(
         None, description="the axes the process limits (default C, or every axis without C)")
+
+
+class JerkFirOptions(GridOptions):
+    fir_reach_s: float | None = Field(
+        None, gt=0, allow_inf_nan=False,
+        description="s of motion around a sample over a limit whose limits are lowered "
+                    "(default: 6 grid points)")
 
 
 class JerkOptimalOptions(MethodOptions):
@@ -117,6 +126,9 @@ METHODS: dict[str, MethodSpec] = {
     "jerk-optimal": MethodSpec("jerk-optimal", "trajgen.retime.jerk_opt:retime_jerk_optimal",
                                JerkOptimalOptions, True, True, _every_axis((1, 2, 3)),
                                "minimum time under every axis's v, a, j (CasADi + IPOPT)"),
+    "jerk-fir": MethodSpec("jerk-fir", "trajgen.retime.jerk_fir:retime_jerk_fir",
+                           JerkFirOptions, True, True, _every_axis((1, 2, 3)),
+                           "TOPP-RA + a moving average + local slowing: every axis's v, a, j"),
 }
 
 #: the time law of a plain ``convert`` (jerk-limited, keeps every axis's v, a, j)

@@ -1,207 +1,222 @@
-"""Corner blending within a tolerance: the path between two exact stops smoothed into a curve
-with continuous curvature and jerk.
+"""Corner blending within a tolerance (G64): every join inside a span made curvature-continuous.
 
-Where a blending tolerance is set (G64 P in the program, or ``blend_tol``), every run of
-segments between exact stops (a span) is replaced by a moving average of itself: the pose
-q(s) is sampled on a fine grid and convolved with the compact kernel ``(1 - x^2)^4`` (its first
-three derivatives vanish at its edges, so the result has continuous second and third
-derivatives), separately for the linear axes (X Y Z, tolerance ``tol`` mm) and the rotary axes
-(A B C, tolerance ``tol_rot`` rad), at every point with the widest kernel whose result stays
-within the tolerance of the original pose at the same s (see ``_widest``: wide kernels on
-gentle stretches, narrow ones in tight loops). On a straight line the average is the
-line itself; at a corner it cuts the corner; on an arc it is an arc within the tolerance. The
-ends of the span are kept (the path is reflected about them), so exact stops stay exact. The
-smoothed span is a quintic spline in the original s. A corner too sharp for the narrowest
-kernel becomes an exact stop, and the pieces on either side are blended on their own.
+RS274NGC's default path mode is G64 (continuous): a corner between two moves is not an exact
+stop but is rounded within a tolerance. Here every join between two feed segments of a span
+(a run of segments between exact stops: G61 / G61.1 moves, dwells, reversals, the edges of
+rapids, the program end) that has a tangent change, or a change of curvature (a join with an
+arc), is replaced by a short quintic blend over ``s`` in ``[c - d, c + d]`` around the join at
+``c``: the quintic Hermite curve that matches the path's pose, first and second derivative by
+``s`` at both ends (so the path stays continuous in curvature, on the linear and on the rotary
+axes, and so for the tool axis of a 5-axis program), with ``d`` chosen per corner from an
+analytic tolerance (for two lines meeting at ``theta`` the blend passes the corner at
+``0.1875 d |t2 - t1| = 0.375 d sin(theta / 2)``) and capped at half of each neighbouring
+segment. Each blend is then checked at 15 points against the original path at the same ``s``
+(a distance at least that to the original path): where it is off by more than ``tol`` mm on
+X Y Z or ``tol_rot`` rad on A B C, ``d`` is shrunk and checked again. A join that cannot be
+blended (a segment too short, joins between a rotary-only and a linear move, whose ``s``
+counts different units) stays a corner: an exact stop.
+
+The path parameter ``s`` is unchanged (the blend is parameterised by the original ``s``, so
+``|dq/ds|`` is a little below 1 in a blend): the programmed feed at each ``s`` is still the
+original path's, and the cost is a handful of array operations per join, linear in the
+program.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from ..path import SEG_BLEND, SEG_RAPID, Path
+from ..path import SEG_ARC, SEG_BLEND, SEG_RAPID, Path, poly_eval
 
-__all__ = ["blend_path", "DEFAULT_TOL_ROT", "smooth"]
+__all__ = ["blend_path", "DEFAULT_TOL_ROT", "CORNER_CUT"]
 
-#: rotary tolerance when only a linear one is given: 1e-4 rad (0.0057 deg)
+#: rotary tolerance when neither a rotary tolerance nor a default is given: 1e-4 rad
 DEFAULT_TOL_ROT = 1e-4
-_GRID = 0.02          # finest sampling step, s units (mm or rad)
-_SAMPLES = 400        # at least this many samples over a span
-_MAX_WIDTH = 25.0     # widest kernel half-width, s units
+#: the quintic blend of two lines passes their corner at CORNER_CUT * d * |t2 - t1|
+CORNER_CUT = 0.1875
+_MAX_HALF = 5.0       # widest blend half-width, s units (mm or rad)
+_TRANSITION = 50.0    # a join with a tangent change under 0.5 deg blends over 2 x 50 tol at most
+_MIN_HALF = 1e-6      # narrower than this: the join stays a corner (an exact stop)
+_CHECK = np.linspace(0.0, 1.0, 17)[1:-1]   # where each blend is checked, fraction of 2 d
+_SHRINK_ROUNDS = 8
+_MARGIN = 0.97     # checked at 15 points: aim a little inside the tolerance between them
 
 
-def _kernel(m: int) -> np.ndarray:
-    x = np.arange(-m, m + 1) / (m + 1)
-    k = (1 - x * x) ** 4
-    return k / k.sum()
-
-
-def smooth(x: np.ndarray, m: int) -> np.ndarray:
-    """Moving average of the rows of ``x`` (n, c) with the kernel of half-width ``m`` samples,
-    the ends held by reflecting the data through them."""
-    from scipy.ndimage import convolve1d
-
-    if m < 1:
-        return x.copy()
-    m = min(m, x.shape[0] - 1)
-    head = 2 * x[0] - x[m:0:-1]
-    tail = 2 * x[-1] - x[-2:-m - 2:-1]
-    ext = np.concatenate([head, x, tail])
-    return convolve1d(ext, _kernel(m), axis=0, mode="nearest")[m:m + x.shape[0]]
-
-
-def _widest(q: np.ndarray, h: float, tol: float, norm) -> tuple[np.ndarray, float]:
-    """The columns smoothed as widely as the tolerance allows at every point.
-
-    The moving averages for kernel half-widths w0, w0/2, ... down to 4 grid steps are
-    computed; at each point the widest one whose deviation there (and that of every narrower
-    one) is within ``tol`` is admissible. The admissible level is spread to the neighbours a
-    kernel away and smoothed, and the result is the mix of the two nearest levels at each
-    point: a convex mix, so it stays within the tolerance, and a smooth one, so curvature and
-    jerk stay continuous. Returns ``(smoothed, bad)``: ``bad`` marks the points where even the
-    narrowest kernel cuts a corner by more than ``tol``.
-    """
-    from scipy.ndimage import maximum_filter1d
-
-    none_bad = np.zeros(q.shape[0], dtype=bool)
-    if np.ptp(q, axis=0).max() == 0.0:
-        return q, none_bad
-    span = h * (q.shape[0] - 1)
-    widths = []
-    w = min(_MAX_WIDTH, span / 4)
-    while w >= 4 * h:
-        widths.append(w)
-        w /= 2
-    if not widths:
-        return q, ~none_bad
-    levels = [smooth(q, int(round(w / h))) for w in widths]
-    dev = np.array([norm(lv - q) for lv in levels])           # (K, n)
-    ok = dev <= tol
-    # all narrower levels ok too: admissible from the first level where the rest hold
-    ok_rest = np.flip(np.logical_and.accumulate(np.flip(ok, axis=0), axis=0), axis=0)
-    if not ok_rest[-1].all():
-        return q, ~ok_rest[-1]
-    first = np.argmax(ok_rest, axis=0).astype(float)          # widest admissible level
-    reach = int(round(widths[0] / h))
-    spread = maximum_filter1d(first, size=2 * reach + 1, mode="nearest")
-    level = np.clip(smooth(spread[:, None], reach)[:, 0], spread.min(), len(widths) - 1)
-    level = np.maximum(level, first)
-    lo = np.floor(level).astype(int)
-    hi = np.minimum(lo + 1, len(widths) - 1)
-    frac = (level - lo)[:, None]
-    stack = np.stack(levels)                                  # (K, n, c)
-    rows = np.arange(q.shape[0])
-    out = (1 - frac) * stack[lo, rows] + frac * stack[hi, rows]
-    return out, none_bad
-
-
-def blend_path(path: Path, tol: float | None = None, tol_rot: float | None = None):
-    """The path with its spans blended (see the module docstring).
+def blend_path(path: Path, tol: float | None = None, tol_rot: float | None = None, *,
+               default_tol: float | None = None, default_tol_rot: float | None = None):
+    """The path with its corners blended (see the module docstring).
 
     Parameters
     ----------
     path : Path
     tol : float, optional
-        Linear tolerance, mm, for every span (overrides the program's G64 P); None: use G64 P
-        where the program set it.
+        Linear tolerance, mm, for every span (overrides the program's G64 P; ``--blend-tol``).
+        0 blends nothing (every corner an exact stop).
     tol_rot : float, optional
-        Rotary tolerance, rad (default ``DEFAULT_TOL_ROT``).
+        Rotary tolerance, rad, for every span (default ``default_tol_rot``, else
+        ``DEFAULT_TOL_ROT``).
+    default_tol : float, optional
+        Linear tolerance, mm, where the program sets none (G64 without P, or P0: LinuxCNC's
+        "best possible speed", here the machine's ``[path] blend_tol``). None: segments
+        without a G64 P are not blended (their corners are exact stops).
+    default_tol_rot : float, optional
+        Rotary tolerance, rad, when ``tol_rot`` is None (the machine's ``blend_tol_rot``).
 
     Returns
     -------
     (Path, list of str)
         The blended path (the input itself when nothing was blended) and warnings.
     """
-    from scipy.interpolate import make_interp_spline
-
-    tol_rot = DEFAULT_TOL_ROT if tol_rot is None else float(tol_rot)
+    if tol_rot is None:
+        tol_rot = DEFAULT_TOL_ROT if default_tol_rot is None else default_tol_rot
+    tol_rot = float(tol_rot)
+    m = len(path)
     warnings: list[str] = []
-    hard = path.stop_after.copy()
-    hard[:-1] |= (path.kind[:-1] == SEG_RAPID) | (path.kind[1:] == SEG_RAPID)
-    ends = np.flatnonzero(hard)
-    starts = np.concatenate(([0], ends[:-1] + 1))
-    pieces = []   # (first, last, spline or None)
-    splines = []
-    work = list(zip(starts, ends))[::-1]
-    while work:
-        a, b = work.pop()
-        if path.kind[a] == SEG_RAPID:
-            pieces.append((a, b, None))
-            continue
-        span_tol = tol if tol is not None else np.nanmin(path.blend_tol[a:b + 1]) \
-            if np.any(np.isfinite(path.blend_tol[a:b + 1])) else None
-        # one segment alone has no corner and no change of curvature to smooth
-        if span_tol is None or not np.isfinite(span_tol) or span_tol <= 0 or b == a:
-            pieces.append((a, b, None))
-            continue
-        s0, s1 = path.s0[a], path.s0[b] + path.length[b]
-        n = int(max(_SAMPLES, np.ceil((s1 - s0) / _GRID))) + 1
-        s = np.linspace(s0, s1, n)
-        h = (s1 - s0) / (n - 1)
-        (q,) = path.evaluate(s, 0)
-        q_lin, bad_lin = _widest(q[:, :3], h, span_tol, lambda d: np.sqrt((d * d).sum(axis=1)))
-        q_rot, bad_rot = _widest(q[:, 3:], h, tol_rot, lambda d: np.abs(d).max(axis=1))
-        bad = bad_lin | bad_rot
-        if bad.any():
-            # corners too sharp for the narrowest kernel: exact stops there, and the pieces
-            # between them blended on their own
-            ends_s = path.s0[a:b] + path.length[a:b]
-            at = np.unique(np.clip(np.searchsorted(ends_s, s[bad]), 0, b - a - 1))
-            near = np.abs(ends_s[at] - s[bad][np.searchsorted(s[bad], ends_s[at]).clip(
-                0, bad.sum() - 1)]) < np.inf
-            cuts = np.unique(a + at[near])
-            warnings.append(f"line {path.line[a]}: {cuts.size} corner(s) too sharp to blend "
-                            f"within {span_tol:g} mm / {tol_rot:g} rad are exact stops")
-            bounds = np.concatenate(([a - 1], cuts, [b]))
-            for lo, hi in reversed(list(zip(bounds[:-1] + 1, bounds[1:]))):
-                if lo <= hi:
-                    work.append((int(lo), int(hi)))
-            continue
-        qs = np.column_stack([q_lin, q_rot])
-        qs[0], qs[-1] = q[0], q[-1]
-        splines.append(make_interp_spline(s, qs, k=5))
-        pieces.append((a, b, len(splines) - 1))
-    if not splines:
+    if m < 2 or path.poly is not None:     # nothing to join, or blended already
         return path, warnings
-    pieces.sort(key=lambda p: p[0])
-    return _rebuild(path, pieces, splines), warnings
+    seg_tol = np.full(m, np.nan) if path.blend_tol is None else \
+        np.asarray(path.blend_tol, dtype=float).copy()
+    if default_tol is not None and default_tol > 0:
+        seg_tol = np.where(np.isfinite(seg_tol) & (seg_tol > 0), seg_tol, float(default_tol))
+    if tol is not None:
+        seg_tol[:] = float(tol)
+    j = np.arange(m - 1)                  # join j: the end of segment j, the start of j + 1
+    jt = np.fmin(seg_tol[:-1], seg_tol[1:])
+    feed_kind = path.kind != SEG_RAPID
+    arc = path.kind == SEG_ARC
+    cand = (~path.stop_after[:-1] & feed_kind[:-1] & feed_kind[1:]
+            & (path.rotary_only[:-1] == path.rotary_only[1:])
+            & np.isfinite(jt) & (jt > 0)
+            & ((path.corner_deg[:-1] > 1e-6) | arc[:-1] | arc[1:]))
+    j = j[cand]
+    if not j.size:
+        return path, warnings
+    jt = jt[cand]
+    c = path.s0[j + 1]
+    half = np.minimum(np.minimum(0.5 * path.length[j], 0.5 * path.length[j + 1]), _MAX_HALF)
+    # analytic start: two lines with the tangents at the join, cut by CORNER_CUT d |t2 - t1|
+    _, t_in, k_in = path.evaluate(c, 2, segment=j)
+    _, t_out, k_out = path.evaluate(c, 2, segment=j + 1)
+    # a join already continuous in curvature (an arc going on as the same arc) needs nothing
+    jump = np.abs(k_out - k_in).max(axis=1)
+    tangent = path.corner_deg[j] <= 1e-6
+    need = ~tangent | (jump > 1e-9 * np.maximum(np.abs(k_in).max(axis=1), 1e-3))
+    j, jt, c, half = j[need], jt[need], c[need], half[need]
+    t_in, t_out, tangent = t_in[need], t_out[need], tangent[need]
+    # a change of curvature alone: a short transition (its length sets the jerk there)
+    half = np.where(tangent, np.minimum(half, _TRANSITION * jt), half)
+    gap_lin = np.linalg.norm(t_out[:, :3] - t_in[:, :3], axis=1)
+    gap_rot = np.abs(t_out[:, 3:] - t_in[:, 3:]).max(axis=1)
+    with np.errstate(divide="ignore"):
+        d = np.minimum(jt / (CORNER_CUT * gap_lin), tol_rot / (CORNER_CUT * gap_rot))
+    d = np.minimum(d, half)
+    ok = np.zeros(j.size, dtype=bool)
+    coef = np.zeros((j.size, 6, 6))
+    todo = np.flatnonzero(d >= _MIN_HALF)
+    for _ in range(_SHRINK_ROUNDS):
+        if not todo.size:
+            break
+        coef[todo] = _hermite(path, j[todo], c[todo], d[todo])
+        ratio = _deviation(path, j[todo], c[todo], d[todo], coef[todo], jt[todo], tol_rot)
+        good = ratio <= _MARGIN
+        ok[todo[good]] = True
+        bad = todo[~good]
+        d[bad] *= 0.9 * _MARGIN / ratio[~good]   # the cut grows at least linearly with d
+        todo = bad[d[bad] >= _MIN_HALF]
+    sharp = (~ok) & (path.corner_deg[j] > 1e-6)
+    if sharp.any():
+        first = int(j[np.flatnonzero(sharp)[0]])
+        warnings.append(f"line {path.line[first + 1]}: {int(sharp.sum())} corner(s) could "
+                        f"not be blended within {float(jt[sharp][0]):g} mm / {tol_rot:g} rad "
+                        f"(segments too short) and are exact stops")
+    j, c, d, coef = j[ok], c[ok], d[ok], coef[ok]
+    if not j.size:
+        return path, warnings
+    return _rebuild(path, j, c, d, coef), warnings
 
 
-def _rebuild(path: Path, pieces, splines) -> Path:
-    """A path whose blended pieces are single SEG_BLEND segments."""
-    spline_index = []
-    fields = {name: [] for name in ("kind", "s0", "length", "q0", "q1", "center", "r0", "r1",
-                                    "theta0", "sweep", "plane", "feed", "duration",
-                                    "rotary_only", "stop_after", "dwell_after", "corner_deg",
-                                    "move", "line", "blend_tol")}
-    for a, b, j in pieces:
-        if j is None:
-            idx = np.arange(a, b + 1)
-            for name in fields:
-                value = getattr(path, name)[idx]
-                if name == "stop_after":   # every piece ends at a stop (or a forced one)
-                    value = value.copy()
-                    value[-1] = True
-                fields[name].append(value)
-            spline_index.append(np.full(idx.size, -1))
-            continue
-        one = {
-            "kind": [SEG_BLEND], "s0": [path.s0[a]],
-            "length": [path.s0[b] + path.length[b] - path.s0[a]],
-            "q0": path.q0[a:a + 1], "q1": path.q1[b:b + 1], "center": path.center[a:a + 1],
-            "r0": [0.0], "r1": [0.0], "theta0": [0.0], "sweep": [0.0], "plane": [0],
-            "feed": [np.nan], "duration": [np.nan],
-            "rotary_only": [bool(np.all(path.rotary_only[a:b + 1]))],
-            "stop_after": [True], "dwell_after": [path.dwell_after[b]],
-            "corner_deg": [path.corner_deg[b]], "move": [path.move[a]], "line": [path.line[a]],
-            "blend_tol": [np.nanmin(path.blend_tol[a:b + 1])
-                          if np.any(np.isfinite(path.blend_tol[a:b + 1])) else np.nan],
-        }
-        for name in fields:
-            fields[name].append(np.asarray(one[name], dtype=getattr(path, name).dtype))
-        spline_index.append(np.array([j]))
-    arrays = {name: np.concatenate(v) for name, v in fields.items()}
-    return Path(**arrays, dwell_before=path.dwell_before, chord_tol=path.chord_tol,
-                splines=tuple(splines), spline_index=np.concatenate(spline_index),
-                original=path)
+def _hermite(path: Path, j, c, d) -> np.ndarray:
+    """(n, 6, 6) coefficients [power of sigma, pose coordinate] of the quintic on
+    ``sigma in [0, 2 d]`` matching the path at ``c - d`` (segment j) and ``c + d`` (j + 1)."""
+    p0, v0, a0 = path.evaluate(c - d, 2, segment=j)
+    p1, v1, a1 = path.evaluate(c + d, 2, segment=j + 1)
+    L = (2 * d)[:, None]
+    V0, V1, A0, A1 = v0 * L, v1 * L, a0 * L ** 2, a1 * L ** 2
+    dp = p1 - p0
+    cs = [p0, V0, A0 / 2,
+          10 * dp - 6 * V0 - 4 * V1 - (3 * A0 - A1) / 2,
+          -15 * dp + 8 * V0 + 7 * V1 + (3 * A0 - 2 * A1) / 2,
+          6 * dp - 3 * (V0 + V1) - (A0 - A1) / 2]
+    return np.stack([ck / L ** k for k, ck in enumerate(cs)], axis=1)
 
+
+def _deviation(path: Path, j, c, d, coef, tol, tol_rot) -> np.ndarray:
+    """Per blend: the largest deviation from the original path at the same ``s`` over the
+    check points, over the tolerance (linear and rotary; > 1 is outside)."""
+    n, k = j.size, _CHECK.size
+    frac = np.tile(_CHECK, n)
+    rows = np.repeat(np.arange(n), k)
+    sigma = frac * np.repeat(2 * d, k)
+    s = np.repeat(c - d, k) + sigma
+    seg = np.where(s < np.repeat(c, k), np.repeat(j, k), np.repeat(j + 1, k))
+    (orig,) = path.evaluate(s, 0, segment=seg)
+    (mine,) = poly_eval(coef[rows], sigma, 0)
+    diff = mine - orig
+    lin = np.sqrt((diff[:, :3] ** 2).sum(axis=1)).reshape(n, k).max(axis=1)
+    rot = np.abs(diff[:, 3:]).max(axis=1).reshape(n, k).max(axis=1)
+    return np.maximum(lin / tol, rot / max(tol_rot, 1e-300))
+
+
+def _rebuild(path: Path, j, c, d, coef) -> Path:
+    """The path with segments trimmed around each blended join and the blends between."""
+    m = len(path)
+    cut_start = np.zeros(m)
+    cut_end = np.zeros(m)
+    cut_end[j] = d
+    cut_start[j + 1] = d
+    s_a = path.s0 + cut_start
+    s_b = path.s0 + path.length - cut_end
+    seg = np.arange(m)
+    (qa,) = path.evaluate(s_a, 0, segment=seg)
+    (qb,) = path.evaluate(s_b, 0, segment=seg)
+    ua = cut_start / path.length
+    ub = 1.0 - cut_end / path.length
+    trim = {
+        "kind": path.kind, "s0": s_a, "length": s_b - s_a, "q0": qa, "q1": qb,
+        "center": path.center, "r0": path.r0 + ua * (path.r1 - path.r0),
+        "r1": path.r0 + ub * (path.r1 - path.r0), "theta0": path.theta0 + ua * path.sweep,
+        "sweep": (ub - ua) * path.sweep, "plane": path.plane, "feed": path.feed,
+        "duration": path.duration * (ub - ua), "rotary_only": path.rotary_only,
+        "stop_after": path.stop_after, "dwell_after": path.dwell_after,
+        "corner_deg": np.where(cut_end > 0, 0.0, path.corner_deg), "move": path.move,
+        "line": path.line, "blend_tol": path.blend_tol if path.blend_tol is not None
+        else np.full(m, np.nan),
+    }
+    b = j.size
+    z = np.zeros(b)
+    blend = {
+        "kind": np.full(b, SEG_BLEND), "s0": c - d, "length": 2 * d,
+        "q0": coef[:, 0, :], "q1": poly_eval(coef, 2 * d, 0)[0], "center": np.zeros((b, 3)),
+        "r0": z, "r1": z, "theta0": z, "sweep": z, "plane": np.zeros(b),
+        "feed": np.fmin(path.feed[j], path.feed[j + 1]), "duration": np.full(b, np.nan),
+        "rotary_only": path.rotary_only[j], "stop_after": np.zeros(b, dtype=bool),
+        "dwell_after": z, "corner_deg": z, "move": path.move[j + 1], "line": path.line[j + 1],
+        "blend_tol": trim["blend_tol"][j],
+    }
+    # order: trimmed segment k, then the blend after it; trimmed-away segments dropped
+    keep = trim["length"] > 1e-12 * np.maximum(np.abs(path.s0) + path.length, 1.0)
+    order_key = np.concatenate([2 * seg, 2 * j + 1])
+    take = np.concatenate([keep, np.ones(b, dtype=bool)])
+    idx = np.argsort(order_key, kind="stable")
+    idx = idx[take[idx]]
+    fields = {}
+    for name in trim:
+        both = np.concatenate([np.asarray(trim[name]),
+                               np.asarray(blend[name], dtype=np.asarray(trim[name]).dtype)])
+        fields[name] = both[idx]
+    is_blend = idx >= m
+    poly_index = np.where(is_blend, idx - m, -1)
+    # a segment trimmed away had both ends blended: no stop, dwell or corner of its own
+    return Path(**fields, dwell_before=path.dwell_before, chord_tol=path.chord_tol,
+                poly=coef, poly_index=poly_index,
+                original=path.original if path.original is not None else path)

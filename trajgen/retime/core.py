@@ -2,8 +2,9 @@
 and the check of the sampled commands against the axis limits.
 
 A method supplies ``solve_span(grid, span, context) -> SpanLaw`` for the feed spans; this
-module blends the path when a tolerance is set, cuts it into spans, moves the rapids with
-Ruckig, adds the dwells, and joins everything into one :class:`TimeLaw`.
+module cuts the path, as given, into spans, moves the rapids with Ruckig, adds the dwells, and
+joins everything into one :class:`TimeLaw`. Corner blending is a stage before retiming
+(:func:`trajgen.retime.blend.blend_path`), not part of it.
 """
 
 from __future__ import annotations
@@ -19,7 +20,8 @@ from . import TimeLaw
 from .spans import Span, split_spans
 
 __all__ = ["SpanLaw", "Context", "run_method", "hermite_law", "check_limits", "LIMIT_MARGIN",
-           "rapid_law", "sample_law", "check_duration", "on_grid", "violation_error"]
+           "rapid_law", "sample_law", "check_duration", "on_grid", "violation_error",
+           "slowed_within"]
 
 #: sampled commands may exceed a limit by this factor (the issue's 1 %)
 LIMIT_MARGIN = 1.01
@@ -69,11 +71,12 @@ def hermite_law(t: np.ndarray, s: np.ndarray, v: np.ndarray) -> SpanLaw:
     return SpanLaw(np.asarray(t, float) - t[0], c)
 
 
-def rapid_law(ctx: Context, span: Span) -> SpanLaw:
+def rapid_law(ctx: Context, span: Span, v_max: np.ndarray | None = None) -> SpanLaw:
     """A rapid: Ruckig's time-optimal, jerk-limited, phase-synchronised move of all axes from
     rest to rest (the axes go straight in joint space). One target per call, no waypoints
     (Community Ruckig would send those to a network service); the stroke is checked here
-    because Ruckig ignores position limits."""
+    because Ruckig ignores position limits. ``v_max`` replaces the axis velocity limits (a
+    feed move that is straight in joint space: the feed as a limit on each axis)."""
     import ruckig
 
     k = span.first
@@ -84,7 +87,8 @@ def rapid_law(ctx: Context, span: Span) -> SpanLaw:
     delta = a1 - a0
     if not np.any(np.abs(delta) > 0):
         return SpanLaw(np.array([0.0, 0.0]), np.array([[span.s1, 0.0, 0.0, 0.0]]))
-    least = float(np.max(np.abs(delta) / ctx.v))  # s: no axis goes faster than its v_max
+    vel_lim = ctx.v if v_max is None else v_max
+    least = float(np.max(np.abs(delta) / vel_lim))  # s: no axis goes faster than its v_max
     check_duration(least, ctx, f"line {ctx.path.line[k]}: the rapid")
     inp = ruckig.InputParameter(m)
     inp.current_position = a0.tolist()
@@ -93,7 +97,7 @@ def rapid_law(ctx: Context, span: Span) -> SpanLaw:
     inp.target_position = a1.tolist()
     inp.target_velocity = [0.0] * m
     inp.target_acceleration = [0.0] * m
-    inp.max_velocity = ctx.v.tolist()
+    inp.max_velocity = vel_lim.tolist()
     inp.max_acceleration = ctx.a.tolist()
     inp.max_jerk = ctx.j.tolist()
     inp.synchronization = ruckig.Synchronization.Phase
@@ -118,7 +122,12 @@ def rapid_law(ctx: Context, span: Span) -> SpanLaw:
     frac = (pos[:, j] - a0[j]) / delta[j]
     dfrac = vel[:, j] / delta[j]
     frac[0], frac[-1], dfrac[0], dfrac[-1] = 0.0, 1.0, 0.0, 0.0
-    return hermite_law(t, span.s0 + frac * span.length, dfrac * span.length)
+    law = hermite_law(t, span.s0 + frac * span.length, dfrac * span.length)
+    # the C1 curve through Ruckig's samples can overshoot its jerk between them by a few %:
+    # checked at the servo period like every other law
+    _, _, values = sample_law(on_grid(law, ctx.period), ctx)
+    worst = check_limits(values, ctx.period, ctx.v, ctx.a, ctx.j)
+    return law if worst is None else slowed_within(ctx, law, worst, line=ctx.path.line[k])
 
 
 def check_stroke(machine, axes: np.ndarray, line=None, offset: int = 0,
@@ -203,6 +212,10 @@ def run_method(path: Path, machine, period: float, method: str, solve_span, *,
     """
     from ..sampling import Sampler
 
+    for key in ("blend_tol", "blend_tol_rot"):
+        if options.pop(key, None) is not None:
+            raise TypeError(f"{key}: the retimers take the path as given; blend it first "
+                            f"with trajgen.retime.blend.blend_path")
     t0 = time.perf_counter()
     blended, warnings = path, []
     sampler = Sampler(blended, machine)
@@ -214,6 +227,7 @@ def run_method(path: Path, machine, period: float, method: str, solve_span, *,
     if blended.dwell_before > 0:
         clock = _hold(knots, coeffs, clock,
                       np.ceil(blended.dwell_before / period - 1e-9) * period, 0.0)
+    moved = False
     for span in split_spans(blended):
         try:
             law = rapid_law(ctx, span) if span.rapid else solve_span(ctx, span)
@@ -222,7 +236,12 @@ def run_method(path: Path, machine, period: float, method: str, solve_span, *,
                 raise
             raise RetimeError(f"line {blended.line[span.first]}: {method}: {exc}") from None
         law = on_grid(law, period)
+        if law.duration > 0 and moved:
+            # two periods at rest between two motions: each was checked from and to rest, and
+            # a difference over samples of both would add their ends' jerk (or acceleration)
+            clock = _hold(knots, coeffs, clock, 2 * period, span.s0)
         if law.duration > 0:
+            moved = True
             knots.append(clock + law.knots[1:])
             coeffs.append(law.coeffs)
             clock += law.duration
@@ -250,6 +269,30 @@ def on_grid(law: SpanLaw, period: float) -> SpanLaw:
         return law
     powers = c ** -np.arange(4)
     return SpanLaw(law.knots * c, law.coeffs * powers[None, :])
+
+
+def slowed_within(ctx: Context, law: SpanLaw, worst, orders=(1, 2, 3), axes=None,
+                  line=None) -> SpanLaw:
+    """The fallback when a solver cannot meet a limit on a span: ``law`` stretched uniformly in
+    time (the same path, every axis's velocity divided by ``c``, acceleration by ``c^2``, jerk
+    by ``c^3``) by the least factor that brings the worst sample within the limits, checked
+    again at the servo period. Slower, never over a limit; a warning says so."""
+    where = f"line {line}: " if line is not None else ""
+    c_total = 1.0
+    for _ in range(8):
+        ratio, order = worst[0], worst[3]
+        c = ratio ** (1.0 / order) * 1.002
+        c_total *= c
+        law = SpanLaw(law.knots * c, law.coeffs * (c ** -np.arange(4))[None, :])
+        _, _, values = sample_law(on_grid(law, ctx.period), ctx)
+        worst = check_limits(values, ctx.period, ctx.v, ctx.a, ctx.j, orders=orders, axes=axes)
+        if worst is None:
+            ctx.info.setdefault("warnings", []).append(
+                f"{where}the solver could not meet the limits on a span; its law is slowed "
+                f"{c_total:.4f}x there to keep them")
+            return law
+    raise violation_error(ctx.machine, worst,
+                          hint=f"{where}even a uniformly slowed law exceeds it")
 
 
 def _hold(knots, coeffs, clock, duration, s):

@@ -35,7 +35,7 @@ import time
 import numpy as np
 
 from .core import (Context, SpanLaw, check_duration, check_limits, on_grid, run_method,
-                   sample_law, violation_error)
+                   sample_law, slowed_within)
 from .geometry import AxisGrid, axis_grid, grid_for, resolve_features
 from .sato import moving_average_law
 from .spans import Span
@@ -81,8 +81,8 @@ def _solve_span(ctx: Context, span: Span) -> SpanLaw:
             # it exceeds, and solve the whole span again
             scale[worst[3] - 1, worst[1]] /= worst[0] * 1.005
             added = None
-    raise violation_error(ctx.machine, worst,
-                          hint="the jerk-limited solution still exceeds it on this span")
+    # refinement and tightening could not: the same law slowed uniformly until it keeps them
+    return slowed_within(ctx, law, worst, line=ctx.path.line[span.first])
 
 
 def _solve_locally(ctx, grid, mids, scale, law, added, window):

@@ -28,12 +28,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from .core import Context, SpanLaw, check_duration, check_limits, hermite_law, run_method
-from .geometry import axis_grid, grid_for
+from .core import (Context, SpanLaw, check_duration, check_limits, hermite_law, run_method,
+                   slowed_within)
+from .geometry import AxisGrid, axis_grid, grid_for
 from .spans import Span
 from .toppra_ import toppra_velocity, velocity_law
 
-__all__ = ["retime_sato", "moving_average_law"]
+__all__ = ["retime_sato", "moving_average_law", "fir_span"]
 
 _ROUNDS = 30
 
@@ -50,16 +51,37 @@ def _limited_axes(machine, options) -> np.ndarray:
 
 
 def _solve_span(ctx: Context, span: Span) -> SpanLaw:
+    return fir_span(ctx, span, _limited_axes(ctx.machine, ctx.options))
+
+
+def fir_span(ctx: Context, span: Span, axes: np.ndarray, jerk_bound: bool = False,
+             reach_s: float | None = None, local_factor: bool = False) -> SpanLaw:
+    """Steps 1-3 on one span for the limited ``axes``.
+
+    ``jerk_bound`` also bounds the path speed by ``cbrt(j / |q'''|)`` of every moving axis
+    before step 1 (the jerk of the path's own curvature at constant speed) and takes ``tau``
+    from the moving axes only; ``reach_s`` (s) widens the stretch around a sample over a limit
+    whose limits step 3 lowers, to the time the moving average mixes (default: 6 points);
+    ``local_factor`` lowers each stretch by its own excess instead of the span's worst."""
     T = ctx.period
-    axes = _limited_axes(ctx.machine, ctx.options)
-    s = grid_for(ctx.path, span, ctx.machine, dt=ctx.options.get("grid_dt", 0.002))
+    dt = ctx.options.get("grid_dt", 0.002)
+    s = grid_for(ctx.path, span, ctx.machine, dt=dt)
     grid = axis_grid(ctx.path, span, ctx.sampler, s)
     free = np.full(ctx.v.size, np.inf)
     v_lim, a_lim = free.copy(), free.copy()
     v_lim[axes], a_lim[axes] = ctx.v[axes], ctx.a[axes]
-    tau = float(np.max(2 * ctx.a[axes] / ctx.j[axes]))
+    moving = axes[np.abs(grid.q1[:, axes]).max(axis=0) > 0] if jerk_bound else axes
+    tau = float(np.max(2 * ctx.a[moving] / ctx.j[moving])) if moving.size else T
     grid = _feed_within_window(grid, tau)
-    slow = np.ones(s.size)                 # per grid point: factor on the C limits of step 1
+    if jerk_bound:     # local (not spread like the feed: step 3 sees what the average mixes)
+        with np.errstate(divide="ignore"):
+            cap = np.min(np.cbrt(ctx.j[axes][None, :] / np.abs(grid.q3[:, axes])), axis=1,
+                         initial=np.inf)
+        grid = AxisGrid(grid.s, grid.q, grid.q1, grid.q2, grid.q3,
+                        np.minimum(grid.sdot_max, cap))
+    half = 6 if reach_s is None else max(6, int(np.ceil(reach_s / dt)))
+    slow = np.ones(s.size)                 # per grid point: factor on the limits of step 1
+    worst = None
     for _ in range(_ROUNDS):
         if not np.any(np.isfinite(grid.q1[:, axes]) & (np.abs(grid.q1[:, axes]) > 0)):
             sd = toppra_velocity(_feed_only(grid), free, free)   # C does not move: the feed
@@ -72,13 +94,26 @@ def _solve_span(ctx: Context, span: Span) -> SpanLaw:
         worst = check_limits(values, T, ctx.v, ctx.a, ctx.j, axes=axes, margin=1.0)
         if worst is None:
             break
-        # lower the C limits of step 1 around every sample that exceeds one
+        # lower the limits of step 1 around every sample that exceeds one
+        if local_factor:   # each stretch by its own excess (cube root: jerk ~ speed^3)
+            bad, ratio = _bad_samples(values, T, ctx, axes, ratios=True)
+            where = s_k[np.clip(bad, 0, s_k.size - 1)]
+            idx = np.clip(np.searchsorted(s, where), 0, s.size - 1)
+            near = np.clip(idx[:, None] + np.arange(-half, half + 1)[None, :], 0, s.size - 1)
+            factor = np.ones(s.size)
+            np.maximum.at(factor, near.ravel(), np.repeat(
+                np.minimum(ratio, 2.0) ** (1 / 3) * 1.02, near.shape[1]))
+            slow *= factor
+            continue
         bad = _bad_samples(values, T, ctx, axes)
         where = s_k[np.clip(bad, 0, s_k.size - 1)]
         idx = np.unique(np.clip(np.searchsorted(s, where), 0, s.size - 1))
-        near = np.unique(np.clip(idx[:, None] + np.arange(-6, 7)[None, :], 0, s.size - 1))
+        near = np.unique(np.clip(idx[:, None] + np.arange(-half, half + 1)[None, :], 0,
+                                 s.size - 1))
         slow[near] *= min(worst[0], 2.0) ** (1 / 3) * 1.02
     ctx.info["sato_tau_s"] = tau
+    if worst is not None:      # the rounds did not get there: slowed uniformly until they do
+        law = slowed_within(ctx, law, worst, axes=axes, line=ctx.path.line[span.first])
     return law
 
 
@@ -129,9 +164,15 @@ def _sampled(law: SpanLaw, sampler):
     return t, s, sampler.axes(s)
 
 
-def _bad_samples(values, T, ctx, axes):
-    bad = []
+def _bad_samples(values, T, ctx, axes, ratios=False):
+    """Samples over a limit (and, with ``ratios``, by how much: value / limit)."""
+    bad, over = [], []
     for order, lim in ((1, ctx.v), (2, ctx.a), (3, ctx.j)):
-        d = np.abs(np.diff(values[:, axes], n=order, axis=0)) / T ** order
-        bad.append(np.flatnonzero(np.any(d > lim[axes], axis=1)) + order // 2)
+        r = (np.abs(np.diff(values[:, axes], n=order, axis=0)) / T ** order
+             / lim[axes]).max(axis=1)
+        k = np.flatnonzero(r > 1.0)
+        bad.append(k + order // 2)
+        over.append(r[k])
+    if ratios:
+        return np.concatenate(bad), np.concatenate(over)
     return np.concatenate(bad)

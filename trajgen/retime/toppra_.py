@@ -3,7 +3,10 @@
 TOPP-RA gets the machine-axis path of each span, q(s) with q'(s) and q''(s) at the grid points
 (:mod:`trajgen.retime.geometry`), the axis velocity limits and the programmed feed as one bound
 on s_dot^2 per grid point, and the axis acceleration limits. Its answer is a path velocity at
-each grid point with constant path acceleration between them.
+each grid point with constant path acceleration between them. The reachability passes are
+solved in closed form (:mod:`trajgen.retime.reach`: the same answer as the toppra library's
+LP per grid point, about 25 times faster, and never "no parameterization": rest is always
+reachable).
 
 TOPP-RA only enforces the limits at its grid points, so a coarse grid overshoots between them:
 the grid is first chosen from the feed (a point about every 2 ms of motion), then the result
@@ -19,8 +22,9 @@ import numpy as np
 
 from ..errors import RetimeError
 from .core import (Context, SpanLaw, check_limits, on_grid, run_method, sample_law,
-                   violation_error)
+                   slowed_within)
 from .geometry import AxisGrid, axis_grid, grid_for
+from .reach import reach_velocity
 from .spans import Span
 
 __all__ = ["retime_toppra", "toppra_span", "toppra_velocity"]
@@ -57,7 +61,8 @@ def toppra_span(ctx: Context, span: Span, s: np.ndarray, scale: float = 1.0):
             s = _refine(s, where)
         else:
             tighten[axis] /= ratio
-    raise violation_error(ctx.machine, worst, hint="TOPP-RA could not meet it on this span")
+    # refinement and tightening could not: the same law slowed uniformly until it keeps them
+    return slowed_within(ctx, law, worst, orders=(1, 2), line=ctx.path.line[span.first]), grid
 
 
 def toppra_velocity(grid: AxisGrid, v: np.ndarray, a: np.ndarray,
@@ -66,50 +71,25 @@ def toppra_velocity(grid: AxisGrid, v: np.ndarray, a: np.ndarray,
 
     Axes with an infinite limit are not constrained; ``scale_points`` (N,) >= 1 tightens the
     limits at single grid points (velocity and acceleration limits divided by its square)."""
-    import toppra.algorithm as algo
-    import toppra.constraint as constraint
-
-    import logging
-
-    logging.getLogger("toppra").setLevel(logging.ERROR)
-    # TOPP-RA's LP solver (seidel) loses its way on fine grids in long path units; it is
-    # solved in the normalised parameter sigma = (s - s0) / L, sigma in [0, 1], and s_dot is
-    # L sigma_dot
     L = float(grid.s[-1] - grid.s[0])
-    sigma = (grid.s - grid.s[0]) / L
     k = 1.0 if scale_points is None else np.asarray(scale_points)[:, None] ** 2
     q1, q2 = grid.q1 * k, grid.q2 * k
     with np.errstate(divide="ignore"):
-        xmax = np.min((v[None, :] / np.abs(q1)) ** 2, axis=1)
-    xmax = np.minimum(xmax, grid.sdot_max ** 2) / L ** 2
-    # axes that do not move on this span, or are not limited, give degenerate rows (0 <= a)
-    # that break the LP
+        xmax = np.min((v[None, :] / np.abs(q1)) ** 2, axis=1, initial=np.inf)
+    xmax = np.minimum(xmax, grid.sdot_max ** 2)
+    # axes that do not move on this span, or are not limited, bound nothing
     moving = np.flatnonzero(((np.abs(q1) + np.abs(q2)).max(axis=0) > 0) & np.isfinite(a))
-    if moving.size == 0:
-        moving = np.array([], dtype=int)
-    # grid points closer than sigma's rounding collapse to one: TOPP-RA needs them strictly
-    # increasing; the velocity of a dropped point is its neighbour's
-    keep = np.concatenate(([True], np.diff(sigma) > 0))
+    # grid points closer than rounding collapse to one; the velocity of a dropped point is
+    # its neighbour's
+    keep = np.concatenate(([True], np.diff(grid.s) > 1e-12 * max(L, 1.0)))
     if not keep[-1]:                 # the end repeats an earlier point: keep the end instead
         keep[np.flatnonzero(keep)[-1]] = False
         keep[-1] = True
-    sigma, xmax = sigma[keep], xmax[keep]
-    path = _GridPath(sigma, grid.q[keep][:, moving], L * q1[keep][:, moving],
-                     L * L * q2[keep][:, moving])
-    speed = _SpeedBound(xmax, max(path.dof, 1))
-    constraints = [speed]
-    if moving.size:
-        constraints.append(constraint.JointAccelerationConstraint(
-            np.column_stack([-a[moving], a[moving]])))
-    else:  # only the feed: one virtual axis along s, with no acceleration limit to respect
-        path = _GridPath(sigma, sigma[:, None], np.ones((sigma.size, 1)),
-                         np.zeros((sigma.size, 1)))
-        constraints.append(constraint.JointAccelerationConstraint(np.array([[-1e12, 1e12]])))
-    inst = algo.TOPPRA(constraints, path, gridpoints=sigma, solver_wrapper="seidel")
-    _, sd, _ = inst.compute_parameterization(0.0, 0.0)
-    if sd is None or np.any(~np.isfinite(sd)):
+    x = reach_velocity(grid.s[keep], q1[keep][:, moving], q2[keep][:, moving], xmax[keep],
+                       a[moving])
+    if np.any(~np.isfinite(x)):
         raise RetimeError("TOPP-RA found no parameterization of the span")
-    sd = np.maximum(np.asarray(sd, float), 0.0) * L
+    sd = np.sqrt(np.maximum(x, 0.0))
     sd = sd[np.cumsum(keep) - 1]               # back on every grid point
     sd[0] = sd[-1] = 0.0
     return sd
@@ -155,59 +135,3 @@ def _refine(s: np.ndarray, where: np.ndarray) -> np.ndarray:
     near = np.unique(np.clip(idx[:, None] + np.arange(-2, 3)[None, :], 0, s.size - 2))
     mids = 0.5 * (s[near] + s[near + 1])
     return np.unique(np.concatenate([s, mids]))
-
-
-class _SpeedBound:
-    """A bound on x = s_dot^2 at every grid point (TOPP-RA's "xbound" of a linear constraint):
-    the axis velocity limits and the programmed feed together."""
-
-    def __new__(cls, xmax, dof):
-        import toppra.constraint as constraint
-        from toppra.constraint import ConstraintType, DiscretizationType
-
-        class SpeedBound(constraint.LinearConstraint):
-            def __init__(self):
-                super().__init__()
-                self.dof = dof
-                self.constraint_type = ConstraintType.CanonicalLinear
-                self.discretization_type = DiscretizationType.Collocation
-                self.identical = False
-                self._xmax = xmax
-
-            def compute_constraint_params(self, path, gridpoints):
-                xbound = np.column_stack([np.zeros_like(self._xmax), self._xmax])
-                return None, None, None, None, None, None, xbound
-
-        return SpeedBound()
-
-
-class _GridPath:
-    """The machine-axis path at the grid points, in TOPP-RA's geometric-path interface."""
-
-    def __new__(cls, s, q, q1, q2):
-        from toppra.interpolator import AbstractGeometricPath
-
-        class GridPath(AbstractGeometricPath):
-            def __call__(self, ss, order=0):
-                data = (q, q1, q2)[order]
-                ss = np.atleast_1d(ss)
-                idx = np.clip(np.searchsorted(s, ss), 0, s.size - 1)
-                exact = np.isclose(s[idx], ss, rtol=0, atol=1e-12)
-                if np.all(exact):
-                    return data[idx]
-                return np.column_stack([np.interp(ss, s, data[:, k])
-                                        for k in range(data.shape[1])])
-
-            @property
-            def dof(self):
-                return q.shape[1]
-
-            @property
-            def path_interval(self):
-                return np.array([s[0], s[-1]])
-
-            @property
-            def waypoints(self):
-                return s, q
-
-        return GridPath()

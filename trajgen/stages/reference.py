@@ -50,7 +50,8 @@ def reference(program, machine: Machine, options: ConvertOptions,
     prog, geometry = plan(program, machine, period=options.period, chord_tol=options.chord_tol,
                           max_samples=options.max_samples)
     method = METHODS[options.retime]
-    geometry, warnings = blend(geometry, method, options.blend_tol, options.blend_tol_rot)
+    geometry, warnings = blend(geometry, method, options.blend_tol, options.blend_tol_rot,
+                               machine)
     timing = machine.with_limits(options.timing_limits) if options.timing_limits else machine
     law, solve_s = time_law(geometry, timing, options.period, options.retime,
                             options.retime_options, options.max_samples)

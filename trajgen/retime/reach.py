@@ -1,0 +1,194 @@
+"""TOPP-RA's reachability analysis in closed form, for axis velocity and acceleration limits.
+
+TOPP-RA (Pham & Pham, IEEE T-RO 2018) finds the time-optimal path velocity on a grid
+``s_0 .. s_N`` by two passes over ``x = s_dot^2``: backward, the controllable sets ``[0, K_i]``
+(the speeds from which the end is still reachable at rest), then forward, the greedy largest
+acceleration that stays inside them. Each step is a linear program in ``(x_i, u_i)``
+(``u = s_ddot``, constant over the interval, ``x_i+1 = x_i + 2 ds_i u``); the toppra library
+solves it with a general LP solver per grid point (about 50 us a point in Python, and it fails
+outright on some long CAM spans: "no parameterization"). With only the box limits of the axes
+
+    |q'_k s_dot| <= v_k,   |q'_k u + q''_k x| <= a_k,   0 <= s_dot <= feed
+
+the step has a closed form: each axis bounds ``u`` to ``[alpha_k + beta_k x, -alpha_k + beta_k x]``
+(``alpha_k = -a_k / |q'_k|``, ``beta_k = -q''_k / q'_k``), so with ``b_k = 2 ds |alpha_k|`` and
+``c_k = 1 + 2 ds beta_k``::
+
+    forward:   x_i+1 = min(K_i+1, min_k (b_k + c_k x_i))
+    backward:  K_i   = min(X_i, min_{k: c_k > 0} (K_i+1 + b_k) / c_k)
+
+(with TOPP-RA's first-order interpolation, the end of each interval is bounded the same way,
+``q'_i+1 u + q''_i+1 (x_i + 2 ds u)``, as more rows), where ``X_i`` (vectorised) holds what does not depend on the next point: the velocity limits,
+the feed, ``a_k / |q''_k|`` of an axis with ``q'_k = 0``, the pairwise ``L(x) <= H(x)``
+(the acceleration limits leave some ``u``) and ``x + 2 ds H(x) >= 0``. ``x = 0`` is always
+in every set, so a parameterization always exists. The two passes are plain Python loops over
+the grid, compiled by numba when it is installed (about 20 ns a point; plain Python loops,
+about 2 us a point, otherwise).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["reach_velocity"]
+
+
+def reach_velocity(s: np.ndarray, q1: np.ndarray, q2: np.ndarray, xmax: np.ndarray,
+                   a: np.ndarray) -> np.ndarray:
+    """Time-optimal ``x = s_dot^2`` at the grid points ``s`` (N,), from rest to rest.
+
+    Parameters
+    ----------
+    s : ndarray (N,)
+        Strictly increasing grid.
+    q1, q2 : ndarray (N, m)
+        ``dq/ds`` and ``d2q/ds2`` of the axes that are limited.
+    xmax : ndarray (N,)
+        Upper bound on ``s_dot^2`` at each point (the feed and the velocity limits).
+    a : ndarray (m,)
+        Acceleration limits (finite, > 0).
+    """
+    n = s.size
+    ds = np.diff(s)
+    X = np.array(xmax, dtype=float)
+    if q1.shape[1]:
+        # TOPP-RA's first-order interpolation: the acceleration at the interval's end too,
+        # q'_i+1 u + q''_i+1 (x_i + 2 ds u), as more rows of the same form
+        nq1 = np.vstack([q1[1:] + 2 * ds[:, None] * q2[1:], q1[-1:]])
+        nq2 = np.vstack([q2[1:], q2[-1:]])
+        q1, q2, a = np.hstack([q1, nq1]), np.hstack([q2, nq2]), np.concatenate([a, a])
+    m = q1.shape[1]
+    if m:
+        aq = np.abs(q1)
+        moving = aq > 0
+        with np.errstate(divide="ignore", invalid="ignore"):
+            alpha = np.where(moving, -a[None, :] / np.where(moving, aq, 1.0), -np.inf)
+            beta = np.where(moving, -q2 / np.where(moving, q1, 1.0), 0.0)
+            # an axis that does not move along s but curves: |q'' x| <= a
+            still = ~moving & (q2 != 0)
+            X = np.minimum(X, np.where(still, a[None, :] / np.abs(np.where(still, q2, 1.0)),
+                                       np.inf).min(axis=1))
+            # some u in [max lo_k, min hi_l]: (beta_k - beta_l) x <= |alpha_k| + |alpha_l|
+            for k in range(m):
+                for l in range(m):
+                    if k == l:
+                        continue
+                    gap = beta[:, k] - beta[:, l]
+                    ok = moving[:, k] & moving[:, l] & (gap > 0)
+                    lim = np.where(ok, (-alpha[:, k] - alpha[:, l]) / np.where(ok, gap, 1.0),
+                                   np.inf)
+                    X = np.minimum(X, lim)
+        b = np.zeros((n, m))
+        c = np.ones((n, m))
+        b[:-1] = np.where(moving[:-1], 2 * ds[:, None] * -alpha[:-1], np.inf)
+        c[:-1] = np.where(moving[:-1], 1 + 2 * ds[:, None] * beta[:-1], 0.0)
+        # x_i+1 = x + 2 ds u >= 0 must stay possible with the largest u: b + c x >= 0
+        with np.errstate(divide="ignore", invalid="ignore"):
+            neg = (c[:-1] < 0) & moving[:-1]
+            X[:-1] = np.minimum(X[:-1], np.where(neg, b[:-1] / -np.where(neg, c[:-1], -1.0),
+                                                 np.inf).min(axis=1))
+    X = np.maximum(np.nan_to_num(X, nan=0.0, posinf=1e300), 0.0)
+    X[0] = X[-1] = 0.0
+    if not m:             # the feed alone, no acceleration limit: x is the bound itself
+        return X
+    big = 1e300           # a term that never binds
+    bf = np.where(np.isfinite(b[:-1]), b[:-1], big)
+    cf = np.where(np.isfinite(b[:-1]), c[:-1], 0.0)
+    back = np.isfinite(b[:-1]) & (c[:-1] > 0)
+    bb = np.where(back, b[:-1], big)
+    cb = np.where(back, c[:-1], 1.0)
+    passes = _compiled()
+    if passes is not None:
+        K = passes[0](X, np.ascontiguousarray(bb), np.ascontiguousarray(cb))
+        return passes[1](K, np.ascontiguousarray(bf), np.ascontiguousarray(cf))
+    return _forward(_backward(X, bb.tolist(), cb.tolist()), bf.tolist(), cf.tolist())
+
+
+def _backward(X, bb, cb):
+    n = len(X)
+    Xl = X.tolist() if hasattr(X, "tolist") else X
+    K = [0.0] * n
+    nxt = 0.0
+    for i in range(n - 2, -1, -1):
+        best = Xl[i]
+        for bk, ck in zip(bb[i], cb[i]):
+            v = (nxt + bk) / ck
+            if v < best:
+                best = v
+        if best < 0.0:
+            best = 0.0
+        K[i] = best
+        nxt = best
+    K[-1] = 0.0
+    return np.array(K)
+
+
+def _forward(K, bf, cf):
+    n = len(K)
+    Kl = K.tolist() if hasattr(K, "tolist") else K
+    x = [0.0] * n
+    cur = 0.0
+    for i in range(n - 1):
+        best = Kl[i + 1]
+        for bk, ck in zip(bf[i], cf[i]):
+            v = bk + ck * cur
+            if v < best:
+                best = v
+        if best < 0.0:
+            best = 0.0
+        x[i + 1] = best
+        cur = best
+    return np.array(x)
+
+
+_PASSES: list = []
+
+
+def _compiled():
+    """The two passes compiled by numba (about 100 times faster than the Python loops, which
+    are the fallback when numba is not installed); None without numba."""
+    if _PASSES:
+        return _PASSES[0]
+    try:
+        import numba
+    except ImportError:
+        _PASSES.append(None)
+        return None
+
+    @numba.njit(cache=True, nogil=True)
+    def backward(X, bb, cb):                      # pragma: no cover - compiled
+        n = X.size
+        K = np.zeros(n)
+        nxt = 0.0
+        for i in range(n - 2, -1, -1):
+            best = X[i]
+            for k in range(bb.shape[1]):
+                v = (nxt + bb[i, k]) / cb[i, k]
+                if v < best:
+                    best = v
+            if best < 0.0:
+                best = 0.0
+            K[i] = best
+            nxt = best
+        K[n - 1] = 0.0
+        return K
+
+    @numba.njit(cache=True, nogil=True)
+    def forward(K, bf, cf):                       # pragma: no cover - compiled
+        n = K.size
+        x = np.zeros(n)
+        cur = 0.0
+        for i in range(n - 1):
+            best = K[i + 1]
+            for k in range(bf.shape[1]):
+                v = bf[i, k] + cf[i, k] * cur
+                if v < best:
+                    best = v
+            if best < 0.0:
+                best = 0.0
+            x[i + 1] = best
+            cur = best
+        return x
+
+    _PASSES.append((backward, forward))
+    return _PASSES[0]
