@@ -34,7 +34,7 @@ TOOLPATHS_AND_MACHINES = {
     "pmm_rtcp_sweep": "pmm",
     "pmm_rabbit": "pmm",
 }
-LIMITED = ["sato", "toppra", "jerk-optimal"]
+LIMITED = ["sato", "toppra", "jerk-optimal", "jerk-fir"]
 PERIOD = 1e-3
 
 
@@ -107,6 +107,13 @@ def test_jerk_optimal_is_between_toppra_and_sato(name):
     assert t_jerk <= 1.10 * t_toppra
     if "C" in converted(name, "sato").machine.axis_names:
         assert t_jerk <= t_sato * 1.0001
+
+
+@pytest.mark.parametrize("name", sorted(TOOLPATHS_AND_MACHINES))
+def test_jerk_fir_is_no_faster_than_toppra(name):
+    # TOPP-RA (v, a only) is the lower bound of every jerk-limited law on the same path
+    t_fir = converted(name, "jerk-fir").summary["duration_s"]
+    assert converted(name, "toppra").summary["duration_s"] <= t_fir * 1.0001
 
 
 def test_summary_per_method(tmp_path):
