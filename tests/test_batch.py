@@ -191,12 +191,12 @@ def test_the_default_batch_keeps_every_limit_and_records_the_defaults(tmp_path):
     assert s.ok == 1 and rec["status"] == "ok", rec["error"]
     assert rec["options"] == {"retime": trajgen.retime.DEFAULT_METHOD, "compensate": "auto",
                               "allow_limit_exceed": False, "period": 1e-3, "format": "csv"}
-    assert rec["options"]["retime"] == "jerk-optimal" and rec["limits_exceeded"] == []
+    assert rec["options"]["retime"] == "jerk-fir" and rec["limits_exceeded"] == []
     header = Path(rec["output"]).read_text()[:4000]
-    assert "# retime: jerk-optimal" in header and "# compensate: optimal" in header
+    assert "# retime: jerk-fir" in header and "# compensate: optimal" in header
     oracles.assert_within_limits(rec["output"], MACHINES / "sato_xyc.toml")
     # the same job asked for with the defaults spelled out is the same job: resume skips it
-    again = trajgen.batch([lib], None, out, workers=1, retime="jerk-optimal",
+    again = trajgen.batch([lib], None, out, workers=1, retime="jerk-fir",
                           compensate="auto", allow_limit_exceed=False, period=1e-3,
                           format="csv", resume=True)
     assert again.skipped == 1

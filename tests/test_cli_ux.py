@@ -67,7 +67,7 @@ def test_a_stroke_error_names_its_input(tmp_path, short):
     (["--period", "0"], "trajgen convert: --period 0: must be a number of seconds > 0"),
     (["--period", "nan"], "trajgen convert: --period nan: must be a number of seconds > 0"),
     (["--retime", "toppa"], "trajgen convert: --retime 'toppa': choose one of feed, toppra, "
-                            "sato, jerk-optimal"),
+                            "sato, jerk-optimal, jerk-fir"),
     (["--limit", "C.j_max=-5"], "trajgen convert: --limit C.j_max=-5: must be > 0"),
     (["--limit", "Q.j_max=5"], "trajgen convert: --limit Q.j_max=5: no such axis (the machine "
                                "has X, Y, Z, C)"),

@@ -32,7 +32,10 @@ def test_stretch_scales_the_derivatives():
 def test_headroom_converges_on_the_xc_circle():
     """The X-C circle pre-warped on the full limits exceeds C's jerk; the loop's second round
     is within every limit (the ratio falls at least as the law's own jerk, c^-3)."""
-    r = trajgen.convert(toolpath("sato_xc_circle"), compensate="inverse", period=0.002)
+    # jerk-optimal's law, at the limits (the default jerk-fir's has room on this circle: its
+    # first round is within them already, 0.985)
+    r = trajgen.convert(toolpath("sato_xc_circle"), retime="jerk-optimal", compensate="inverse",
+                        period=0.002)
     rounds = r.summary["headroom_rounds"]
     assert 1 <= rounds <= MAX_ROUNDS
     machine = r.machine

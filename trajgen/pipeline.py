@@ -210,9 +210,9 @@ def convert(program, machine=None, options: ConvertOptions | None = None, *, run
     period : float
         Servo period, s (default 1 ms).
     retime : str
-        Time-law method, a name of ``trajgen.retime.METHODS``: ``"jerk-optimal"`` (default),
-        ``"toppra"``, ``"sato"`` or ``"feed"``; ``retime_options`` (or the method's options
-        as keywords, e.g. ``grid_dt=0.01``) are validated by its options model.
+        Time-law method, a name of ``trajgen.retime.METHODS``: ``"jerk-fir"`` (default),
+        ``"jerk-optimal"``, ``"toppra"``, ``"sato"`` or ``"feed"``; ``retime_options`` (or the
+        method's options as keywords, e.g. ``grid_dt=0.01``) are validated by its options model.
     compensate : str
         ``"auto"`` (default: see above) or a name of ``compensation.strategies.STRATEGIES``
         (``"none"``, ``"static"``, ``"corrected"``, ``"inverse"``, ``"optimal"``);
@@ -236,7 +236,8 @@ def convert(program, machine=None, options: ConvertOptions | None = None, *, run
         Axis limit overrides in file units, ``{"C.j_max": 3600.0}``.
     blend_tol, blend_tol_rot : float, optional
         Corner blending tolerance (mm, and rad for the rotary axes) for the methods that
-        blend; overrides the program's G64 P. Without one, corners are exact stops.
+        blend; overrides the program's G64 P. Without either, the machine file's ``[path]``
+        ``blend_tol`` / ``blend_tol_rot``; G61 / G61.1 / G9 corners are exact stops.
     max_samples : int
         Refuse programs whose command file would have more samples than this.
     allow_limit_scale : bool

@@ -132,7 +132,8 @@ METHODS: dict[str, MethodSpec] = {
 }
 
 #: the time law of a plain ``convert`` (jerk-limited, keeps every axis's v, a, j)
-DEFAULT_METHOD = "jerk-optimal"
+DEFAULT_METHOD = "jerk-fir"   # the fastest that keeps every limit (jerk-optimal: the
+#                               shortest cycles where it finishes, far slower on real programs)
 
 
 def method_spec(name: str) -> MethodSpec:
