@@ -30,7 +30,6 @@ intervals near a sample over a limit by more than 1 % are split and the span sol
 
 from __future__ import annotations
 
-import dataclasses
 import time
 
 import numpy as np
@@ -38,17 +37,13 @@ import numpy as np
 from .core import (Context, SpanLaw, check_duration, check_limits, on_grid, run_method,
                    sample_law, slowed_within)
 from .geometry import AxisGrid, axis_grid, grid_for, resolve_features
-from .sato import fir_span, moving_average_law
+from .sato import moving_average_law
 from .spans import Span
 from .toppra_ import toppra_velocity, velocity_law
 
 __all__ = ["retime_jerk_optimal"]
 
 _ROUNDS = 6
-
-
-class _NoConvergence(Exception):
-    """IPOPT did not solve a window of the span."""
 _TIGHT = 0.985        # solve a hair inside the limits: the check allows 1 % over
 
 
@@ -63,20 +58,6 @@ def _solve_span(ctx: Context, span: Span) -> SpanLaw:
     s = grid_for(ctx.path, span, ctx.machine, dt=dt)
     s = resolve_features(ctx.path, span, ctx.sampler, s, ctx.v, ctx.a, ctx.j)
     scale = np.ones((3, ctx.v.size))   # per quantity (v, a, j) and axis: limits tightened
-    try:
-        return _refined(ctx, span, s, window, scale)
-    except _NoConvergence:
-        # measured on blended CAM arcs: a window IPOPT cannot solve is not solved by the next
-        # rounds either (each ran it to max_iter again: 8.5x main's time on 120 arcs of the
-        # X-C circle); jerk-fir's law keeps every axis's v, a, j in linear passes
-        ctx.info.setdefault("warnings", []).append(
-            f"line {ctx.path.line[span.first]}: IPOPT did not converge on a span; jerk-fir's "
-            f"law (TOPP-RA, a moving average and local slowing) is used there")
-        fine = dataclasses.replace(ctx, options={**ctx.options, "grid_dt": 0.002})  # jerk-fir's
-        return fir_span(fine, span, np.arange(ctx.v.size), jerk_bound=True, local_factor=True)
-
-
-def _refined(ctx: Context, span: Span, s: np.ndarray, window: int, scale) -> SpanLaw:
     law, added = None, None
     for rounds in range(_ROUNDS + 3):
         s = _padded(s, window)
@@ -228,9 +209,11 @@ def _solve_grid(ctx: Context, grid: AxisGrid, mids: AxisGrid, scale) -> SpanLaw:
         if sol is None and not last:  # the start point's state out of reach: stop there
             sol = _nlp(ctx, grid, mids, scale, start, stop, (sd[start], sdd[start]), None, guess)
         solver_time += time.perf_counter() - t0
-        if sol is None:  # IPOPT failed on a window: the span falls back (see _solve_span)
+        if sol is None:  # IPOPT failed on a window: the jerk-limited start point for the span
+            ctx.info.setdefault("warnings", []).append(
+                "IPOPT did not converge on a span; its jerk-limited TOPP-RA start point is used")
             ctx.info["solver_time_s"] = ctx.info.get("solver_time_s", 0.0) + solver_time
-            raise _NoConvergence
+            return warm
         upto = stop if last else start + keep
         k = upto - start
         sd[start:upto + 1] = sol[0][:k + 1]
