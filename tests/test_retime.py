@@ -166,7 +166,9 @@ def test_blending_stays_within_the_tolerance_of_the_corner():
 def test_blend_tol_option_overrides_the_program():
     text = "G21 G90 G0 X0 Y0 C0\nG1 X50 F3000\nY50\nM2"
     a = convert_plain(text, retime="sato", compensate="none", blend_tol=0.1)
-    b = convert_plain(text, retime="sato", compensate="none")
+    # the corner an exact stop (G64 blends by default now, within the machine's 0.01 mm,
+    # which costs sato nothing here: it limits C only)
+    b = convert_plain(text, retime="sato", compensate="none", blend_tol=0.0)
     assert a.summary["duration_s"] < b.summary["duration_s"]
     assert a.trajectory.metadata["blend_tol_mm"] == 0.1
 
@@ -321,9 +323,8 @@ def test_toppra_on_a_span_whose_grid_points_collapse_in_sigma():
     assert least <= result.summary["duration_s"] <= 3 * least
 
 
-@pytest.mark.xfail(strict=True, reason="TOPP-RA overshoots Y's a_max by 39 % at sample 1410 "
-                   "(2085 > 1500 mm/s^2) on this program, and convert does not check the limits "
-                   "of uncompensated commands: a retime defect found by the oracle")
+# (was xfail: TOPP-RA overshot Y's a_max by 39 % here; the closed-form reachability passes
+# and the check at the servo period keep it now)
 def test_toppra_keeps_the_limits_on_the_collapsed_grid_program(tmp_path):
     result = convert_plain(PROGRAMS / "regress_toppra_sigma_collapse.nc", retime="toppra",
                              compensate="none")

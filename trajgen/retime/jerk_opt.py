@@ -82,6 +82,7 @@ def _solve_span(ctx: Context, span: Span) -> SpanLaw:
             scale[worst[3] - 1, worst[1]] /= worst[0] * 1.005
             added = None
     # refinement and tightening could not: the same law slowed uniformly until it keeps them
+    ctx.info["grid_points"] = ctx.info.get("grid_points", 0) + s.size
     return slowed_within(ctx, law, worst, line=ctx.path.line[span.first])
 
 
