@@ -34,15 +34,16 @@ TOOLPATHS_AND_MACHINES = {
     "pmm_rtcp_sweep": "pmm",
     "pmm_rabbit": "pmm",
 }
-LIMITED = ["sato", "toppra", "jerk-optimal"]
+LIMITED = ["sato", "toppra", "jerk-optimal", "jerk-fir"]
 PERIOD = 1e-3
 
 
 @functools.lru_cache(maxsize=None)
 def converted(name: str, method: str, period: float = PERIOD):
     machine = MACHINES / f"{TOOLPATHS_AND_MACHINES[name]}.toml"
+    # blended within 1 um and 1e-4 rad (G64 blends by default now: the tolerances explicit)
     return convert_plain(toolpath(name), machine, retime=method, compensate="none",
-                           period=period)
+                         period=period, blend_tol=1e-3, blend_tol_rot=1e-4)
 
 
 def machine_file(name: str):
@@ -108,6 +109,13 @@ def test_jerk_optimal_is_between_toppra_and_sato(name):
         assert t_jerk <= t_sato * 1.0001
 
 
+@pytest.mark.parametrize("name", sorted(TOOLPATHS_AND_MACHINES))
+def test_jerk_fir_is_no_faster_than_toppra(name):
+    # TOPP-RA (v, a only) is the lower bound of every jerk-limited law on the same path
+    t_fir = converted(name, "jerk-fir").summary["duration_s"]
+    assert converted(name, "toppra").summary["duration_s"] <= t_fir * 1.0001
+
+
 def test_summary_per_method(tmp_path):
     r = converted("sato_ellipse", "jerk-optimal")
     s = r.summary
@@ -149,7 +157,7 @@ def test_blending_stays_within_the_tolerance_of_the_corner():
     dist = np.linalg.norm(poses[:, :2] - corner, axis=1).min()
     assert 0.0 < dist <= 0.05 + 1e-9             # cut, but within 0.05 mm of the corner
     assert dist > 0.02                            # ... and not needlessly close
-    exact = convert_plain(text.replace("G64 P0.05", "G64"), retime="toppra", compensate="none")
+    exact = convert_plain(text.replace("G64 P0.05", "G61"), retime="toppra", compensate="none")
     assert exact.summary["duration_s"] > r.summary["duration_s"]   # the corner was a stop
     poses = exact.machine.kinematics.forward(exact.trajectory.values)
     assert np.linalg.norm(poses[:, :2] - corner, axis=1).min() < 1e-9
@@ -158,7 +166,9 @@ def test_blending_stays_within_the_tolerance_of_the_corner():
 def test_blend_tol_option_overrides_the_program():
     text = "G21 G90 G0 X0 Y0 C0\nG1 X50 F3000\nY50\nM2"
     a = convert_plain(text, retime="sato", compensate="none", blend_tol=0.1)
-    b = convert_plain(text, retime="sato", compensate="none")
+    # the corner an exact stop (G64 blends by default now, within the machine's 0.01 mm,
+    # which costs sato nothing here: it limits C only)
+    b = convert_plain(text, retime="sato", compensate="none", blend_tol=0.0)
     assert a.summary["duration_s"] < b.summary["duration_s"]
     assert a.trajectory.metadata["blend_tol_mm"] == 0.1
 
@@ -313,9 +323,8 @@ def test_toppra_on_a_span_whose_grid_points_collapse_in_sigma():
     assert least <= result.summary["duration_s"] <= 3 * least
 
 
-@pytest.mark.xfail(strict=True, reason="TOPP-RA overshoots Y's a_max by 39 % at sample 1410 "
-                   "(2085 > 1500 mm/s^2) on this program, and convert does not check the limits "
-                   "of uncompensated commands: a retime defect found by the oracle")
+# (was xfail: TOPP-RA overshot Y's a_max by 39 % here; the closed-form reachability passes
+# and the check at the servo period keep it now)
 def test_toppra_keeps_the_limits_on_the_collapsed_grid_program(tmp_path):
     result = convert_plain(PROGRAMS / "regress_toppra_sigma_collapse.nc", retime="toppra",
                              compensate="none")
