@@ -106,9 +106,12 @@ FORMAT_HELP = _or(FORMAT_CHOICES)
 FORMAT_OPTION = typer.Option("csv", "--format", help=FORMAT_HELP + ".")
 LIMIT_HELP = "Override a machine limit for this run, e.g. C.j_max=3600 (repeatable)."
 BLEND_TOL_OPTION = typer.Option(None, "--blend-tol",
-                                help="Blend corners within this many mm (default: G64 P).")
+                                help="Blend corners within this many mm (default: the program's "
+                                     "G64 P, else the machine's [path] blend_tol; 0: exact "
+                                     "stops).")
 BLEND_TOL_ROT_OPTION = typer.Option(None, "--blend-tol-rot",
-                                    help="Rotary blending tolerance, deg (default 0.0057).")
+                                    help="Rotary blending tolerance, deg (default: the machine's "
+                                         "[path] blend_tol_rot).")
 RETIME_OPTION = typer.Option(DEFAULT_METHOD, "--retime",
                              help="Time law: " + ", ".join(RETIME_CHOICES) + ".")
 COMPENSATE_OPTION = typer.Option(
