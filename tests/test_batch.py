@@ -119,11 +119,17 @@ def test_list_file_inputs_and_cli_exit_codes(tmp_path):
     assert r.returncode == 2 and "missing: no such file or folder" in r.stderr
 
 
+COPIES = 200
+SHORT_PROGRAM = "G21 G90\nG0 X0 Y0 Z0 C0\nG1 X10 Y5 F600\nG2 X20 Y5 I5 J0 C30\nG1 X0 Y0 C0\nM2\n"
+
+
 def test_an_interrupted_batch_resumes_without_redoing_or_half_files(tmp_path):
     lib = tmp_path / "lib"
     lib.mkdir()
-    for k in range(8):
-        shutil.copy(toolpath("sato_ellipse"), lib / f"p{k}.nc")
+    # many short inputs (a conversion takes about 20 ms: a few long ones were all done before
+    # the signal arrived once TOPP-RA's passes became closed forms)
+    for k in range(COPIES):
+        (lib / f"p{k:03d}.nc").write_text(SHORT_PROGRAM)
     out = tmp_path / "out"
     cmd = [EXE, "batch", str(lib), "-o", str(out), "--workers", "1", "--retime", "toppra",
            "--compensate", "none", "--allow-limit-exceed", "-q"]
@@ -142,11 +148,11 @@ def test_an_interrupted_batch_resumes_without_redoing_or_half_files(tmp_path):
     assert not [p for p in out.rglob("*") if p.name.startswith(".")]
     done = [json.loads(line) for line in (out / "manifest.jsonl").read_text().splitlines()
             if line.strip()]
-    assert 2 <= len(done) < 8
+    assert 2 <= len(done) < COPIES
     before = {r["output"]: os.stat(r["output"]).st_mtime_ns for r in done}
     s = trajgen.batch([lib], None, out, workers=1, retime="toppra", compensate="none",
                       allow_limit_exceed=True, resume=True)
-    assert s.ok == 8 and s.skipped == len(done)
+    assert s.ok == COPIES and s.skipped == len(done)
     assert all(os.stat(p).st_mtime_ns == m for p, m in before.items())
 
 
