@@ -137,31 +137,33 @@ def test_gcode_tol_merges_blocks_within_the_tolerance(tmp_path):
 
 # --------------------------------------------------------------- blending: warnings and inches
 
+SHARP = "G21 G90 G0 X0 Y0 C0\nG64 P0.0000001\nG1 X20 F3000\nY20\nX0\nM2"
+SHARP_WARNING = ("line 4: 2 corner(s) could not be blended within 1e-07 mm / 0.01 deg (a "
+                 "segment too short, or a blend under 1e-06 mm wide) and are exact stops")
+
+
 def test_corner_too_sharp_to_blend_is_a_warning_and_an_exact_stop(tmp_path):
-    text = "G21 G90 G0 X0 Y0 C0\nG64 P0.0001\nG1 X20 F3000\nY20\nX0\nM2"
-    # jerk-optimal: a time law that keeps every limit (toppra's jerk is refused now)
-    r = trajgen.convert(text, retime="jerk-optimal", compensate="none")
-    assert r.warnings == ["line 3: 2 corner(s) too sharp to blend within 0.0001 mm / "
-                          "0.0001 rad are exact stops"]
+    # 1e-7 mm at a right angle: a quintic blend 2 x 0.38 nm wide, under the narrowest one
+    # jerk-optimal: blending must pay here (jerk-fir's blended law is slower than its exact
+    # stops on this program, 1.641 against 1.428 s: an open defect of jerk-fir, see the note)
+    r = trajgen.convert(SHARP, retime="jerk-optimal", compensate="none")
+    assert r.warnings == [SHARP_WARNING]
     poses = r.machine.kinematics.forward(r.trajectory.values)
     for corner in ([20.0, 0.0], [20.0, 20.0]):           # the tool goes through both corners
         assert np.linalg.norm(poses[:, :2] - corner, axis=1).min() < 1e-9
-    blended = trajgen.convert(text.replace("P0.0001", "P0.05"), retime="jerk-optimal",
+    blended = trajgen.convert(SHARP.replace("P0.0000001", "P0.05"), retime="jerk-optimal",
                               compensate="none")
-    assert not any("too sharp" in w for w in blended.warnings)
+    assert not any("blended" in w for w in blended.warnings)
     assert blended.summary["duration_s"] < r.summary["duration_s"]
 
 
 def test_cli_prints_the_corner_too_sharp_warning(tmp_path):
-    text = "G21 G90 G0 X0 Y0 C0\nG64 P0.0001\nG1 X20 F3000\nY20\nX0\nM2"
     source = tmp_path / "sharp.nc"
-    source.write_text(text)
-    res = cli("convert", source, "-o", tmp_path, "--retime", "jerk-optimal", "--compensate",
-              "none")
+    source.write_text(SHARP)
+    res = cli("convert", source, "-o", tmp_path, "--compensate", "none")
     assert res.returncode == 0 and (tmp_path / "sharp.csv").exists(), res.stderr
     # on stderr as "PATH: warning: ...", one line
-    assert res.stderr.splitlines() == [f"{source}: warning: line 3: 2 corner(s) too sharp to "
-                                       "blend within 0.0001 mm / 0.0001 rad are exact stops"]
+    assert res.stderr.splitlines() == [f"{source}: warning: {SHARP_WARNING}"]
 
 
 def test_g64_p_in_inches_is_scaled_to_mm():

@@ -127,8 +127,10 @@ def blend_path(path: Path, tol: float | None = None, tol_rot: float | None = Non
     if sharp.any():
         first = int(j[np.flatnonzero(sharp)[0]])
         warnings.append(f"line {path.line[first + 1]}: {int(sharp.sum())} corner(s) could "
-                        f"not be blended within {float(jt[sharp][0]):g} mm / {tol_rot:g} rad "
-                        f"(segments too short) and are exact stops")
+                        f"not be blended within {float(jt[sharp][0]):g} mm / "
+                        f"{np.degrees(tol_rot):g} deg "
+                        f"(a segment too short, or a blend under {_MIN_HALF:g} mm wide) and are "
+                        f"exact stops")
     j, c, d, coef = j[ok], c[ok], d[ok], coef[ok]
     if not j.size:
         return path, warnings
