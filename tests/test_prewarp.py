@@ -305,8 +305,9 @@ def test_optimal_improves_on_its_inverse_start_at_a_pmm_corner(tmp_path):
     # automatically (allow_limit_scale is gone), the oracle checks the written files
     runs = {}
     for strategy in ("inverse", "optimal"):
+        # blend_tol 0: the sharp corner as programmed (G64 would round it by 0.01 mm)
         result = trajgen.convert(program, machine, retime="jerk-optimal", compensate=strategy,
-                                 smooth=True, timing_limits=half)
+                                 smooth=True, timing_limits=half, blend_tol=0.0)
         _check_within_limits(result, MACHINES / "pmm.toml")
         runs[strategy] = trajgen.simulate(result, machine, program, plots=False).metrics
     inv, opt = runs["inverse"], runs["optimal"]

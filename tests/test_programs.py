@@ -125,7 +125,7 @@ def test_cli_check_never_prints_a_traceback():
 def test_m0_pauses_are_marked_in_the_command_file_at_rest(tmp_path):
     """Each pause is listed in the header with its sample, and the machine is at rest there
     (an exact stop: the time law restarts from rest after the operator's cycle start)."""
-    result = trajgen.convert(HERE / "tool_changes_m0.nc", retime="sato", compensate="none")
+    result = trajgen.convert(HERE / "tool_changes_m0.nc", compensate="none")
     text = result.write(tmp_path / "m0.csv").read_text()
     header = next(line for line in text.splitlines() if line.startswith("# pauses: "))
     marks = re.findall(r"M(\d+) after line (\d+) at [0-9.]+ s \(sample (\d+)\)", header)
