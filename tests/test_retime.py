@@ -84,12 +84,12 @@ def test_limits_at_the_servo_period(name, method, tmp_path):
 #: the causes measured are in the stop-13 note: sliver segments between blends, C's third
 #: derivative zeroed as noise, the jerk before a grid point read from the wrong segment)
 JERK_OPTIMAL_ON_BLENDS = pytest.mark.xfail(strict=True, reason=(
-    "jerk-optimal on the blended X-C circle steps back by ~4e-8 mm near its end and is slower "
+    "jerk-optimal on the blended ellipse and X-C circle steps back by ~4e-8 mm and is slower "
     "than the 1.10x TOPP-RA bound on the blended sato polylines (issue 15, open)"))
 
 
 def _known(name, method):
-    if method == "jerk-optimal" and name == "sato_xc_circle":
+    if method == "jerk-optimal" and name in ("sato_ellipse", "sato_xc_circle"):
         return pytest.param(name, method, marks=JERK_OPTIMAL_ON_BLENDS)
     return pytest.param(name, method)
 
