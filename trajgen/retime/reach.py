@@ -101,52 +101,52 @@ def reach_velocity(s: np.ndarray, q1: np.ndarray, q2: np.ndarray, xmax: np.ndarr
     if passes is not None:
         K = passes[0](X, np.ascontiguousarray(bb), np.ascontiguousarray(cb))
         return passes[1](K, np.ascontiguousarray(bf), np.ascontiguousarray(cf))
-    return _forward(_backward(X, bb.tolist(), cb.tolist()), bf.tolist(), cf.tolist())
+    return _forward(_backward(X, bb, cb), bf, cf)
 
 
 def _backward(X, bb, cb):
-    n = len(X)
-    Xl = X.tolist() if hasattr(X, "tolist") else X
-    K = [0.0] * n
+    """Controllable sets' upper ends K (backward pass); plain loops that numba compiles."""
+    n = X.size
+    K = np.zeros(n)
     nxt = 0.0
     for i in range(n - 2, -1, -1):
-        best = Xl[i]
-        for bk, ck in zip(bb[i], cb[i]):
-            v = (nxt + bk) / ck
+        best = X[i]
+        for k in range(bb.shape[1]):
+            v = (nxt + bb[i, k]) / cb[i, k]
             if v < best:
                 best = v
         if best < 0.0:
             best = 0.0
         K[i] = best
         nxt = best
-    K[-1] = 0.0
-    return np.array(K)
+    K[n - 1] = 0.0
+    return K
 
 
 def _forward(K, bf, cf):
-    n = len(K)
-    Kl = K.tolist() if hasattr(K, "tolist") else K
-    x = [0.0] * n
+    """The greedy largest reachable x within K (forward pass); plain loops numba compiles."""
+    n = K.size
+    x = np.zeros(n)
     cur = 0.0
     for i in range(n - 1):
-        best = Kl[i + 1]
-        for bk, ck in zip(bf[i], cf[i]):
-            v = bk + ck * cur
+        best = K[i + 1]
+        for k in range(bf.shape[1]):
+            v = bf[i, k] + cf[i, k] * cur
             if v < best:
                 best = v
         if best < 0.0:
             best = 0.0
         x[i + 1] = best
         cur = best
-    return np.array(x)
+    return x
 
 
 _PASSES: list = []
 
 
 def _compiled():
-    """The two passes compiled by numba (about 100 times faster than the Python loops, which
-    are the fallback when numba is not installed); None without numba."""
+    """The two passes compiled by numba (about 100 times faster than the same functions run
+    by Python, which is the fallback when numba is not installed); None without numba."""
     if _PASSES:
         return _PASSES[0]
     try:
@@ -155,40 +155,7 @@ def _compiled():
         _PASSES.append(None)
         return None
 
-    @numba.njit(cache=True, nogil=True)
-    def backward(X, bb, cb):                      # pragma: no cover - compiled
-        n = X.size
-        K = np.zeros(n)
-        nxt = 0.0
-        for i in range(n - 2, -1, -1):
-            best = X[i]
-            for k in range(bb.shape[1]):
-                v = (nxt + bb[i, k]) / cb[i, k]
-                if v < best:
-                    best = v
-            if best < 0.0:
-                best = 0.0
-            K[i] = best
-            nxt = best
-        K[n - 1] = 0.0
-        return K
-
-    @numba.njit(cache=True, nogil=True)
-    def forward(K, bf, cf):                       # pragma: no cover - compiled
-        n = K.size
-        x = np.zeros(n)
-        cur = 0.0
-        for i in range(n - 1):
-            best = K[i + 1]
-            for k in range(bf.shape[1]):
-                v = bf[i, k] + cf[i, k] * cur
-                if v < best:
-                    best = v
-            if best < 0.0:
-                best = 0.0
-            x[i + 1] = best
-            cur = best
-        return x
-
+    compile_ = numba.njit(cache=True, nogil=True)
+    backward, forward = compile_(_backward), compile_(_forward)
     _PASSES.append((backward, forward))
     return _PASSES[0]
