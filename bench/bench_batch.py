@@ -75,7 +75,7 @@ def dask_overhead(n: int = 200) -> tuple[float, int, float]:
             "options_hash": "", "output": "x", "outdir": None}
     tiny = {**task, "program": b"G21 G90 G1 X1 Y1 F600\nG1 X2\nM2\n"}
     payload = len(pickle.dumps(task))
-    with dask.config.set(tb.NO_PROFILER):
+    with dask.config.set(tb.WORKER_CONFIG):
         cluster = LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
                                dashboard_address=None)
     with cluster, Client(cluster) as client:
@@ -171,7 +171,7 @@ def memory(mb: float = 200.0) -> None:
     try:
         (work / "lib").mkdir()
         (work / "lib" / "long.nc").write_text(text)
-        with dask.config.set(tb.NO_PROFILER):
+        with dask.config.set(tb.WORKER_CONFIG):
             cluster = LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
                                    dashboard_address=None)
         with cluster, Client(cluster) as client:

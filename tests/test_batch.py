@@ -206,3 +206,19 @@ def test_the_default_batch_keeps_every_limit_and_records_the_defaults(tmp_path):
                           compensate="auto", allow_limit_exceed=False, period=1e-3,
                           format="csv", resume=True)
     assert again.skipped == 1
+
+
+def test_the_local_cluster_workers_do_not_get_the_nannys_malloc_trim_threshold():
+    """dask's nanny sets MALLOC_TRIM_THRESHOLD_=65536 in its workers by default, which made a
+    conversion there 1.8x slower than in a pool worker (bench_batch); batch's LocalCluster
+    configuration removes it (and the profiler) from what the nanny spawns."""
+    dask = pytest.importorskip("dask")
+    nanny = pytest.importorskip("distributed.nanny")
+    from trajgen.batch import WORKER_CONFIG
+
+    assert "MALLOC_TRIM_THRESHOLD_" in nanny._get_env_variables(
+        "distributed.nanny.pre-spawn-environ") or "MALLOC_TRIM_THRESHOLD_" in os.environ
+    with dask.config.set(WORKER_CONFIG):
+        env = nanny._get_env_variables("distributed.nanny.pre-spawn-environ")
+        assert env.get("MALLOC_TRIM_THRESHOLD_") == os.environ.get("MALLOC_TRIM_THRESHOLD_")
+        assert dask.config.get("distributed.worker.profile.enabled") is False

@@ -665,9 +665,16 @@ def _dask_task(task: dict, machine) -> dict:
     return rec
 
 
-#: dask configuration of the LocalCluster batch starts (set it on the workers of a cluster of
-#: your own: ``DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False``)
-NO_PROFILER = {"distributed.worker.profile.enabled": False}
+#: dask configuration of the LocalCluster batch starts; set the same on the workers of a
+#: cluster of your own (``DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False`` and no
+#: ``MALLOC_TRIM_THRESHOLD_`` in the workers' environment). Measured on the bench's programs
+#: (one worker, the same tasks): the nanny's default ``MALLOC_TRIM_THRESHOLD_=65536`` makes
+#: glibc hand every freed numpy buffer over 64 KiB back to the kernel and fault it in again,
+#: 0.55 s per conversion against 0.31 s in a pool worker; without it, 0.22 s. The workers'
+#: statistical profiler (a thread sampling the task's stack every 10 ms under the GIL) costs
+#: another 15-35 % of CPU per conversion.
+WORKER_CONFIG = {"distributed.worker.profile.enabled": False,
+                 "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}
 
 
 def _run_dask(tasks, workers, scheduler, finished, place) -> bool:
@@ -692,9 +699,7 @@ def _run_dask(tasks, workers, scheduler, finished, place) -> bool:
     else:
         import dask
 
-        # measured: the workers' statistical profiler (a thread sampling the task's stack
-        # every 10 ms under the GIL) costs 15-35 % more CPU per conversion than a pool worker
-        with dask.config.set(NO_PROFILER):
+        with dask.config.set(WORKER_CONFIG):
             cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1,
                                    threads_per_worker=1, processes=True,
                                    dashboard_address=None)
