@@ -18,24 +18,16 @@ from __future__ import annotations
 
 import importlib
 from abc import ABC, abstractmethod
+from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 
-from .errors import KinematicsError
+from .errors import KinematicsConfigError, KinematicsError
+from .fields import KinematicsTable, parse
 
-__all__ = ["Kinematics", "KinematicsConfigError", "from_config", "REGISTRY", "as_poses"]
-
-
-class KinematicsConfigError(ValueError):
-    """A ``[kinematics]`` table that does not describe a valid machine.
-
-    ``field`` is the dotted path inside the table (``"limbs.2.base"``).
-    """
-
-    def __init__(self, field: str, msg: str):
-        self.field = field
-        self.msg = msg
-        super().__init__(f"{field}: {msg}" if field else msg)
+__all__ = ["Kinematics", "KinematicsConfigError", "from_config", "model_class", "REGISTRY",
+           "as_poses"]
 
 
 class Kinematics(ABC):
@@ -47,6 +39,27 @@ class Kinematics(ABC):
     pose_names: tuple[str, ...] = ()
     pose_units: tuple[str, ...] = ()
     program_words: dict[str, str] = {}
+    #: the typed ``[kinematics]`` table of this class (a pydantic model, file units mm and deg)
+    Config: ClassVar[type[KinematicsTable]] = KinematicsTable
+
+    @classmethod
+    def config(cls, table: dict) -> KinematicsTable:
+        """``table`` validated as :attr:`Config` (raises :class:`KinematicsConfigError`)."""
+        kind = table.get("type") if isinstance(table, dict) else None
+        return parse(cls.Config, table, f"{kind or cls.type} kinematics")
+
+    @classmethod
+    def from_config(cls, table: dict, base_dir: Path | str | None = None) -> "Kinematics":
+        """The model of a ``[kinematics]`` table: validated by :meth:`config`, built by
+        :meth:`from_model`. ``base_dir``: the folder relative file names (a URDF) are read
+        from, default the working folder."""
+        return cls.from_model(cls.config(table), base_dir=base_dir)
+
+    @classmethod
+    def from_model(cls, config: KinematicsTable, base_dir: Path | str | None = None
+                   ) -> "Kinematics":
+        """The model of a validated config (file units converted: deg -> rad)."""
+        raise NotImplementedError(f"{cls.__name__} has no config")
 
     @abstractmethod
     def inverse(self, poses: np.ndarray, guess: np.ndarray | None = None) -> np.ndarray:
@@ -138,8 +151,16 @@ REGISTRY = {
 }
 
 
-def from_config(table: dict) -> Kinematics:
-    """Build a model from its ``[kinematics]`` table (file units: mm and deg).
+def model_class(kind: str) -> type[Kinematics]:
+    """The class of kinematics type ``kind`` (imported on first use)."""
+    module, cls = REGISTRY[kind].split(":")
+    return getattr(importlib.import_module(module), cls)
+
+
+def from_config(table: dict, base_dir: Path | str | None = None) -> Kinematics:
+    """Build a model from its ``[kinematics]`` table (file units: mm and deg), validated by
+    the typed config of its class (``model_class(type).Config``). ``base_dir``: the folder
+    relative file names (a URDF) are read from, default the working folder.
 
     Raises
     ------
@@ -152,36 +173,7 @@ def from_config(table: dict) -> Kinematics:
     if not isinstance(kind, str) or kind not in REGISTRY:
         known = ", ".join(f'"{k}"' for k in REGISTRY)
         raise KinematicsConfigError("type", f"unknown kinematics {kind!r} (known: {known})")
-    module, cls = REGISTRY[kind].split(":")
-    model = getattr(importlib.import_module(module), cls)
-    return model.from_config(table)
-
-
-def number(table: dict, key: str, default=None, *, positive: bool = False) -> float:
-    """A finite number from ``table`` (``default`` when absent; required when None)."""
-    if key not in table:
-        if default is None:
-            raise KinematicsConfigError(key, "missing")
-        return float(default)
-    value = table[key]
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
-        raise KinematicsConfigError(key, "must be a finite number")
-    if positive and value <= 0:
-        raise KinematicsConfigError(key, "must be > 0")
-    return float(value)
-
-
-def vector(table: dict, key: str, size: int, default=None) -> np.ndarray:
-    """A list of ``size`` finite numbers from ``table``."""
-    if key not in table:
-        if default is None:
-            raise KinematicsConfigError(key, "missing")
-        return np.asarray(default, dtype=float)
-    value = table[key]
-    if (not isinstance(value, (list, tuple)) or len(value) != size or
-            not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)):
-        raise KinematicsConfigError(key, f"must be a list of {size} numbers")
-    arr = np.asarray(value, dtype=float)
-    if not np.all(np.isfinite(arr)):
-        raise KinematicsConfigError(key, "must be finite")
-    return arr
+    if "_base_dir" in table:    # the older form of base_dir, inside the table
+        table = dict(table)
+        base_dir = table.pop("_base_dir") or base_dir
+    return model_class(kind).from_config(table, base_dir=base_dir)

@@ -52,16 +52,64 @@ for the sampling) the inverse raises :class:`KinematicsError` with the sample.
 
 from __future__ import annotations
 
+from typing import Literal
+
 import numpy as np
+from pydantic import Field, ValidationInfo, field_validator
 
-from .base import KinematicsConfigError, as_poses, number, vector
+from .base import KinematicsConfigError, as_poses
 from .errors import KinematicsError
+from .fields import Number, Positive, Sign, Vec3
 from .orientation import rx, ry, rz
-from .trt import TRT, _SINGULAR, tilt_fields
+from .trt import TRT, _SINGULAR, FiveAxisConfig
 
-__all__ = ["Head5"]
+__all__ = ["Head5", "HeadConfig"]
 
 LAYOUTS = ("head-head", "head-table")
+#: the pole crossing rule's defaults, deg (see the module docstring)
+POLE_STEP_MAX = 45.0
+POLE_AXIS_STEP = 1.0
+#: the offset each layout takes (the other one's is refused)
+OFFSET_KEY = {"head-head": "joint_offset", "head-table": "table_offset"}
+
+
+class HeadConfig(FiveAxisConfig):
+    """``[kinematics]`` of :class:`Head5` (``head-head``, ``head-table``)."""
+
+    type: Literal["head-head", "head-table"]
+    tilt: Literal["A", "B"] = Field("B", description="the tilting head axis, about x (A) or "
+                                                     "y (B)")
+    pivot_length: Number = Field(0.0, description="tilt pivot to spindle nose along the tool "
+                                                  "axis, mm")
+    joint_offset: Vec3 | None = Field(None, description="head-head only: C axis to tilt "
+                                                        "pivot in the head's frame at C = 0, "
+                                                        "mm (Sinumerik TRAFO5_JOINT_OFFSET)")
+    table_offset: Vec3 | None = Field(None, description="head-table only: workpiece origin on "
+                                                        "the C axis, machine coordinates, mm "
+                                                        "(Sinumerik TRAFO5_PART_OFFSET)")
+    tilt_sign: Sign = Field(1, description="+1: the tilt turns by the right-hand rule")
+    c_sign: Sign | None = Field(None, description="+1: C turns by the right-hand rule "
+                                                  "(default +1 on head-head, -1 on head-table)")
+    preferred_branch: Literal["positive", "negative"] = Field(
+        "positive", description="the tilt's sign on a first sample without a guess")
+    pole_step_max: Positive = Field(POLE_STEP_MAX, description="largest C step between two "
+                                                               "samples near the pole, deg")
+    pole_axis_step: Positive = Field(POLE_AXIS_STEP, description="tool-axis change below "
+                                                                 "which a C step counts as a "
+                                                                 "jump, deg")
+
+    @field_validator("joint_offset", "table_offset")
+    @classmethod
+    def _offset_of_the_layout(cls, value, info: ValidationInfo):
+        layout = info.data.get("type")
+        if value is not None and layout in OFFSET_KEY and OFFSET_KEY[layout] != info.field_name:
+            raise ValueError(f"unknown field for {layout} (it takes {OFFSET_KEY[layout]})")
+        return value
+
+    def offset(self) -> tuple[float, float, float]:
+        """The layout's offset, mm (zero when not given)."""
+        value = getattr(self, OFFSET_KEY[self.type])
+        return (0.0, 0.0, 0.0) if value is None else value
 
 
 class Head5(TRT):
@@ -85,8 +133,8 @@ class Head5(TRT):
     def __init__(self, layout="head-head", tilt="B", pivot_length=0.0, tool_length=0.0,
                  joint_offset=(0.0, 0.0, 0.0), table_offset=(0.0, 0.0, 0.0), tilt_sign=1,
                  c_sign=None, tilt_limits=None, tool_axis_words="machine",
-                 preferred_branch="positive", pole_step_max=np.radians(45.0),
-                 pole_axis_step=np.radians(1.0)):
+                 preferred_branch="positive", pole_step_max=np.radians(POLE_STEP_MAX),
+                 pole_axis_step=np.radians(POLE_AXIS_STEP)):
         if layout not in LAYOUTS:
             raise KinematicsConfigError("type", f"must be one of {', '.join(LAYOUTS)}")
         if tilt not in ("A", "B"):
@@ -111,40 +159,20 @@ class Head5(TRT):
         self.pole_axis_step = float(pole_axis_step)
         self.program_words = {"X": "x", "Y": "y", "Z": "z"}
 
+    Config = HeadConfig
+
     @classmethod
-    def from_config(cls, table: dict) -> "Head5":
-        layout = table["type"]
-        offset_key = "joint_offset" if layout == "head-head" else "table_offset"
-        allowed = {"type", "tilt", "pivot_length", "tool_length", offset_key, "tilt_sign",
-                   "c_sign", "tilt_limits", "tool_axis_words", "preferred_branch",
-                   "pole_step_max", "pole_axis_step", "program"}
-        unknown = set(table) - allowed
-        if unknown:
-            raise KinematicsConfigError(sorted(unknown)[0], f"unknown field for {layout}")
-        tilt = table.get("tilt", "B")
-        if tilt not in ("A", "B"):
-            raise KinematicsConfigError("tilt", 'must be "A" or "B"')
-        signs = {}
-        for key in ("tilt_sign", "c_sign"):
-            if key in table:
-                signs[key] = number(table, key)
-                if signs[key] not in (1, -1):
-                    raise KinematicsConfigError(key, "must be 1 or -1")
-        limits, words = tilt_fields(table)
-        branch = table.get("preferred_branch", "positive")
-        if branch not in ("positive", "negative"):
-            raise KinematicsConfigError("preferred_branch", 'must be "positive" or "negative"')
-        offset = vector(table, offset_key, 3, default=(0.0, 0.0, 0.0))
-        return cls(layout, tilt, number(table, "pivot_length", default=0.0),
-                   number(table, "tool_length", default=0.0),
-                   joint_offset=offset if layout == "head-head" else (0.0, 0.0, 0.0),
-                   table_offset=offset if layout == "head-table" else (0.0, 0.0, 0.0),
-                   tilt_sign=signs.get("tilt_sign", 1),
-                   c_sign=signs.get("c_sign"), tilt_limits=limits, tool_axis_words=words,
-                   preferred_branch=branch,
-                   pole_step_max=np.radians(number(table, "pole_step_max", 45.0, positive=True)),
-                   pole_axis_step=np.radians(number(table, "pole_axis_step", 1.0,
-                                                    positive=True)))
+    def from_model(cls, config: HeadConfig, base_dir=None) -> "Head5":
+        offset = config.offset()
+        head_head = config.type == "head-head"
+        return cls(config.type, config.tilt, config.pivot_length, config.tool_length,
+                   joint_offset=offset if head_head else (0.0, 0.0, 0.0),
+                   table_offset=(0.0, 0.0, 0.0) if head_head else offset,
+                   tilt_sign=config.tilt_sign, c_sign=config.c_sign,
+                   tilt_limits=config.tilt_limits_rad(), tool_axis_words=config.tool_axis_words,
+                   preferred_branch=config.preferred_branch,
+                   pole_step_max=np.radians(config.pole_step_max),
+                   pole_axis_step=np.radians(config.pole_axis_step))
 
     # ---------------------------------------------------------------- geometry
     def _head_axis(self, tilt) -> np.ndarray:

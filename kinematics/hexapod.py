@@ -11,15 +11,74 @@ home pose's side of the base joints' plane.
 
 from __future__ import annotations
 
-import numpy as np
+from typing import Literal
 
-from .base import KinematicsConfigError, as_poses, number, vector
-from .limbs import LimbMachine
+import numpy as np
+from pydantic import Field, ValidationInfo, field_validator
+
+from .base import as_poses
+from .fields import Range, Vec3, vector
+from .limbs import LimbMachine, LimbMachineConfig, UpsLimb, limb_set
 from .orientation import (rotvec_to_matrix, rotvec_to_matrix_rows, rpy_from_matrix,
                           rpy_matrix, wrap)
-from .pmm import limbs_from_config, side_from_config, workspace_from_config
 
-__all__ = ["Hexapod"]
+__all__ = ["Hexapod", "HexapodConfig"]
+
+_SIX_POINTS = "must be a list of six [x, y, z] points"
+
+
+class HexapodConfig(LimbMachineConfig):
+    """``[kinematics]`` of :class:`Hexapod`: six ``ups`` limbs, as ``[[kinematics.limbs]]``
+    tables or in the compact form, ``base`` and ``platform`` (six points each) and one
+    ``stroke`` for all."""
+
+    type: Literal["hexapod"]
+    home: vector(6) = Field(description="home pose [x, y, z, a, b, c]: TCP mm, roll-pitch-yaw "
+                                        "deg")
+    base: list[Vec3] | None = Field(None, description="compact form: the six base joints, "
+                                                      "base frame, mm")
+    platform: list[Vec3] | None = Field(None, validate_default=True, description="compact form: the six platform "
+                                                          "joints, tool frame, mm")
+    stroke: Range | None = Field(None, description="compact form: [min, max] of every limb's "
+                                                   "length, mm")
+    limbs: list[UpsLimb] | None = Field(None, validate_default=True, description="the six limbs, [[kinematics.limbs]] "
+                                                          "tables of kind ups")
+
+    @field_validator("base", "platform", mode="before")
+    @classmethod
+    def _six_points(cls, value):
+        if value is not None and (not isinstance(value, list) or len(value) != 6):
+            raise ValueError(_SIX_POINTS)
+        return value
+
+    @field_validator("platform")
+    @classmethod
+    def _both_lists(cls, value, info: ValidationInfo):
+        if value is None and info.data.get("base") is not None:
+            raise ValueError(_SIX_POINTS)
+        return value
+
+    @field_validator("limbs")
+    @classmethod
+    def _six_limbs(cls, limbs, info: ValidationInfo):
+        compact = info.data.get("base") is not None or info.data.get("platform") is not None
+        if compact:
+            if limbs is not None:
+                raise ValueError("give either [[kinematics.limbs]] or base and platform")
+            return limbs
+        if limbs is None:
+            raise ValueError("missing: a list of [[kinematics.limbs]] tables (or base and "
+                             "platform)")
+        if len(limbs) != 6:
+            raise ValueError(f"a hexapod needs 6 limbs, got {len(limbs)}")
+        return limbs
+
+    def limb_tables(self) -> list[UpsLimb]:
+        """The six limbs, from either form."""
+        if self.limbs is not None:
+            return self.limbs
+        return [UpsLimb(base=b, platform=p, stroke=self.stroke)
+                for b, p in zip(self.base, self.platform)]
 
 
 class _Multiplicative:
@@ -77,25 +136,14 @@ class Hexapod(LimbMachine):
     model = _Multiplicative
     n_pose = 6
 
+    Config = HexapodConfig
+
     @classmethod
-    def from_config(cls, table: dict) -> "Hexapod":
-        base_field = "limbs"
-        if "base" in table or "platform" in table:  # the compact form: two lists of six points
-            base, plat = table.get("base"), table.get("platform")
-            for key, pts in (("base", base), ("platform", plat)):
-                if not isinstance(pts, list) or len(pts) != 6:
-                    raise KinematicsConfigError(key, "must be a list of six [x, y, z] points")
-            stroke = {"stroke": table["stroke"]} if "stroke" in table else {}
-            table = {**table, "limbs": [{"kind": "ups", "base": b, "platform": p, **stroke}
-                                        for b, p in zip(base, plat)]}
-            base_field = "base"
-        limbs, strokes = limbs_from_config(table, allowed=("ups",))
-        if len(limbs) != 6:
-            raise KinematicsConfigError("limbs", f"a hexapod needs 6 limbs, got {len(limbs)}")
-        home = vector(table, "home", 6)
-        home[3:] = np.radians(home[3:])
-        return cls(limbs, home, strokes, workspace_from_config(table), side_from_config(table),
-                   number(table, "cond_max", default=1e8, positive=True), base_field=base_field)
+    def from_model(cls, config: HexapodConfig, base_dir=None) -> "Hexapod":
+        limbs, strokes = limb_set(config.limb_tables())
+        return cls(limbs, config.home_internal(), strokes, config.workspace.internal(),
+                   config.side, config.cond_max,
+                   base_field="limbs" if config.limbs is not None else "base")
 
     def rotation(self, poses):
         return rpy_matrix(poses[:, 3], poses[:, 4], poses[:, 5])

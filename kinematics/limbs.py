@@ -18,13 +18,106 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cached_property
+from typing import Annotated, Literal, Union
 
 import numpy as np
+from pydantic import Discriminator, Field, Tag
 
 from .base import Kinematics, KinematicsConfigError, as_poses
 from .errors import KinematicsError
+from .fields import KinematicsTable, Number, Positive, Range, SubTable, Vec3
 
-__all__ = ["LimbSet", "LimbMachine", "newton", "base_plane", "BLOCK", "STRIDE"]
+__all__ = ["LimbSet", "LimbMachine", "newton", "base_plane", "BLOCK", "STRIDE", "UpsLimb",
+           "RingLimb", "Limb", "Workspace", "LimbMachineConfig", "limb_set", "COND_MAX"]
+
+#: largest condition number of the limb Jacobian before a pose counts as singular (default)
+COND_MAX = 1e8
+
+
+# ------------------------------------------------------------------ the typed tables
+class UpsLimb(SubTable):
+    """``[[kinematics.limbs]]`` of kind ``ups``: a fixed platform joint."""
+
+    kind: Literal["ups"] = Field("ups", description='"ups" (the default) or "ring"')
+    base: Vec3 = Field(description="base joint, base frame, mm")
+    platform: Vec3 = Field(description="platform joint, tool frame, mm")
+    stroke: Range | None = Field(None, description="[min, max] limb length, mm (default: "
+                                                   "any positive length)")
+
+
+class RingLimb(SubTable):
+    """``[[kinematics.limbs]]`` of kind ``ring``: the platform joint slides on a ring about the
+    tool axis."""
+
+    kind: Literal["ring"] = "ring"
+    base: Vec3 = Field(description="base joint, base frame, mm")
+    radius: Positive = Field(description="ring radius, mm")
+    height: Number = Field(description="ring height on the tool axis from the TCP, mm")
+    stroke: Range | None = Field(None, description="[min, max] limb length, mm (default: "
+                                                   "any positive length)")
+
+
+def _limb_kind(value):
+    kind = value.get("kind", "ups") if isinstance(value, dict) else getattr(value, "kind", None)
+    return kind if isinstance(kind, str) or kind is None else repr(kind)
+
+
+#: one limb, discriminated by ``kind`` (``ups`` when not given)
+Limb = Annotated[Union[Annotated[UpsLimb, Tag("ups")], Annotated[RingLimb, Tag("ring")]],
+                 Discriminator(_limb_kind)]
+
+
+class Workspace(SubTable):
+    """``[kinematics.workspace]``: bounds that poses must stay within."""
+
+    x: Range | None = Field(None, description="[min, max] of the TCP's x, mm")
+    y: Range | None = Field(None, description="[min, max] of the TCP's y, mm")
+    z: Range | None = Field(None, description="[min, max] of the TCP's z, mm")
+    tilt_max: Positive | None = Field(None, description="largest tilt of the tool axis, deg")
+    a_max: Positive | None = Field(None, description="largest |a| (hexapod), deg")
+    b_max: Positive | None = Field(None, description="largest |b| (hexapod), deg")
+    c_max: Positive | None = Field(None, description="largest |c| (hexapod), deg")
+
+    def internal(self) -> dict:
+        """The bounds given, in internal units: ranges mm, angles rad."""
+        out = {}
+        for key in ("x", "y", "z"):
+            if getattr(self, key) is not None:
+                out[key] = tuple(getattr(self, key))
+        for key in ("tilt_max", "a_max", "b_max", "c_max"):
+            if getattr(self, key) is not None:
+                out[key] = np.radians(getattr(self, key))
+        return out
+
+
+class LimbMachineConfig(KinematicsTable):
+    """The fields every parallel machine shares (the PMM, the hexapod)."""
+
+    side: Literal["below", "above"] | None = Field(
+        None, description="optional check for a horizontal base: the side of the base joints' "
+                          "plane where the TCP belongs (the home pose gives it anyway)")
+    cond_max: Positive = Field(COND_MAX, description="largest condition number of the limb "
+                                                     "Jacobian before a pose counts as singular")
+    workspace: Workspace = Field(default_factory=Workspace, description="pose bounds")
+
+    def home_internal(self) -> np.ndarray:
+        """``home`` with its angles in rad (x, y, z mm first)."""
+        home = np.asarray(self.home, dtype=float)
+        home[3:] = np.radians(home[3:])
+        return home
+
+
+def limb_set(limbs) -> tuple[LimbSet, np.ndarray]:
+    """Limb geometry and strokes ((L, 2) mm, inf where none) of validated limb tables."""
+    ring = np.array([limb.kind == "ring" for limb in limbs])
+    base = np.array([limb.base for limb in limbs], dtype=float)
+    plat = np.array([np.zeros(3) if r else limb.platform for limb, r in zip(limbs, ring)],
+                    dtype=float)
+    radius = np.array([limb.radius if r else 0.0 for limb, r in zip(limbs, ring)], dtype=float)
+    height = np.array([limb.height if r else 0.0 for limb, r in zip(limbs, ring)], dtype=float)
+    stroke = np.array([(0.0, np.inf) if limb.stroke is None else limb.stroke for limb in limbs],
+                      dtype=float)
+    return LimbSet(base, plat, ring, radius, height), stroke
 
 
 @dataclass(frozen=True)

@@ -22,16 +22,40 @@ mirrored assembly branch and is reported, as are samples that do not converge an
 
 from __future__ import annotations
 
-import numpy as np
+from typing import Literal
 
-from .base import KinematicsConfigError, as_poses, number, vector
-from .limbs import LimbMachine, LimbSet
+import numpy as np
+from pydantic import Field, field_validator
+
+from .base import KinematicsConfigError, as_poses
+from .fields import vector
+from .limbs import Limb, LimbMachine, LimbMachineConfig, limb_set
 from .orientation import (left_jacobian, rotvec_from_tt, rotvec_to_matrix, rotvec_to_matrix_rows,
                           tool_axis, tt_from_axis, tt_from_rotvec, wrap)
 
-__all__ = ["PMM", "limbs_from_config", "tt_rotation", "TOOL_AXIS_WORDS"]
+__all__ = ["PMM", "PMMConfig", "tt_rotation", "TOOL_AXIS_WORDS"]
 
 TOOL_AXIS_WORDS = ("tilt-azimuth", "roll-pitch")
+
+
+class PMMConfig(LimbMachineConfig):
+    """``[kinematics]`` of :class:`PMM`."""
+
+    type: Literal["pmm"]
+    home: vector(5) = Field(description="home pose [x, y, z, phi, theta]: TCP mm, tool axis "
+                                        "in tilt-and-azimuth deg")
+    limbs: list[Limb] = Field(description="the five limbs, [[kinematics.limbs]] tables")
+    tool_axis_words: Literal["tilt-azimuth", "roll-pitch"] = Field(
+        "tilt-azimuth", description='how A and B give the tool axis: "tilt-azimuth" (through '
+                                    '[kinematics.program]) or "roll-pitch" (LinuxCNC\'s '
+                                    "pentakins: Ry(B) Rx(A) (0, 0, 1))")
+
+    @field_validator("limbs")
+    @classmethod
+    def _five(cls, limbs):
+        if len(limbs) != 5:
+            raise ValueError(f"a 5-DoF PMM needs 5 limbs, got {len(limbs)}")
+        return limbs
 
 
 class _TorsionFree:
@@ -89,40 +113,6 @@ def tt_rotation(phi, theta) -> np.ndarray:
     return R
 
 
-def limbs_from_config(table: dict, allowed=("ups", "ring")) -> tuple[LimbSet, np.ndarray]:
-    """Limb geometry and strokes ((L, 2) mm, inf where none) from ``[[kinematics.limbs]]``."""
-    limbs = table.get("limbs")
-    if not isinstance(limbs, list) or not limbs:
-        raise KinematicsConfigError("limbs", "missing: a list of [[kinematics.limbs]] tables")
-    base, plat, ring, radius, height, stroke = [], [], [], [], [], []
-    for i, limb in enumerate(limbs):
-        where = f"limbs.{i}"
-        if not isinstance(limb, dict):
-            raise KinematicsConfigError(where, "must be a table")
-        kind = limb.get("kind", "ups")
-        if kind not in allowed:
-            raise KinematicsConfigError(f"{where}.kind", f"must be one of {', '.join(allowed)}")
-        try:
-            base.append(vector(limb, "base", 3))
-            if kind == "ups":
-                plat.append(vector(limb, "platform", 3))
-                radius.append(0.0)
-                height.append(0.0)
-            else:
-                plat.append(np.zeros(3))
-                radius.append(number(limb, "radius", positive=True))
-                height.append(number(limb, "height"))
-            st = vector(limb, "stroke", 2, default=(0.0, np.inf))
-        except KinematicsConfigError as exc:
-            raise KinematicsConfigError(f"{where}.{exc.field}", exc.msg) from None
-        if not st[0] < st[1]:
-            raise KinematicsConfigError(f"{where}.stroke", "must be [min, max] with min < max")
-        ring.append(kind == "ring")
-        stroke.append(st)
-    return (LimbSet(np.array(base), np.array(plat), np.array(ring), np.array(radius),
-                    np.array(height)), np.array(stroke))
-
-
 class PMM(LimbMachine):
     """Parallel machining module with n limbs and a torsion-free 5-DoF pose.
 
@@ -148,20 +138,14 @@ class PMM(LimbMachine):
     model = _TorsionFree
     n_pose = 5
 
+    Config = PMMConfig
+
     @classmethod
-    def from_config(cls, table: dict) -> "PMM":
-        limbs, strokes = limbs_from_config(table)
-        if len(limbs) != 5:
-            raise KinematicsConfigError("limbs", f"a 5-DoF PMM needs 5 limbs, got {len(limbs)}")
-        home = vector(table, "home", 5)
-        home[3:] = np.radians(home[3:])
-        words = table.get("tool_axis_words", "tilt-azimuth")
-        if words not in TOOL_AXIS_WORDS:
-            raise KinematicsConfigError("tool_axis_words", "must be one of "
-                                        + ", ".join(f'"{w}"' for w in TOOL_AXIS_WORDS))
-        model = cls(limbs, home, strokes, workspace_from_config(table), side_from_config(table),
-                    number(table, "cond_max", default=1e8, positive=True), base_field="limbs")
-        model.tool_axis_words = words
+    def from_model(cls, config: PMMConfig, base_dir=None) -> "PMM":
+        limbs, strokes = limb_set(config.limbs)
+        model = cls(limbs, config.home_internal(), strokes, config.workspace.internal(),
+                    config.side, config.cond_max, base_field="limbs")
+        model.tool_axis_words = config.tool_axis_words
         return model
 
     #: how the program's A and B words give the tool axis: "tilt-azimuth" (through the
@@ -258,35 +242,3 @@ def _continuous(angle, theta, first, eps=1e-12):
     held = np.where(idx >= 0, angle[np.maximum(idx, 0)], first)
     out = np.unwrap(held)
     return out + 2 * np.pi * np.round((first - out[0]) / (2 * np.pi))
-
-
-def workspace_from_config(table: dict) -> dict:
-    """``[kinematics.workspace]``: x, y, z ranges (mm), tilt_max and a_max/b_max/c_max (deg)."""
-    ws = table.get("workspace", {})
-    if not isinstance(ws, dict):
-        raise KinematicsConfigError("workspace", "must be a table")
-    unknown = set(ws) - {"x", "y", "z", "tilt_max", "a_max", "b_max", "c_max"}
-    if unknown:
-        raise KinematicsConfigError(f"workspace.{sorted(unknown)[0]}", "unknown field")
-    out = {}
-    try:
-        for key in ("x", "y", "z"):
-            if key in ws:
-                lo, hi = vector(ws, key, 2)
-                if not lo < hi:
-                    raise KinematicsConfigError(key, "must be [min, max] with min < max")
-                out[key] = (lo, hi)
-        for key in ("tilt_max", "a_max", "b_max", "c_max"):
-            if key in ws:
-                out[key] = np.radians(number(ws, key, positive=True))
-    except KinematicsConfigError as exc:
-        raise KinematicsConfigError(f"workspace.{exc.field}", exc.msg) from None
-    return out
-
-
-def side_from_config(table: dict) -> str | None:
-    """The optional ``side`` ("below" / "above" a horizontal base); None: from the home pose."""
-    side = table.get("side")
-    if side is not None and side not in ("below", "above"):
-        raise KinematicsConfigError("side", 'must be "below" or "above"')
-    return side

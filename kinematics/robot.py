@@ -35,14 +35,17 @@ from __future__ import annotations
 
 import importlib.metadata
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
+from pydantic import Field, ValidationInfo, field_validator
 
-from .base import Kinematics, KinematicsConfigError, as_poses, number, vector
+from .base import Kinematics, KinematicsConfigError, as_poses
 from .errors import KinematicsError
+from .fields import KinematicsTable, Number, Vec3
 from .orientation import tool_axis
 
-__all__ = ["Robot", "resolve_urdf"]
+__all__ = ["Robot", "RobotConfig", "resolve_urdf"]
 
 MM = 1000.0
 COARSE = 32              # every COARSE-th sample is solved in order from the one before
@@ -51,6 +54,8 @@ TOL_MM = 1e-10           # tip tolerance; the axis to TOL_MM / AXIS_SCALE
 MAX_ITER = 60
 MAX_STEP = 0.3           # rad per joint per step
 WORDS = ("tilt-azimuth", "trt-ac", "trt-bc")
+TOOL_FRAME = "tool0"                 # the UR family's flange frame
+TOOL_AXIS = (0.0, 0.0, -1.0)         # the tool axis in the tool frame, toward the spindle
 LIMIT_MARGIN = np.radians(20.0)   # joints nearer their limit are pushed away (null space)
 LIMIT_TOL = 1e-10                 # rad: the push counts as done below this
 
@@ -81,6 +86,33 @@ def _cross(a, b, out):
     out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
 
 
+class RobotConfig(KinematicsTable):
+    """``[kinematics]`` of :class:`Robot`."""
+
+    type: Literal["robot"]
+    file: str = Field(description='the URDF file, relative to the machine file\'s folder, or '
+                                  '"example-robot-data:<path>" inside that package')
+    axes: list[str] = Field(min_length=1, description="the joint names, in machine-axis "
+                                                      "order")
+    tool_frame: str = Field(TOOL_FRAME, description="the URDF frame the tool is mounted on")
+    tool_tip: Vec3 = Field((0.0, 0.0, 0.0), description="tool tip in the tool frame, mm")
+    tool_axis: Vec3 = Field(TOOL_AXIS, description="tool axis in the tool frame (normalised)")
+    workpiece_origin: Vec3 = Field((0.0, 0.0, 0.0), description="workpiece origin in the "
+                                                                "robot's base frame, mm")
+    home: list[Number] | None = Field(None, description="joint angles of the first IK seed, "
+                                                        "deg, one per axis")
+    tool_axis_words: Literal["tilt-azimuth", "trt-ac", "trt-bc"] = Field(
+        "tilt-azimuth", description="how the program's angle words give the tool axis")
+
+    @field_validator("home")
+    @classmethod
+    def _one_per_axis(cls, home, info: ValidationInfo):
+        axes = info.data.get("axes")
+        if home is not None and axes is not None and len(home) != len(axes):
+            raise ValueError(f"must be a list of {len(axes)} numbers")
+        return home
+
+
 class Robot(Kinematics):
     """A serial arm from a URDF (see the module docstring)."""
 
@@ -88,8 +120,8 @@ class Robot(Kinematics):
     pose_names = ("x", "y", "z", "i", "j", "k")
     pose_units = ("mm", "mm", "mm", "1", "1", "1")
 
-    def __init__(self, path, axes, tool_frame="tool0", tool_tip=(0.0, 0.0, 0.0),
-                 tool_axis_local=(0.0, 0.0, -1.0), workpiece_origin=(0.0, 0.0, 0.0), home=None,
+    def __init__(self, path, axes, tool_frame=TOOL_FRAME, tool_tip=(0.0, 0.0, 0.0),
+                 tool_axis_local=TOOL_AXIS, workpiece_origin=(0.0, 0.0, 0.0), home=None,
                  tool_axis_words="tilt-azimuth"):
         import pinocchio as pin
 
@@ -149,29 +181,16 @@ class Robot(Kinematics):
         self.program_words = {"X": "x", "Y": "y", "Z": "z"}
         self._pin_model = model
 
+    Config = RobotConfig
+
     @classmethod
-    def from_config(cls, table: dict) -> "Robot":
-        allowed = {"type", "file", "axes", "tool_frame", "tool_tip", "tool_axis",
-                   "workpiece_origin", "home", "tool_axis_words", "program", "_base_dir"}
-        unknown = set(table) - allowed
-        if unknown:
-            raise KinematicsConfigError(sorted(unknown)[0], "unknown field for robot")
-        if not isinstance(table.get("file"), str):
-            raise KinematicsConfigError("file", "missing (the URDF file)")
-        path = resolve_urdf(table["file"], Path(table.get("_base_dir") or "."))
+    def from_model(cls, config: RobotConfig, base_dir=None) -> "Robot":
+        path = resolve_urdf(config.file, Path(base_dir or "."))
         if not path.is_file():
             raise KinematicsConfigError("file", f"not found: {path}")
-        axes = table.get("axes")
-        if not isinstance(axes, list) or not all(isinstance(a, str) for a in axes):
-            raise KinematicsConfigError("axes", "missing: the joint names in axis order")
-        home = None
-        if "home" in table:
-            home = np.radians(vector(table, "home", len(axes)))
-        return cls(path, axes, table.get("tool_frame", "tool0"),
-                   vector(table, "tool_tip", 3, default=(0.0, 0.0, 0.0)),
-                   vector(table, "tool_axis", 3, default=(0.0, 0.0, -1.0)),
-                   vector(table, "workpiece_origin", 3, default=(0.0, 0.0, 0.0)), home,
-                   table.get("tool_axis_words", "tilt-azimuth"))
+        home = None if config.home is None else np.radians(np.array(config.home, dtype=float))
+        return cls(path, config.axes, config.tool_frame, config.tool_tip, config.tool_axis,
+                   config.workpiece_origin, home, config.tool_axis_words)
 
     # ---------------------------------------------------------------- forward
     def _chain(self, q_chain: np.ndarray, jacobian: bool = False):

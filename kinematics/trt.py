@@ -24,13 +24,44 @@ unwrapped so that it never jumps by 360 deg between samples. Where the tool axis
 
 from __future__ import annotations
 
-import numpy as np
+from typing import Literal
 
-from .base import Kinematics, KinematicsConfigError, as_poses, number, vector
+import numpy as np
+from pydantic import Field, StrictBool
+
+from .base import Kinematics, KinematicsConfigError, as_poses
 from .errors import KinematicsError
+from .fields import KinematicsTable, Number, Range, Vec3
 from .orientation import rx, ry, rz, tool_axis
 
-__all__ = ["TRT"]
+__all__ = ["TRT", "TRTConfig", "FiveAxisConfig"]
+
+
+class FiveAxisConfig(KinematicsTable):
+    """The fields every five-axis layout shares (table-table and the head layouts)."""
+
+    tool_length: Number = Field(0.0, description="tool length, mm (tip to the spindle nose)")
+    tilt_limits: Range | None = Field(None, description="[min, max] of the tilt axis, deg; "
+                                                        "poses needing more are refused")
+    tool_axis_words: Literal["machine", "tilt-torsion"] = Field(
+        "machine", description='how the program gives the tool axis: "machine" (the angle '
+                               'words are this machine\'s rotary axes) or "tilt-torsion" '
+                               "(A = azimuth, B = tilt)")
+
+    def tilt_limits_rad(self) -> np.ndarray | None:
+        """``tilt_limits`` in rad, or None."""
+        return None if self.tilt_limits is None else np.radians(np.array(self.tilt_limits))
+
+
+class TRTConfig(FiveAxisConfig):
+    """``[kinematics]`` of :class:`TRT` (``trt-ac``, ``trt-bc``)."""
+
+    type: Literal["trt-ac", "trt-bc"]
+    pivot: Vec3 = Field((0.0, 0.0, 0.0), description="offset of the C axis from the tilt axis "
+                                                     "in the tilting table's frame, mm (x "
+                                                     "ignored for AC, y for BC)")
+    conventional_directions: StrictBool = Field(
+        True, description="the table turns opposite to the ISO tool-relative direction")
 
 _SINGULAR = 1e-9  # sin(A) below this: the tool axis is vertical and C is undefined
 
@@ -70,20 +101,13 @@ class TRT(Kinematics):
         self.tool_axis_words = tool_axis_words
         self.program_words = {"X": "x", "Y": "y", "Z": "z"}
 
+    Config = TRTConfig
+
     @classmethod
-    def from_config(cls, table: dict) -> "TRT":
-        kind = table["type"].split("-")[1]
-        allowed = {"type", "pivot", "tool_length", "conventional_directions", "tilt_limits",
-                   "program", "tool_axis_words"}
-        unknown = set(table) - allowed
-        if unknown:
-            raise KinematicsConfigError(sorted(unknown)[0], f"unknown field for {table['type']}")
-        pivot = vector(table, "pivot", 3, default=(0.0, 0.0, 0.0))
-        conv = table.get("conventional_directions", True)
-        if not isinstance(conv, bool):
-            raise KinematicsConfigError("conventional_directions", "must be true or false")
-        limits, words = tilt_fields(table)
-        return cls(kind, pivot, number(table, "tool_length", default=0.0), conv, limits, words)
+    def from_model(cls, config: TRTConfig, base_dir=None) -> "TRT":
+        return cls(config.type.split("-")[1], config.pivot, config.tool_length,
+                   config.conventional_directions, config.tilt_limits_rad(),
+                   config.tool_axis_words)
 
     # ---------------------------------------------------------------- rotations
     def _tilt(self, angle):
@@ -265,20 +289,6 @@ class TRT(Kinematics):
     def describe(self) -> dict:
         return {"type": self.type, "pivot_mm": self.pivot.tolist(),
                 "tool_length_mm": self.tool_length, "conventional_directions": self.sign < 0}
-
-
-def tilt_fields(table: dict):
-    """``(tilt_limits in rad or None, tool_axis_words)`` of a five-axis ``[kinematics]`` table,
-    validated (shared by the table-table and the head layouts)."""
-    limits = None
-    if "tilt_limits" in table:
-        limits = np.radians(vector(table, "tilt_limits", 2))
-        if not limits[0] < limits[1]:
-            raise KinematicsConfigError("tilt_limits", "must be [min, max] with min < max")
-    words = table.get("tool_axis_words", "machine")
-    if words not in ("machine", "tilt-torsion"):
-        raise KinematicsConfigError("tool_axis_words", 'must be "machine" or "tilt-torsion"')
-    return limits, words
 
 
 def _wrap(a):

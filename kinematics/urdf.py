@@ -21,13 +21,29 @@ Units: URDF files are in metres and radians; poses and axes here are in mm and r
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
+from pydantic import Field, StrictBool
 
 from .base import Kinematics, KinematicsConfigError, as_poses
 from .errors import KinematicsError
+from .fields import KinematicsTable
 
-__all__ = ["URDF"]
+__all__ = ["URDF", "URDFConfig"]
+
+
+class URDFConfig(KinematicsTable):
+    """``[kinematics]`` of :class:`URDF`."""
+
+    type: Literal["urdf"]
+    file: str = Field(description="the URDF file, relative to the machine file's folder")
+    axes: list[str] = Field(min_length=1, description="the joint names, in machine-axis order")
+    tool_frame: str = Field("tool_tip", description="the frame of the tool tip")
+    workpiece_frame: str = Field("workpiece", description="the frame of the workpiece")
+    orientation: StrictBool = Field(False, description="the pose carries the tool axis")
+    given: list[str] = Field(default_factory=list, description="joints whose values the pose "
+                                                               "carries directly")
 
 MM = 1000.0
 
@@ -92,22 +108,17 @@ class URDF(Kinematics):
         self.program_words = program or {"X": "x", "Y": "y", "Z": "z",
                                          **{g: g.lower() for g in self.given}}
 
+    Config = URDFConfig
+
     @classmethod
-    def from_config(cls, table: dict, base_dir: Path | None = None) -> "URDF":
-        if "file" not in table:
-            raise KinematicsConfigError("file", "missing (the URDF file)")
-        path = Path(table["file"])
+    def from_model(cls, config: URDFConfig, base_dir=None) -> "URDF":
+        path = Path(config.file)
         if not path.is_absolute():
-            base = Path(table.get("_base_dir") or base_dir or ".")
-            path = base / path
+            path = Path(base_dir or ".") / path
         if not path.is_file():
             raise KinematicsConfigError("file", f"not found: {path}")
-        axes = table.get("axes")
-        if not isinstance(axes, list) or not axes:
-            raise KinematicsConfigError("axes", "missing: the joint names in axis order")
-        return cls(path, axes, table.get("tool_frame", "tool_tip"),
-                   table.get("workpiece_frame", "workpiece"), table.get("orientation", False),
-                   table.get("given", []))
+        return cls(path, config.axes, config.tool_frame, config.workpiece_frame,
+                   config.orientation, config.given)
 
     # ---------------------------------------------------------------- one configuration
     def _q(self, axes_row):

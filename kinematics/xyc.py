@@ -13,11 +13,25 @@ are the position of the tool relative to the XY table's origin, so with the C ax
 
 from __future__ import annotations
 
+from typing import Literal
+
 import numpy as np
+from pydantic import Field
 
-from .base import Kinematics, KinematicsConfigError, as_poses, number, vector
+from .base import Kinematics, KinematicsConfigError, as_poses
+from .fields import KinematicsTable, Sign, Vec2
 
-__all__ = ["XYC"]
+__all__ = ["XYC", "XYCConfig"]
+
+
+class XYCConfig(KinematicsTable):
+    """``[kinematics]`` of :class:`XYC`."""
+
+    type: Literal["xyc"]
+    rotation_center: Vec2 = Field((0.0, 0.0), description="position of the C axis on the XY "
+                                                         "table [x, y], mm")
+    rotation_sign: Sign = Field(1, description="+1: table points turn counter-clockwise "
+                                               "(seen from +Z) for a positive C; -1 the other way")
 
 
 class XYC(Kinematics):
@@ -44,16 +58,11 @@ class XYC(Kinematics):
             raise KinematicsConfigError("rotation_sign", "must be 1 or -1")
         self.sign = int(rotation_sign)
 
+    Config = XYCConfig
+
     @classmethod
-    def from_config(cls, table: dict) -> "XYC":
-        unknown = set(table) - {"type", "rotation_center", "rotation_sign", "program"}
-        if unknown:
-            raise KinematicsConfigError(sorted(unknown)[0], "unknown field for xyc kinematics")
-        center = vector(table, "rotation_center", 2, default=(0.0, 0.0))
-        sign = number(table, "rotation_sign", default=1)
-        if sign not in (1, -1):
-            raise KinematicsConfigError("rotation_sign", "must be 1 or -1")
-        return cls(center, int(sign))
+    def from_model(cls, config: XYCConfig, base_dir=None) -> "XYC":
+        return cls(config.rotation_center, config.rotation_sign)
 
     def inverse(self, poses, guess=None) -> np.ndarray:
         p = as_poses(poses, 4)

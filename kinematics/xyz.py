@@ -2,11 +2,20 @@
 
 from __future__ import annotations
 
+from typing import Literal
+
 import numpy as np
 
-from .base import Kinematics, KinematicsConfigError, as_poses
+from .base import Kinematics, as_poses
+from .fields import KinematicsTable
 
-__all__ = ["XYZ"]
+__all__ = ["XYZ", "XYZConfig"]
+
+
+class XYZConfig(KinematicsTable):
+    """``[kinematics]`` of :class:`XYZ`: no geometry."""
+
+    type: Literal["xyz"]
 
 
 class XYZ(Kinematics):
@@ -19,11 +28,10 @@ class XYZ(Kinematics):
     pose_units = ("mm", "mm", "mm")
     program_words = {"X": "x", "Y": "y", "Z": "z"}
 
+    Config = XYZConfig
+
     @classmethod
-    def from_config(cls, table: dict) -> "XYZ":
-        unknown = set(table) - {"type", "program"}
-        if unknown:
-            raise KinematicsConfigError(sorted(unknown)[0], "unknown field for xyz kinematics")
+    def from_model(cls, config: XYZConfig, base_dir=None) -> "XYZ":
         return cls()
 
     def inverse(self, poses, guess=None) -> np.ndarray:

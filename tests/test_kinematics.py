@@ -365,4 +365,4 @@ def test_from_config_errors():
     with pytest.raises(kinematics.KinematicsConfigError) as info:
         kinematics.from_config({"type": "pmm", "home": [0, 0, -1150, 0, 0],
                                 "limbs": [{"kind": "ups", "base": [0, 0]}] * 5})
-    assert info.value.field == "limbs.0.base"
+    assert info.value.field == "limbs[0].base"

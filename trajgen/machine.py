@@ -326,11 +326,8 @@ def _build(table: dict, name: str, sha: str, base_dir=None) -> Machine:
         err = exc.errors()[0]
         loc = ".".join(str(x) for x in err["loc"])
         raise MachineConfigError(name, loc, _pydantic_message(err)) from None
-    kin_table = dict(spec.kinematics)
-    if kin_table.get("type") in ("urdf", "robot"):
-        kin_table["_base_dir"] = str(base_dir) if base_dir else "."
     try:
-        model = kin.from_config(kin_table)
+        model = kin.from_config(spec.kinematics, base_dir=base_dir)
         program_map = dict(model.program_words)
         prog = spec.kinematics.get("program", {})
         if not isinstance(prog, dict):
