@@ -129,8 +129,9 @@ def config_error(exc: ValidationError, model: type[BaseModel], what: str) -> Kin
         return KinematicsConfigError(path, f"missing{hint}")
     if kind == "literal_error":
         return KinematicsConfigError(path, f"must be {_choices(ctx.get('expected', ''))}")
-    if kind == "union_tag_invalid":     # a limb's kind
-        tag = ctx.get("discriminator", "kind").strip("'")
+    if kind == "union_tag_invalid":     # a limb's kind (a callable discriminator: no name)
+        tag = ctx.get("discriminator", "").strip("'")
+        tag = tag if tag.isidentifier() else "kind"
         return KinematicsConfigError(f"{path}.{tag}",
                                      f"must be {_choices(ctx.get('expected_tags', ''))}")
     message = _MESSAGES.get(kind)
