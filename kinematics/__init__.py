@@ -15,6 +15,6 @@ __all__ = ["Kinematics", "KinematicsConfigError", "KinematicsError", "from_confi
 def config_schema() -> dict:
     """The JSON schema of a ``[kinematics]`` table: the union of every type's config model,
     discriminated by ``type`` (see :mod:`kinematics.config`)."""
-    from .config import KinematicsConfig
+    from .config import kinematics_config
 
-    return KinematicsConfig.model_json_schema()
+    return kinematics_config().model_json_schema()

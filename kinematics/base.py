@@ -26,8 +26,8 @@ import numpy as np
 from .errors import KinematicsConfigError, KinematicsError
 from .fields import KinematicsTable, parse
 
-__all__ = ["Kinematics", "KinematicsConfigError", "from_config", "model_class", "REGISTRY",
-           "as_poses"]
+__all__ = ["Kinematics", "KinematicsConfigError", "from_config", "model_class", "table_type",
+           "REGISTRY", "as_poses"]
 
 
 class Kinematics(ABC):
@@ -157,6 +157,17 @@ def model_class(kind: str) -> type[Kinematics]:
     return getattr(importlib.import_module(module), cls)
 
 
+def table_type(table) -> str:
+    """The registered ``type`` of a ``[kinematics]`` table, or :class:`KinematicsConfigError`."""
+    if not isinstance(table, dict):
+        raise KinematicsConfigError("", "must be a table")
+    kind = table.get("type")
+    if not isinstance(kind, str) or kind not in REGISTRY:
+        known = ", ".join(f'"{k}"' for k in REGISTRY)
+        raise KinematicsConfigError("type", f"unknown kinematics {kind!r} (known: {known})")
+    return kind
+
+
 def from_config(table: dict, base_dir: Path | str | None = None) -> Kinematics:
     """Build a model from its ``[kinematics]`` table (file units: mm and deg), validated by
     the typed config of its class (``model_class(type).Config``). ``base_dir``: the folder
@@ -167,12 +178,7 @@ def from_config(table: dict, base_dir: Path | str | None = None) -> Kinematics:
     KinematicsConfigError
         Unknown type or a geometry value that is missing or out of range.
     """
-    if not isinstance(table, dict):
-        raise KinematicsConfigError("", "must be a table")
-    kind = table.get("type")
-    if not isinstance(kind, str) or kind not in REGISTRY:
-        known = ", ".join(f'"{k}"' for k in REGISTRY)
-        raise KinematicsConfigError("type", f"unknown kinematics {kind!r} (known: {known})")
+    kind = table_type(table)
     if "_base_dir" in table:    # the older form of base_dir, inside the table
         table = dict(table)
         base_dir = table.pop("_base_dir") or base_dir

@@ -98,9 +98,6 @@ class SubTable(BaseModel):
 
 
 # ------------------------------------------------------------------ errors
-_PRIORITY = ("extra_forbidden",)   # a misspelt key explains the missing one it also causes
-
-
 def parse(model: type[BaseModel], table, what: str) -> BaseModel:
     """``table`` validated as ``model``; :class:`KinematicsConfigError` with the field's path
     (an unknown key first, then the first error in the table's order). ``what`` names the
@@ -116,12 +113,13 @@ def parse(model: type[BaseModel], table, what: str) -> BaseModel:
 def config_error(exc: ValidationError, model: type[BaseModel], what: str) -> KinematicsConfigError:
     """The one-line :class:`KinematicsConfigError` of a ``[kinematics]`` validation error."""
     errors = exc.errors()
-    err = next((e for kind in _PRIORITY for e in errors if e["type"] == kind), errors[0])
+    # an unknown key first: a misspelt key explains the missing one it also causes
+    err = next((e for e in errors if e["type"] == "extra_forbidden"), errors[0])
     path, owner, name = _path(model, err["loc"])
     kind, ctx = err["type"], err.get("ctx") or {}
     if kind == "extra_forbidden":
         where = what if owner is model else f"kinematics.{path.rsplit('.', 1)[0]}"
-        known = ", ".join(k for k in owner.model_fields if k != "program") if owner else ""
+        known = ", ".join(sorted(owner.model_fields)) if owner else ""
         return KinematicsConfigError(path, f"unknown field for {where} (known: {known})")
     if kind == "missing":
         info = owner.model_fields.get(name) if owner is not None else None

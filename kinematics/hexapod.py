@@ -37,12 +37,12 @@ class HexapodConfig(LimbMachineConfig):
                                         "deg")
     base: list[Vec3] | None = Field(None, description="compact form: the six base joints, "
                                                       "base frame, mm")
-    platform: list[Vec3] | None = Field(None, validate_default=True, description="compact form: the six platform "
-                                                          "joints, tool frame, mm")
+    platform: list[Vec3] | None = Field(None, validate_default=True, description=(
+        "compact form: the six platform joints, tool frame, mm"))
     stroke: Range | None = Field(None, description="compact form: [min, max] of every limb's "
                                                    "length, mm")
-    limbs: list[UpsLimb] | None = Field(None, validate_default=True, description="the six limbs, [[kinematics.limbs]] "
-                                                          "tables of kind ups")
+    limbs: list[UpsLimb] | None = Field(None, validate_default=True, description=(
+        "the six limbs, [[kinematics.limbs]] tables of kind ups"))
 
     @field_validator("base", "platform", mode="before")
     @classmethod

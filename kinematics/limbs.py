@@ -83,7 +83,7 @@ class Workspace(SubTable):
         out = {}
         for key in ("x", "y", "z"):
             if getattr(self, key) is not None:
-                out[key] = tuple(getattr(self, key))
+                out[key] = tuple(np.asarray(getattr(self, key), dtype=float))
         for key in ("tilt_max", "a_max", "b_max", "c_max"):
             if getattr(self, key) is not None:
                 out[key] = np.radians(getattr(self, key))

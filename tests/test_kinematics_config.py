@@ -10,11 +10,16 @@ import json
 import tomllib
 from pathlib import Path
 
+from typing import Literal
+
 import numpy as np
 import pytest
+from pydantic import Field
 
 import kinematics
-from kinematics.config import CONFIGS, KinematicsConfig
+from kinematics.base import Kinematics, as_poses
+from kinematics.fields import KinematicsTable, Positive
+from kinematics.config import KinematicsConfig, configs, validate_table
 from trajgen import MachineConfigError, load_machine, machine_from_dict
 
 from conftest import MACHINES
@@ -65,7 +70,7 @@ def test_every_shipped_machine_has_the_geometry_it_had_before_the_typed_config(n
 @pytest.mark.parametrize("name", SHIPPED)
 def test_the_union_validates_every_shipped_table_into_its_class_config(name):
     table = tomllib.loads((MACHINES / f"{name}.toml").read_text())["kinematics"]
-    config = KinematicsConfig.validate_table(table)
+    config = validate_table(table)
     assert type(config) is kinematics.model_class(table["type"]).Config
     assert type(KinematicsConfig.model_validate(table).root) is type(config)
     with pytest.raises(Exception):          # frozen
@@ -106,12 +111,13 @@ DELETE = object()
 CASES = {
     "xyz": [
         (_xyz, _set(["rotation_center"], [0, 0]),
-         "kinematics.rotation_center: unknown field for xyz kinematics (known: type)"),
+         "kinematics.rotation_center: unknown field for xyz kinematics (known: program, "
+         "type)"),
         (_xyz, _set(["program"], 3), "kinematics.program: must be a table"),
     ],
     "xyc": [
         ("sato_xyc", _set(["rotation_centre"], [0, 0]), "kinematics.rotation_centre: unknown "
-         "field for xyc kinematics (known: type, rotation_center, rotation_sign)"),
+         "field for xyc kinematics (known: program, rotation_center, rotation_sign, type)"),
         ("sato_xyc", _set(["rotation_center"], [0, "a"]),
          "kinematics.rotation_center[1]: must be a finite number"),
         ("sato_xyc", _set(["rotation_center"], [1.0]),
@@ -120,8 +126,8 @@ CASES = {
     ],
     "trt-ac": [
         ("trt_ac", _set(["pivto"], [0, 0, 0]), "kinematics.pivto: unknown field for trt-ac "
-         "kinematics (known: tool_length, tilt_limits, tool_axis_words, type, pivot, "
-         "conventional_directions)"),
+         "kinematics (known: conventional_directions, pivot, program, tilt_limits, "
+         "tool_axis_words, tool_length, type)"),
         ("trt_ac", _set(["conventional_directions"], 1),
          "kinematics.conventional_directions: must be true or false"),
         ("trt_ac", _set(["tilt_limits"], [30, -30]),
@@ -153,7 +159,7 @@ CASES = {
     ],
     "pmm": [
         ("pmm", _set(["limbs", 2, "bse"], [0, 0, 0]), "kinematics.limbs[2].bse: unknown field "
-         "for kinematics.limbs[2] (known: kind, base, platform, stroke)"),
+         "for kinematics.limbs[2] (known: base, kind, platform, stroke)"),
         ("pmm", _set(["limbs", 2, "platform"], DELETE),
          "kinematics.limbs[2].platform: missing (platform joint, tool frame, mm)"),
         ("pmm", _set(["limbs", 2, "base"], [0, 0, "z"]),
@@ -164,7 +170,7 @@ CASES = {
          'kinematics.limbs[2].kind: must be "ups" or "ring"'),
         ("pmm", _set(["workspace", "tilt_max"], -1), "kinematics.workspace.tilt_max: must be > 0"),
         ("pmm", _set(["workspace", "tilt"], 30), "kinematics.workspace.tilt: unknown field for "
-         "kinematics.workspace (known: x, y, z, tilt_max, a_max, b_max, c_max)"),
+         "kinematics.workspace (known: a_max, b_max, c_max, tilt_max, x, y, z)"),
         ("pmm", _set(["home"], DELETE), "kinematics.home: missing (home pose [x, y, z, phi, "
          "theta]: TCP mm, tool axis in tilt-and-azimuth deg)"),
         ("pmm", lambda kin: kin["limbs"].pop(), "kinematics.limbs: a 5-DoF PMM needs 5 limbs, "
@@ -176,7 +182,7 @@ CASES = {
         ("pmm_ring", _set(["limbs", 1, "height"], DELETE), "kinematics.limbs[1].height: missing "
          "(ring height on the tool axis from the TCP, mm)"),
         ("pmm_ring", _set(["limbs", 1, "platform"], [0, 0, 0]), "kinematics.limbs[1].platform: "
-         "unknown field for kinematics.limbs[1] (known: kind, base, radius, height, stroke)"),
+         "unknown field for kinematics.limbs[1] (known: base, height, kind, radius, stroke)"),
     ],
     "hexapod": [
         ("hexapod", lambda kin: kin["base"].pop(),
@@ -184,15 +190,16 @@ CASES = {
         ("hexapod", _set(["platform", 3], [0, 0]),
          "kinematics.platform[3]: must be a list of 3 numbers"),
         ("hexapod", _set(["strok"], [0, 1]), "kinematics.strok: unknown field for hexapod "
-         "kinematics (known: side, cond_max, workspace, type, home, base, platform, stroke, "
-         "limbs)"),
+         "kinematics (known: base, cond_max, home, limbs, platform, program, side, stroke, "
+         "type, workspace)"),
         ("hexapod", _set(["home"], DELETE), "kinematics.home: missing (home pose [x, y, z, a, b, "
          "c]: TCP mm, roll-pitch-yaw deg)"),
         ("hexapod", _set(["cond_max"], -1.0), "kinematics.cond_max: must be > 0"),
     ],
     "urdf": [
         ("xyc_urdf", _set(["tool_fram"], "tip"), "kinematics.tool_fram: unknown field for urdf "
-         "kinematics (known: type, file, axes, tool_frame, workpiece_frame, orientation, given)"),
+         "kinematics (known: axes, file, given, orientation, program, tool_frame, type, "
+         "workpiece_frame)"),
         ("xyc_urdf", _set(["file"], DELETE), "kinematics.file: missing (the URDF file, relative "
          "to the machine file's folder)"),
         ("xyc_urdf", _set(["orientation"], "yes"), "kinematics.orientation: must be true or false"),
@@ -256,10 +263,52 @@ def test_the_json_schema_of_the_union_names_every_type_and_refuses_unknown_keys(
     schema = kinematics.config_schema()
     assert schema == KinematicsConfig.model_json_schema()
     mapping = schema["discriminator"]["mapping"]
-    assert set(mapping) == set(kinematics.REGISTRY) == set(CONFIGS)
+    assert set(mapping) == set(kinematics.REGISTRY) == set(configs())
     for ref in set(mapping.values()):
         member = schema["$defs"][ref.split("/")[-1]]
         assert member["additionalProperties"] is False
     pmm = schema["$defs"]["PMMConfig"]["properties"]
     assert "mm" in pmm["home"]["description"] and "deg" in pmm["home"]["description"]
     assert "deg" in schema["$defs"]["HeadConfig"]["properties"]["pole_step_max"]["description"]
+
+
+# ------------------------------------------------------------------ a new type: one class, one line
+class XYConfig(KinematicsTable):
+    """``[kinematics]`` of :class:`XY`."""
+
+    type: Literal["xy"]
+    scale: Positive = Field(1.0, description="axis mm per pose mm")
+
+
+class XY(Kinematics):
+    """A two-axis machine whose axes are the pose times ``scale`` (for the registry test)."""
+
+    type = "xy"
+    axis_names, axis_units = ("X", "Y"), ("mm", "mm")
+    pose_names, pose_units = ("x", "y"), ("mm", "mm")
+    program_words = {"X": "x", "Y": "y"}
+    Config = XYConfig
+
+    def __init__(self, scale: float = 1.0):
+        self.scale = scale
+
+    @classmethod
+    def from_model(cls, config: XYConfig, base_dir=None) -> "XY":
+        return cls(config.scale)
+
+    def inverse(self, poses, guess=None):
+        return as_poses(poses, 2) * self.scale
+
+    def forward(self, axes, guess=None):
+        return as_poses(axes, 2) / self.scale
+
+
+def test_a_type_added_to_the_registry_is_validated_by_its_config_and_joins_the_union(
+        monkeypatch):
+    monkeypatch.setitem(kinematics.REGISTRY, "xy", f"{__name__}:XY")
+    assert kinematics.from_config({"type": "xy", "scale": 2}).inverse([[1.0, 3.0]]).tolist() \
+        == [[2.0, 6.0]]
+    with pytest.raises(kinematics.KinematicsConfigError, match="^scale: must be > 0$"):
+        kinematics.from_config({"type": "xy", "scale": 0})
+    assert "xy" in kinematics.config_schema()["discriminator"]["mapping"]
+    assert "xy" not in KinematicsConfig.model_json_schema()["discriminator"]["mapping"]

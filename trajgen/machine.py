@@ -20,8 +20,9 @@ A machine file::
     [twin.X]                     # optional drive train of the twin (compensation.twin)
     [compensation.C]             # optional Sato S1/S2 (compensation.sato)
 
-The ``servo``, ``twin`` and ``compensation`` tables are typed (pydantic models next to the class
-each configures: ``CascadeConfig`` / ``ThreeLoopConfig`` by ``model``, ``TwinConfig``,
+The ``kinematics``, ``servo``, ``twin`` and ``compensation`` tables are typed (pydantic models
+next to the class each configures: ``XYCConfig``, ``TRTConfig``, ... by ``type``, see
+:mod:`kinematics.config`; ``CascadeConfig`` / ``ThreeLoopConfig`` by ``model``, ``TwinConfig``,
 ``SatoConfig``); a key left out takes that class's default, an unknown key is an error.
 
 Errors name the file, the field and the problem: ``sato_xyc.toml: axes.C.j_max: must be > 0``.
