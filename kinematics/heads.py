@@ -76,7 +76,7 @@ OFFSET_KEY = {"head-head": "joint_offset", "head-table": "table_offset"}
 class HeadConfig(FiveAxisConfig):
     """``[kinematics]`` of :class:`Head5` (``head-head``, ``head-table``)."""
 
-    type: Literal["head-head", "head-table"]
+    type: Literal[LAYOUTS]
     tilt: Literal["A", "B"] = Field("B", description="the tilting head axis, about x (A) or "
                                                      "y (B)")
     pivot_length: Number = Field(0.0, description="tilt pivot to spindle nose along the tool "

@@ -494,7 +494,7 @@ class LimbMachine(Kinematics):
     fk_tol = 1e-11
 
     def __init__(self, limbs: LimbSet, home, strokes=None, workspace=None, side=None,
-                 cond_max=1e8, base_field: str = "limbs"):
+                 cond_max=COND_MAX, base_field: str = "limbs"):
         self.limbs = limbs
         n = len(limbs)
         self.axis_names = tuple(f"L{i + 1}" for i in range(n))

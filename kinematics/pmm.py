@@ -45,7 +45,7 @@ class PMMConfig(LimbMachineConfig):
     home: vector(5) = Field(description="home pose [x, y, z, phi, theta]: TCP mm, tool axis "
                                         "in tilt-and-azimuth deg")
     limbs: list[Limb] = Field(description="the five limbs, [[kinematics.limbs]] tables")
-    tool_axis_words: Literal["tilt-azimuth", "roll-pitch"] = Field(
+    tool_axis_words: Literal[TOOL_AXIS_WORDS] = Field(
         "tilt-azimuth", description='how A and B give the tool axis: "tilt-azimuth" (through '
                                     '[kinematics.program]) or "roll-pitch" (LinuxCNC\'s '
                                     "pentakins: Ry(B) Rx(A) (0, 0, 1))")

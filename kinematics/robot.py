@@ -101,8 +101,15 @@ class RobotConfig(KinematicsTable):
                                                                 "robot's base frame, mm")
     home: list[Number] | None = Field(None, description="joint angles of the first IK seed, "
                                                         "deg, one per axis")
-    tool_axis_words: Literal["tilt-azimuth", "trt-ac", "trt-bc"] = Field(
+    tool_axis_words: Literal[WORDS] = Field(
         "tilt-azimuth", description="how the program's angle words give the tool axis")
+
+    @field_validator("tool_axis")
+    @classmethod
+    def _a_direction(cls, axis):
+        if not any(axis):
+            raise ValueError("must not be zero (a direction)")
+        return axis
 
     @field_validator("home")
     @classmethod

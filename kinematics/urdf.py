@@ -32,6 +32,9 @@ from .fields import KinematicsTable
 
 __all__ = ["URDF", "URDFConfig"]
 
+MM = 1000.0
+TOOL_FRAME, WORKPIECE_FRAME = "tool_tip", "workpiece"    # the frames' default names
+
 
 class URDFConfig(KinematicsTable):
     """``[kinematics]`` of :class:`URDF`."""
@@ -39,13 +42,12 @@ class URDFConfig(KinematicsTable):
     type: Literal["urdf"]
     file: str = Field(description="the URDF file, relative to the machine file's folder")
     axes: list[str] = Field(min_length=1, description="the joint names, in machine-axis order")
-    tool_frame: str = Field("tool_tip", description="the frame of the tool tip")
-    workpiece_frame: str = Field("workpiece", description="the frame of the workpiece")
+    tool_frame: str = Field(TOOL_FRAME, description="the frame of the tool tip")
+    workpiece_frame: str = Field(WORKPIECE_FRAME, description="the frame of the workpiece")
     orientation: StrictBool = Field(False, description="the pose carries the tool axis")
     given: list[str] = Field(default_factory=list, description="joints whose values the pose "
                                                                "carries directly")
 
-MM = 1000.0
 
 
 class URDF(Kinematics):
@@ -63,7 +65,7 @@ class URDF(Kinematics):
 
     type = "urdf"
 
-    def __init__(self, path, axes, tool_frame="tool_tip", workpiece_frame="workpiece",
+    def __init__(self, path, axes, tool_frame=TOOL_FRAME, workpiece_frame=WORKPIECE_FRAME,
                  orientation=False, given=(), program=None):
         import pinocchio as pin  # only this model needs pinocchio
 

@@ -211,6 +211,8 @@ CASES = {
         ("ur5_robot", _set(["home"], [0, 0, 0]), "kinematics.home: must be a list of 6 numbers"),
         ("ur5_robot", _set(["tool_tip", 0], "x"),
          "kinematics.tool_tip[0]: must be a finite number"),
+        ("ur5_robot", _set(["tool_axis"], [0, 0.0, 0]),
+         "kinematics.tool_axis: must not be zero (a direction)"),
         ("ur5_robot", _set(["tool_axis_words"], "rpy"),
          'kinematics.tool_axis_words: must be one of "tilt-azimuth", "trt-ac", "trt-bc"'),
     ],
