@@ -20,8 +20,9 @@ A machine file::
     [twin.X]                     # optional drive train of the twin (compensation.twin)
     [compensation.C]             # optional Sato S1/S2 (compensation.sato)
 
-The ``servo``, ``twin`` and ``compensation`` tables are typed (pydantic models next to the class
-each configures: ``CascadeConfig`` / ``ThreeLoopConfig`` by ``model``, ``TwinConfig``,
+The ``kinematics``, ``servo``, ``twin`` and ``compensation`` tables are typed (pydantic models
+next to the class each configures: ``XYCConfig``, ``TRTConfig``, ... by ``type``, see
+:mod:`kinematics.config`; ``CascadeConfig`` / ``ThreeLoopConfig`` by ``model``, ``TwinConfig``,
 ``SatoConfig``); a key left out takes that class's default, an unknown key is an error.
 
 Errors name the file, the field and the problem: ``sato_xyc.toml: axes.C.j_max: must be > 0``.
@@ -326,11 +327,8 @@ def _build(table: dict, name: str, sha: str, base_dir=None) -> Machine:
         err = exc.errors()[0]
         loc = ".".join(str(x) for x in err["loc"])
         raise MachineConfigError(name, loc, _pydantic_message(err)) from None
-    kin_table = dict(spec.kinematics)
-    if kin_table.get("type") in ("urdf", "robot"):
-        kin_table["_base_dir"] = str(base_dir) if base_dir else "."
     try:
-        model = kin.from_config(kin_table)
+        model = kin.from_config(spec.kinematics, base_dir=base_dir)
         program_map = dict(model.program_words)
         prog = spec.kinematics.get("program", {})
         if not isinstance(prog, dict):
