@@ -33,23 +33,29 @@ class _ModalState:
 
 
 def _chunks(data: bytes, size: int):
-    """``(first line, bytes)`` pieces of about ``size`` bytes that end at line ends."""
-    start, line = 0, 0
+    """Pieces of ``data`` of about ``size`` bytes that end at line ends (the newline between two
+    pieces belongs to neither)."""
+    start = 0
     n = len(data)
     while True:
         stop = n if n - start <= size else data.find(b"\n", start + size)
         if stop < 0:
             stop = n
-        piece = data[start:stop]
-        yield line, piece
+        yield data[start:stop]
         if stop >= n:
             return
-        line += piece.count(b"\n") + 1
         start = stop + 1
 
 
 def _ffill(values: np.ndarray, mask: np.ndarray, initial):
     """Carry ``values`` forward from the positions where ``mask`` is True."""
+    idx = np.flatnonzero(mask)
+    if 2 * idx.size < mask.size:  # sparse (most modal groups): runs of repeats are cheaper
+        out = np.empty(mask.size, dtype=np.result_type(values, initial))
+        first = idx[0] if idx.size else mask.size
+        out[:first] = initial
+        out[first:] = np.repeat(values[idx], np.diff(idx, append=mask.size))
+        return out
     j = _last_index(mask)
     out = values[np.maximum(j, 0)]
     return np.where(j >= 0, out, initial)

@@ -54,6 +54,9 @@ from .codes import (
     _M_GROUP_LUT, _UNKNOWN_LETTERS, _USED, SEQUENTIAL,
 )
 from .collect import ErrorCollector, Priority
+from .fastscan import (
+    BLOCK_DELETE, FRAMING_PERCENT, LANGUAGE_IN_DROPPED, clean_text, read_words,
+)
 from .lexer import column_of, format_number, lex_line
 from .modal import _chunks, _ffill, _last_index, _ModalState
 from .program import (
@@ -190,7 +193,7 @@ def _language_expansion(text: str, display: str):
 def _parse_text(text: str, display: str, setup: MachineSetup, setup_given: bool) -> dict:
     """The program dict of ``text``: vectorised passes, after the sequential ones it needs."""
     parser = _Parser(text, detect=_DETECT_SETUP if setup_given else _DETECT)
-    expanded = _language_expansion(parser.text, display)
+    expanded = None if parser.plain() else _language_expansion(parser.text, display)
     if expanded is None:
         try:
             return parser.parse()
@@ -270,6 +273,9 @@ class _Parser:
         self.text = text
         self._raw_lines: list[str] | None = None
         self._clean: bytes | None = None
+        self._newlines: int | None = None  # of the program (the cleaned bytes keep each one)
+        self._raw: bytes | None = None  # the text as UTF-8, until it is cleaned
+        self._plain = False
         self.notes: dict[str, None] = {}
         self.offset = 0  # first line (0-based) of the chunk being interpreted
 
@@ -283,13 +289,32 @@ class _Parser:
     # ------------------------------------------------------------------ lexical stage
     def clean(self) -> bytes:
         """The program as bytes: upper case, no comments, no blanks; one line per source line."""
-        if self._clean is None:
+        if self._clean is None and not self.plain():
             self._clean = self._cleaned()
+            self._newlines = self._clean.count(b"\n")
         return self._clean
 
+    def plain(self) -> bool:
+        """Whether the compiled cleaning (:func:`~trajgen.gcode.fastscan.clean_text`) read the
+        program and found no NGC language in it: no O word and no '[' outside comments (that
+        pass leaves those to :meth:`_cleaned`), none in the lines it dropped, and no '#'; so
+        ``ngc.needs_interpreter`` would say False. The cleaned bytes are kept."""
+        if self._clean is None and self._raw is None:
+            self._raw = self.text.encode("utf-8", errors="replace")
+            fast = clean_text(self._raw)
+            if fast is not None:
+                data, newlines, flags = fast
+                for bit, (_, note) in zip((FRAMING_PERCENT, BLOCK_DELETE), _FRAMING):
+                    if flags & bit:
+                        self.notes[note] = None
+                self._clean, self._newlines, self._raw = data, newlines, None
+                self._plain = not flags & LANGUAGE_IN_DROPPED and b"#" not in data
+        return self._clean is not None and self._plain
+
     def _cleaned(self) -> bytes:
+        raw, self._raw = self._raw, None
         # one pass to upper case and drop blanks (comments are removed whole after it)
-        data = b"\n" + self.text.encode("utf-8", errors="replace").translate(_UPPER, b" \t\f\v")
+        data = b"\n" + raw.translate(_UPPER, b" \t\f\v")
         for marker, note in _FRAMING:
             if marker in data:
                 data = _drop_lines_starting(data, marker)
@@ -319,30 +344,35 @@ class _Parser:
         data = self.clean()
         end = _END_RE.search(data)
         if end is not None:
-            end_line = data.count(b"\n", 0, end.start())
             cut = data.find(b"\n", end.end())
             if cut >= 0:
                 if _NONBLANK_RE.search(data, cut):
+                    end_line = data.count(b"\n", 0, end.start())
                     self.notes[f"lines after the program end on line {end_line + 1} ignored"] = None
                 data = data[:cut]
         else:
             self.notes["no program end (M2 or M30): the program ends at the last line"] = None
         state = _ModalState()
         parts = []
-        for offset, chunk in _chunks(data, _CHUNK_BYTES):
+        offset = 0
+        for chunk in _chunks(data, _CHUNK_BYTES):
             self.offset = offset
-            local = _first_bad_line(chunk, _byte_classes(chunk))
-            if local is not None:
-                line0 = offset + local
-                raise self._earliest(line0, lambda: self._lexical_error(line0))
-            parts.append(self.interpret(chunk, state, parts))
+            words = read_words(chunk)  # the compiled pass; None: the numpy passes below
+            if words is None:
+                local = _first_bad_line(chunk, _byte_classes(chunk))
+                if local is not None:
+                    line0 = offset + local
+                    raise self._earliest(line0, lambda: self._lexical_error(line0))
+                words = self.words(chunk)
+            parts.append(self.interpret(words, state, parts))
+            offset += words[3]
         self.offset = 0
         if not state.units_given and state.xyz_given:
             self.notes["no G20/G21: millimetres assumed"] = None
         if np.any(state.first_position != 0):
             self.notes["start position taken from the first coordinates of each axis"] = None
         program = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
-        program.update(notes=tuple(sorted(self.notes)), lines=self.text.count("\n") + 1)
+        program.update(notes=tuple(sorted(self.notes)), lines=self._newlines + 1)
         return program
 
     def _lexical_error(self, line0: int) -> GCodeError:
@@ -392,9 +422,10 @@ class _Parser:
             raise self._earliest(line0 + self.offset, make)
 
     # ------------------------------------------------------------------ interpretation
-    def interpret(self, data: bytes, state: "_ModalState", done: list[dict]) -> dict:
-        """Moves of one chunk of lines, continuing the modal ``state`` of the chunks ``done``."""
-        letters, values, wline, n_lines = self.words(data)
+    def interpret(self, words: tuple, state: "_ModalState", done: list[dict]) -> dict:
+        """Moves of one chunk of lines (its :meth:`words`), continuing the modal ``state`` of
+        the chunks ``done``."""
+        letters, values, wline, n_lines = words
         errors = ErrorCollector()
 
         def char(k: int) -> str:

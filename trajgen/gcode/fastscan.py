@@ -1,0 +1,221 @@
+"""Compiled short cuts of the byte passes: cleaning a program and reading its words.
+
+The parser's own passes (:meth:`trajgen.gcode.parser._Parser._cleaned` and
+:meth:`~trajgen.gcode.parser._Parser.words`, with :func:`trajgen.gcode.scan._first_bad_line`)
+take about a dozen ``bytes.translate``, regular-expression and numpy passes over the text. Here
+each is one loop over the bytes, compiled by numba. They are short cuts only: whatever a loop
+does not read exactly as those passes do (a malformed line or comment, an O word, a bracket
+expression, a number with more than 15 significant digits or more than 22 decimals) it hands
+back (None), and the caller takes the passes, which explain the error or read the construct.
+Without numba, or on a program shorter than :data:`MIN_BYTES`, the passes run as before.
+
+A value is read as an exact integer mantissa ``m`` (at most 2**53) over an exact power of ten
+``10**k`` (``k <= 22``); one IEEE division of two exact doubles is correctly rounded, so it is
+the double nearest to the decimal, bit for bit what ``strtod`` (and ``numpy.fromstring``) gives
+(Clinger's fast path: W. D. Clinger, "How to read floating point numbers accurately", PLDI 1990).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["BLOCK_DELETE", "FRAMING_PERCENT", "LANGUAGE_IN_DROPPED", "MIN_BYTES", "clean_text",
+           "read_words"]
+
+#: Programs (and chunks) shorter than this take the parser's own passes: importing numba and
+#: loading the compiled loops from its cache costs more than they save on a small program.
+MIN_BYTES = 1 << 18
+
+_OK, _OTHER = 0, 1
+#: bits of the flags :func:`clean_text` returns: a '%' framing line, a '/' block-deleted line,
+#: a '#', '[' or O in the text of such a line (which the NGC language layer may read)
+FRAMING_PERCENT, BLOCK_DELETE, LANGUAGE_IN_DROPPED = 1, 2, 4
+_MAX_MANTISSA = 1 << 53
+_POW10 = np.array([10.0 ** k for k in range(23)])  # each one exact in binary64
+
+
+def _clean(src, out):
+    """Copy ``src`` (uint8: UTF-8 program) to ``out`` cleaned; return (length, newlines,
+    flags, status).
+
+    Cleaned as the parser's ``_cleaned`` does: blanks (space, tab, form feed, vertical tab)
+    dropped, letters upper-cased, the text of lines starting with '%' or '/' dropped (their
+    newline kept), ``( )`` and ``;`` comments removed. ``status`` is ``_OTHER`` at a comment
+    not closed on its line, a '(' inside a comment, an O word or a '[': the parser's passes
+    handle those.
+    """
+    n = src.shape[0]
+    i = 0
+    j = 0
+    flags = 0
+    newlines = 0
+    line_start = True
+    while i < n:
+        b = src[i]
+        if b == 32 or b == 9 or b == 12 or b == 11:  # blanks
+            i += 1
+            continue
+        if b == 10:
+            out[j] = 10
+            j += 1
+            newlines += 1
+            line_start = True
+            i += 1
+            continue
+        if line_start:
+            line_start = False
+            if b == 37 or b == 47:  # '%' framing, '/' block delete: the line's text goes
+                flags |= FRAMING_PERCENT if b == 37 else BLOCK_DELETE
+                while i < n and src[i] != 10:
+                    c = src[i]
+                    if c == 35 or c == 91 or c == 79 or c == 111:  # '#', '[', 'O', 'o'
+                        flags |= LANGUAGE_IN_DROPPED
+                    i += 1
+                continue
+        if b == 40:  # '(' comment: to its ')' on the same line, no '(' inside
+            i += 1
+            while i < n and src[i] != 41:
+                if src[i] == 40 or src[i] == 10:
+                    return j, newlines, flags, _OTHER
+                i += 1
+            if i == n:
+                return j, newlines, flags, _OTHER
+            i += 1
+            continue
+        if b == 59:  # ';' comment: to the end of the line
+            while i < n and src[i] != 10:
+                i += 1
+            continue
+        if 97 <= b <= 122:
+            b -= 32
+        if b == 79 or b == 91:  # 'O' word, '[' expression
+            return j, newlines, flags, _OTHER
+        out[j] = b
+        j += 1
+        i += 1
+    return j, newlines, flags, _OK
+
+
+def _scan(data, pow10, letters, values, lines):
+    """Fill the word arrays from ``data`` (uint8: cleaned bytes); return (words, lines, status).
+
+    ``status`` is ``_OTHER`` where a line is not ``(letter [+-] number)*`` or a number is outside
+    the exact fast path; the arrays are then incomplete and the caller reads the chunk otherwise.
+    """
+    n = data.shape[0]
+    i = 0
+    w = 0
+    line = 0
+    while i < n:
+        b = data[i]
+        if b == 10:  # newline
+            line += 1
+            i += 1
+            continue
+        if b < 65 or b > 90:  # not a letter A-Z where a word must start
+            return w, line + 1, _OTHER
+        letters[w] = b
+        i += 1
+        negative = False
+        if i < n and (data[i] == 43 or data[i] == 45):  # + -
+            negative = data[i] == 45
+            i += 1
+        mantissa = 0
+        digits = 0
+        decimals = 0
+        dot = False
+        while i < n:
+            c = data[i]
+            if 48 <= c <= 57:
+                mantissa = mantissa * 10 + (c - 48)
+                if mantissa > _MAX_MANTISSA:
+                    return w, line + 1, _OTHER
+                digits += 1
+                if dot:
+                    decimals += 1
+            elif c == 46:  # '.'
+                if dot:
+                    return w, line + 1, _OTHER
+                dot = True
+            else:
+                break
+            i += 1
+        if digits == 0 or decimals > 22:
+            return w, line + 1, _OTHER
+        v = mantissa / pow10[decimals]
+        values[w] = -v if negative else v
+        lines[w] = line
+        w += 1
+    return w, line + 1, _OK
+
+
+_COMPILED: list = []
+
+
+def _compiled():
+    """(clean, scan) compiled by numba (cached on disk), or None when numba is not installed."""
+    if not _COMPILED:
+        try:
+            import numba
+        except ImportError:
+            _COMPILED.append(None)
+        else:
+            compile_ = numba.njit(cache=True, nogil=True)
+            _COMPILED.append((compile_(_clean), compile_(_scan)))
+    return _COMPILED[0]
+
+
+def clean_text(raw: bytes):
+    """``(cleaned bytes, newlines, flags)`` of a program's UTF-8 bytes, or None (see the module).
+
+    Parameters
+    ----------
+    raw : bytes
+        The program text (newlines only, no carriage returns), UTF-8 encoded.
+
+    Returns
+    -------
+    tuple or None
+        The bytes :meth:`trajgen.gcode.parser._Parser._cleaned` gives (one line per source
+        line), their number of newlines and the bits ``FRAMING_PERCENT``, ``BLOCK_DELETE`` and
+        ``LANGUAGE_IN_DROPPED`` of the lines whose text it dropped; None
+        when the program is short, numba is not installed, or the program has a construct that
+        only the parser's passes clean.
+    """
+    if len(raw) < MIN_BYTES or (passes := _compiled()) is None:
+        return None
+    out = np.empty(len(raw), dtype=np.uint8)
+    n, newlines, flags, status = passes[0](np.frombuffer(raw, dtype=np.uint8), out)
+    if status != _OK:
+        return None
+    return out[:n].tobytes(), int(newlines), int(flags)
+
+
+def read_words(data: bytes):
+    """``(letters, values, line of each word, number of lines)`` of a cleaned chunk, or None.
+
+    Parameters
+    ----------
+    data : bytes
+        Upper-case program lines without blanks or comments, joined by newlines.
+
+    Returns
+    -------
+    tuple or None
+        ``letters`` (uint8 codes), ``values`` (float64, program units), ``line`` (int64,
+        0-based line of each word in ``data``) and the number of lines: the arrays of
+        :meth:`trajgen.gcode.parser._Parser.words`, bit for bit; None when the chunk is short,
+        numba is not installed, or the chunk has a line or a number the compiled loop leaves
+        to the parser's passes.
+    """
+    if len(data) < MIN_BYTES or (passes := _compiled()) is None:
+        return None
+    size = len(data) // 2 + 1  # a word takes at least two bytes
+    letters = np.empty(size, dtype=np.uint8)
+    values = np.empty(size, dtype=np.float64)
+    lines = np.empty(size, dtype=np.int64)
+    w, n_lines, status = passes[1](np.frombuffer(data, dtype=np.uint8), _POW10, letters, values,
+                                   lines)
+    if status != _OK:
+        return None
+    return letters[:w], values[:w], lines[:w], n_lines
