@@ -211,3 +211,21 @@ def test_corpus_program_is_the_same_with_and_without_the_compiled_passes(path, m
         assert fast == slow
     else:
         _assert_same_program(fast, slow)
+
+
+def test_move_arrays_grow_when_later_chunks_are_denser(monkeypatch):
+    """The first chunk (comments) predicts few moves; the arrays grow and the moves stay."""
+    text = "G21 G90\n" + "(setup comment line)\n" * 2000 + cam_like_program(6000, seed=7)
+    whole = parse(text)
+    monkeypatch.setattr(g, "_CHUNK_BYTES", 2048)
+    rooms = []
+    add = g._Moves.add
+
+    def spy(self, part, chunk_bytes):
+        add(self, part, chunk_bytes)
+        rooms.append(len(self.out["kind"]))
+
+    monkeypatch.setattr(g._Moves, "add", spy)
+    chunked = parse(text)
+    assert rooms[-1] > rooms[0]  # it grew
+    _assert_same_program(whole, chunked)

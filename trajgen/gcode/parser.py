@@ -261,6 +261,49 @@ def _remap(err: GCodeError, line_map, lowered, source_raw) -> GCodeError:
     return GCodeError(line, col, err.msg)
 
 
+class _Moves:
+    """The move arrays of a program, filled chunk by chunk in place (no copy at the end).
+
+    Room is reserved for the moves the first chunk's density predicts (at most one a line) and
+    grows by reallocation when a later chunk needs more.
+    """
+
+    def __init__(self, data: bytes, max_moves: int):
+        self.bytes, self.max = len(data), max_moves
+        self.out: dict[str, np.ndarray] = {}
+        self.size = 0
+
+    def done(self) -> list[dict]:
+        """The moves so far as one part (views that :meth:`_Parser.interpret` may amend)."""
+        if not self.size:
+            return []
+        return [{k: v[:self.size] for k, v in self.out.items()}]
+
+    def add(self, part: dict, chunk_bytes: int) -> None:
+        n = len(part["kind"])
+        if not self.out:
+            guess = int(1.25 * n * self.bytes / max(chunk_bytes, 1)) + 1024
+            room = min(self.max, max(guess, n))
+            self.out = {k: np.empty((room,) + v.shape[1:], v.dtype) for k, v in part.items()}
+        room = len(self.out["kind"])
+        if self.size + n > room:  # rare: a copy
+            room = min(self.max, max(2 * room, self.size + n))
+            for k, v in self.out.items():
+                self.out[k] = np.empty((room,) + v.shape[1:], v.dtype)
+                self.out[k][:self.size] = v[:self.size]
+        for k, v in part.items():
+            self.out[k][self.size:self.size + n] = v
+        self.size += n
+
+    def arrays(self) -> dict:
+        """The arrays, cut to the moves (a reallocation that shrinks: no copy).
+
+        No view of them is alive here (:meth:`done` hands out views for one chunk only)."""
+        for v in self.out.values():
+            v.resize((self.size,) + v.shape[1:], refcheck=False)
+        return self.out
+
+
 class _Parser:
     """Whole-file passes; see the module docstring."""
 
@@ -353,7 +396,7 @@ class _Parser:
         else:
             self.notes["no program end (M2 or M30): the program ends at the last line"] = None
         state = _ModalState()
-        parts = []
+        moves = _Moves(data, self._newlines + 1)
         offset = 0
         for chunk in _chunks(data, _CHUNK_BYTES):
             self.offset = offset
@@ -364,14 +407,14 @@ class _Parser:
                     line0 = offset + local
                     raise self._earliest(line0, lambda: self._lexical_error(line0))
                 words = self.words(chunk)
-            parts.append(self.interpret(words, state, parts))
+            moves.add(self.interpret(words, state, moves.done()), len(chunk))
             offset += words[3]
         self.offset = 0
         if not state.units_given and state.xyz_given:
             self.notes["no G20/G21: millimetres assumed"] = None
         if np.any(state.first_position != 0):
             self.notes["start position taken from the first coordinates of each axis"] = None
-        program = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+        program = moves.arrays()
         program.update(notes=tuple(sorted(self.notes)), lines=self._newlines + 1)
         return program
 
