@@ -10,6 +10,10 @@ set), G92 / G92.1, G43 tool lengths, G28 and canned cycles G81 / G83 but no O-wo
 the sequential front end (:mod:`trajgen.gcode.canon`) and its short paths (target: at least 1x
 gcodeparser). Both ratios are measured in the same run, with the load average printed, on the
 wall clock and on CPU time (the machine's load moves the first, hardly the second).
+
+Each figure is the best of a few runs in one process: the first run of the plain program (27 MB,
+over ``fastscan.COLD_MIN_BYTES``) loads the compiled byte passes (about 1 s of CPU once), the
+best run is the steady state a batch or a long session sees.
 """
 
 from __future__ import annotations
@@ -85,6 +89,11 @@ def main(n_lines: int = 1_000_000) -> None:
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"  peak memory of trajgen.parse (numpy + Python allocations): {peak / 2**20:.0f} MiB "
           f"(target < 1024 MiB); process max RSS {rss:.0f} MiB")
+    from trajgen.gcode import fastscan
+
+    compiled = bool(fastscan._COMPILED and fastscan._COMPILED[0])
+    print("  byte passes: " + ("compiled (numba; trajgen.gcode.fastscan)" if compiled else
+                               "numpy (numba not installed)"))
     del text
     setup = _setup()
     offsets = offsets_program(n_lines)

@@ -229,3 +229,12 @@ def test_move_arrays_grow_when_later_chunks_are_denser(monkeypatch):
     chunked = parse(text)
     assert rooms[-1] > rooms[0]  # it grew
     _assert_same_program(whole, chunked)
+
+
+def test_a_cold_process_loads_the_compiled_passes_only_for_a_long_program(monkeypatch):
+    monkeypatch.setattr(fastscan, "_COMPILED", [])  # as in a process that has not loaded them
+    data = b"G1X1.5\n" * 100_000
+    assert fastscan.read_words(data) is None and fastscan.clean_text(data) is None
+    assert fastscan._COMPILED == []  # numba not even imported for it
+    assert fastscan.read_words(data, program_bytes=fastscan.COLD_MIN_BYTES) is not None
+    assert fastscan.clean_text(data) is not None  # loaded now: the short threshold holds

@@ -7,7 +7,10 @@ each is one loop over the bytes, compiled by numba. They are short cuts only: wh
 does not read exactly as those passes do (a malformed line or comment, an O word, a bracket
 expression, a number with more than 15 significant digits or more than 22 decimals) it hands
 back (None), and the caller takes the passes, which explain the error or read the construct.
-Without numba, or on a program shorter than :data:`MIN_BYTES`, the passes run as before.
+Without numba, or on a program shorter than :data:`MIN_BYTES`, the passes run as before; so
+they do, until the loops are loaded, on a program shorter than :data:`COLD_MIN_BYTES` (importing
+numba and loading the compiled loops from its disk cache costs about 1 s of CPU once per process,
+which a program of 25 MB or so pays back: they save about 25 ms a MB).
 
 A value is read as an exact integer mantissa ``m`` (at most 2**53) over an exact power of ten
 ``10**k`` (``k <= 22``); one IEEE division of two exact doubles is correctly rounded, so it is
@@ -19,12 +22,15 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["BLOCK_DELETE", "FRAMING_PERCENT", "LANGUAGE_IN_DROPPED", "MIN_BYTES", "clean_text",
-           "read_words"]
+__all__ = ["BLOCK_DELETE", "COLD_MIN_BYTES", "FRAMING_PERCENT", "LANGUAGE_IN_DROPPED", "MIN_BYTES",
+           "clean_text", "read_words"]
 
-#: Programs (and chunks) shorter than this take the parser's own passes: importing numba and
-#: loading the compiled loops from its cache costs more than they save on a small program.
+#: Programs (and chunks) shorter than this take the parser's own passes (the compiled loops'
+#: call overhead and the arrays sized for the worst case do not pay on a short one).
 MIN_BYTES = 1 << 18
+#: Before the compiled loops are loaded in this process, only a program at least this long
+#: (bytes) loads them: it pays back the one-off cost of importing numba and loading them.
+COLD_MIN_BYTES = 24 << 20
 
 _OK, _OTHER = 0, 1
 #: bits of the flags :func:`clean_text` returns: a '%' framing line, a '/' block-deleted line,
@@ -152,6 +158,14 @@ def _scan(data, pow10, letters, values, lines):
 _COMPILED: list = []
 
 
+def _passes(n_bytes: int, program_bytes: int):
+    """The compiled loops for a piece of ``n_bytes`` of a program of ``program_bytes``, or None
+    where the parser's passes are the faster choice (see :data:`COLD_MIN_BYTES`)."""
+    if n_bytes < MIN_BYTES or (not _COMPILED and program_bytes < COLD_MIN_BYTES):
+        return None
+    return _compiled()
+
+
 def _compiled():
     """(clean, scan) compiled by numba (cached on disk), or None when numba is not installed."""
     if not _COMPILED:
@@ -182,7 +196,7 @@ def clean_text(raw: bytes):
         when the program is short, numba is not installed, or the program has a construct that
         only the parser's passes clean.
     """
-    if len(raw) < MIN_BYTES or (passes := _compiled()) is None:
+    if (passes := _passes(len(raw), len(raw))) is None:
         return None
     out = np.empty(len(raw), dtype=np.uint8)
     n, newlines, flags, status = passes[0](np.frombuffer(raw, dtype=np.uint8), out)
@@ -191,13 +205,15 @@ def clean_text(raw: bytes):
     return out[:n].tobytes(), int(newlines), int(flags)
 
 
-def read_words(data: bytes):
+def read_words(data: bytes, program_bytes: int = 0):
     """``(letters, values, line of each word, number of lines)`` of a cleaned chunk, or None.
 
     Parameters
     ----------
     data : bytes
         Upper-case program lines without blanks or comments, joined by newlines.
+    program_bytes : int, optional
+        The length of the whole program (the choice of :data:`COLD_MIN_BYTES` is made on it).
 
     Returns
     -------
@@ -208,7 +224,7 @@ def read_words(data: bytes):
         numba is not installed, or the chunk has a line or a number the compiled loop leaves
         to the parser's passes.
     """
-    if len(data) < MIN_BYTES or (passes := _compiled()) is None:
+    if (passes := _passes(len(data), max(program_bytes, len(data)))) is None:
         return None
     size = len(data) // 2 + 1  # a word takes at least two bytes
     letters = np.empty(size, dtype=np.uint8)

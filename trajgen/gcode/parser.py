@@ -400,7 +400,7 @@ class _Parser:
         offset = 0
         for chunk in _chunks(data, _CHUNK_BYTES):
             self.offset = offset
-            words = read_words(chunk)  # the compiled pass; None: the numpy passes below
+            words = read_words(chunk, len(data))  # compiled; None: the numpy passes below
             if words is None:
                 local = _first_bad_line(chunk, _byte_classes(chunk))
                 if local is not None:
