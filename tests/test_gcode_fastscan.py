@@ -9,7 +9,6 @@ them must be the same Program, or fail with the same error, as without them.
 from __future__ import annotations
 
 import os
-import re
 import sys
 from dataclasses import fields
 from pathlib import Path
@@ -58,6 +57,7 @@ def _assert_same_words(a, b):
 
 
 def _in_fast_path(number: str) -> bool:
+    """Whether Clinger's fast path reads ``number`` (else it goes to strtod in one batch)."""
     digits = number.lstrip("+-")
     whole, _, decimals = digits.partition(".")
     return int(whole + decimals or "0") <= 1 << 53 and len(decimals) <= 22
@@ -82,27 +82,23 @@ def _settings(n: int):
 def test_values_are_bit_for_bit_what_strtod_gives(compiled, nums):
     data = "\n".join(f"X{n}" for n in nums).encode()
     fast = fastscan.read_words(data)
-    if all(_in_fast_path(n) for n in nums):
-        assert fast is not None  # the short cut must not hand back what it can read
-        expected = np.array([float(n) for n in nums])
-        assert np.array_equal(fast[1].view(np.int64), expected.view(np.int64))
-        _assert_same_words(fast, _numpy_words(data))
-    else:
-        assert fast is None
+    assert fast is not None  # every well-formed number is read, in the fast path or not
+    expected = np.array([float(n) for n in nums])
+    assert np.array_equal(fast[1].view(np.int64), expected.view(np.int64))
+    _assert_same_words(fast, _numpy_words(data))
 
 
 def test_values_at_the_edges_of_the_fast_path(compiled):
     edge = ["9007199254740992", "9007199254740993", "0.0000000000000000000001",
             "0.00000000000000000000001", "-0", "-0.0", "+.5", "1.", "0.1", "0.3", "123456.789012",
-            "4503599627370497.5", "000000000000000000000000012.5"]
-    for n in edge:
-        data = f"X{n}".encode()
-        fast = fastscan.read_words(data)
-        if _in_fast_path(n):
-            assert fast is not None, n
-            assert fast[1].view(np.int64)[0] == np.array([float(n)]).view(np.int64)[0], n
-        else:
-            assert fast is None, n
+            "4503599627370497.5", "000000000000000000000000012.5", "46.406499999999994",
+            "-1.8119999999999994", "9" * 400, "-" + "9" * 400 + ".5"]
+    assert {_in_fast_path(n) for n in edge} == {True, False}
+    data = "".join(f"X{n}" for n in edge).encode()
+    fast = fastscan.read_words(data)
+    expected = np.array([float(n) for n in edge])  # the last two: inf, -inf
+    assert np.array_equal(fast[1].view(np.int64), expected.view(np.int64))
+    _assert_same_words(fast, _numpy_words(data))
 
 
 _LINE_BYTES = st.sampled_from(list("GXYZIJFMN0123456789.+-") + ["\n", "e", "#", " ", "\xff"])
@@ -115,10 +111,8 @@ def test_words_agree_with_the_numpy_passes_or_hand_back(compiled, text):
     fast, slow = fastscan.read_words(data), _numpy_words(data)
     if slow is None:
         assert fast is None  # a malformed line is left to the passes that explain it
-    elif fast is not None:
+    else:
         _assert_same_words(fast, slow)
-    else:  # only a number outside the exact path is handed back
-        assert not all(_in_fast_path(n) for n in re.findall(r"[0-9.]+", text))
 
 
 _TEXT_BYTES = st.sampled_from(list("G1X-2.5Y(;)%/ \t\fOo[#\n") + ["ab", "\n%", "\n/", "é"])

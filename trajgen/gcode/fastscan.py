@@ -5,8 +5,8 @@ The parser's own passes (:meth:`trajgen.gcode.parser._Parser._cleaned` and
 take about a dozen ``bytes.translate``, regular-expression and numpy passes over the text. Here
 each is one loop over the bytes, compiled by numba. They are short cuts only: whatever a loop
 does not read exactly as those passes do (a malformed line or comment, an O word, a bracket
-expression, a number with more than 15 significant digits or more than 22 decimals) it hands
-back (None), and the caller takes the passes, which explain the error or read the construct.
+expression) it hands back (None), and the caller takes the passes, which explain the error or
+read the construct.
 Without numba, or on a program shorter than :data:`MIN_BYTES`, the passes run as before; so
 they do, until the loops are loaded, on a program shorter than :data:`COLD_MIN_BYTES` (importing
 numba and loading the compiled loops from its disk cache costs about 1 s of CPU once per process,
@@ -16,6 +16,8 @@ A value is read as an exact integer mantissa ``m`` (at most 2**53) over an exact
 ``10**k`` (``k <= 22``); one IEEE division of two exact doubles is correctly rounded, so it is
 the double nearest to the decimal, bit for bit what ``strtod`` (and ``numpy.fromstring``) gives
 (Clinger's fast path: W. D. Clinger, "How to read floating point numbers accurately", PLDI 1990).
+The few numbers outside it (more than 15 significant digits, such as the 17 of a lowered line's
+``repr``, or more than 22 decimals) are collected and read by ``numpy.fromstring`` in one call.
 """
 
 from __future__ import annotations
@@ -102,16 +104,21 @@ def _clean(src, out):
     return j, newlines, flags, _OK
 
 
-def _scan(data, pow10, letters, values, lines):
-    """Fill the word arrays from ``data`` (uint8: cleaned bytes); return (words, lines, status).
+def _scan(data, pow10, letters, values, lines, hard, hard_text):
+    """Fill the word arrays from ``data`` (uint8: cleaned bytes).
 
-    ``status`` is ``_OTHER`` where a line is not ``(letter [+-] number)*`` or a number is outside
-    the exact fast path; the arrays are then incomplete and the caller reads the chunk otherwise.
+    Returns ``(words, lines, hard numbers, their text's length, status)``. A number outside the
+    exact fast path gets its word's index in ``hard`` and its text, blank-separated, in
+    ``hard_text``, for ``strtod`` to read. ``status`` is ``_OTHER`` where a line is not
+    ``(letter [+-] number)*``; the arrays are then incomplete and the caller reads the chunk
+    otherwise.
     """
     n = data.shape[0]
     i = 0
     w = 0
     line = 0
+    n_hard = 0
+    t = 0
     while i < n:
         b = data[i]
         if b == 10:  # newline
@@ -119,9 +126,10 @@ def _scan(data, pow10, letters, values, lines):
             i += 1
             continue
         if b < 65 or b > 90:  # not a letter A-Z where a word must start
-            return w, line + 1, _OTHER
+            return w, line + 1, n_hard, t, _OTHER
         letters[w] = b
         i += 1
+        start = i
         negative = False
         if i < n and (data[i] == 43 or data[i] == 45):  # + -
             negative = data[i] == 45
@@ -130,29 +138,39 @@ def _scan(data, pow10, letters, values, lines):
         digits = 0
         decimals = 0
         dot = False
+        exact = True
         while i < n:
             c = data[i]
             if 48 <= c <= 57:
-                mantissa = mantissa * 10 + (c - 48)
-                if mantissa > _MAX_MANTISSA:
-                    return w, line + 1, _OTHER
+                if exact:
+                    mantissa = mantissa * 10 + (c - 48)
+                    exact = mantissa <= _MAX_MANTISSA
                 digits += 1
                 if dot:
                     decimals += 1
             elif c == 46:  # '.'
                 if dot:
-                    return w, line + 1, _OTHER
+                    return w, line + 1, n_hard, t, _OTHER
                 dot = True
             else:
                 break
             i += 1
-        if digits == 0 or decimals > 22:
-            return w, line + 1, _OTHER
-        v = mantissa / pow10[decimals]
-        values[w] = -v if negative else v
+        if digits == 0:
+            return w, line + 1, n_hard, t, _OTHER
+        if exact and decimals <= 22:
+            v = mantissa / pow10[decimals]
+            values[w] = -v if negative else v
+        else:
+            hard[n_hard] = w
+            n_hard += 1
+            for k in range(start, i):
+                hard_text[t] = data[k]
+                t += 1
+            hard_text[t] = 32
+            t += 1
         lines[w] = line
         w += 1
-    return w, line + 1, _OK
+    return w, line + 1, n_hard, t, _OK
 
 
 _COMPILED: list = []
@@ -221,8 +239,8 @@ def read_words(data: bytes, program_bytes: int = 0):
         ``letters`` (uint8 codes), ``values`` (float64, program units), ``line`` (int64,
         0-based line of each word in ``data``) and the number of lines: the arrays of
         :meth:`trajgen.gcode.parser._Parser.words`, bit for bit; None when the chunk is short,
-        numba is not installed, or the chunk has a line or a number the compiled loop leaves
-        to the parser's passes.
+        numba is not installed, or a line is not ``(letter [+-] number)*`` (the parser's
+        passes explain it).
     """
     if (passes := _passes(len(data), max(program_bytes, len(data)))) is None:
         return None
@@ -230,8 +248,12 @@ def read_words(data: bytes, program_bytes: int = 0):
     letters = np.empty(size, dtype=np.uint8)
     values = np.empty(size, dtype=np.float64)
     lines = np.empty(size, dtype=np.int64)
-    w, n_lines, status = passes[1](np.frombuffer(data, dtype=np.uint8), _POW10, letters, values,
-                                   lines)
+    hard = np.empty(size, dtype=np.int64)
+    hard_text = np.empty(len(data) + 1, dtype=np.uint8)  # pages touched only where written
+    w, n_lines, n_hard, t, status = passes[1](np.frombuffer(data, dtype=np.uint8), _POW10,
+                                              letters, values, lines, hard, hard_text)
     if status != _OK:
         return None
+    if n_hard:  # the numbers outside the fast path, read as the parser's passes read them
+        values[hard[:n_hard]] = np.fromstring(hard_text[:t].tobytes(), sep=" ")  # noqa: NPY201
     return letters[:w], values[:w], lines[:w], n_lines
