@@ -5,7 +5,10 @@ whitespace and check that every line is a sequence of words, numpy extracts the 
 the modal state (motion, plane, units, distance modes, feed) from line to line by forward fills
 and cumulative sums. No Python loop runs per word or per line; the only per-line code is the exact
 lexer of :mod:`trajgen.gcode.lexer`, run on a line that has an error (to explain it with a column)
-or on the rare line with a bracket expression.
+or on the rare line with a bracket expression. On a long program the byte-level passes (cleaning,
+the line-shape check and the word reading) run as compiled loops instead
+(:mod:`trajgen.gcode.fastscan`, numba), with the same bytes and arrays bit for bit; the moves
+of the chunks are written in place into the program's arrays (:class:`_Moves`).
 
 A program that uses a construct whose state only a line-by-line reading carries (work offsets,
 G10, G92, G52, G53, G28 / G30, tool length offsets with a tool table, canned cycles, polar
