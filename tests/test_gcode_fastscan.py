@@ -115,6 +115,29 @@ def test_words_agree_with_the_numpy_passes_or_hand_back(compiled, text):
         _assert_same_words(fast, slow)
 
 
+_WORD_LINES = st.lists(st.lists(st.tuples(st.sampled_from("GXYZIJKFPQNSMT"),
+                                           st.integers(-5000, 5000)), max_size=6), max_size=30)
+
+
+@_settings(300)
+@given(_WORD_LINES)
+def test_spreading_words_over_lines_agrees_with_the_numpy_passes(compiled, lines):
+    data = "\n".join("".join(f"{c}{v / 100}" for c, v in ln) for ln in lines).encode()
+    words = fastscan.read_words(data)
+    letters, values, wline, n_lines = words
+    lidx = g._LETTER_LUT[letters]
+    single = ~((letters == ord("G")) | (letters == ord("M"))) & g._KNOWN_LETTER[letters]
+    parser = g._Parser("")
+    P1, V1, first1 = parser._spread(lidx, single, wline, values, n_lines)
+    P2, V2, first2 = parser._spread_compiled(lidx, single, wline, values, n_lines)
+    assert first1 == first2
+    assert P1.keys() == P2.keys()
+    for c in P1:
+        assert np.array_equal(P1[c], P2[c]) and P1[c].dtype == P2[c].dtype, c
+        if first1 < 0:  # with a repeat the parser raises before reading any value
+            assert np.array_equal(V1[c].view(np.int64), V2[c].view(np.int64)), c
+
+
 _TEXT_BYTES = st.sampled_from(list("G1X-2.5Y(;)%/ \t\fOo[#\n") + ["ab", "\n%", "\n/", "é"])
 
 
@@ -164,7 +187,7 @@ def _both(source, monkeypatch, **kw):
 @pytest.mark.parametrize("bad", [
     "G1 X1.2.3 F10", "G1 X. F10", "G1 X- F10", "G1 X--1 F10", "G1 X1 (unclosed\n",
     "G1 X1 (a (b) c)", "G1 X1 F10 Y1e5", "G1 X1 F10\nG1 X99999999999999999999999", "G1 X1 F10 #1",
-    "G1 X1 F10 ]", "G1 X1 F10 Q", "G1 X+", "G1 X1 F\xe9", "G1 X1 F10\nG1 X2 X3", "G5 X1",
+    "G1 X1 F10 ]", "G1 X1 F10 Q", "G1 Y1 X2 Y3 X4 F1", "G1 X1 F1\nM3 S1 S2 T1 T2", "G1 X+", "G1 X1 F\xe9", "G1 X1 F10\nG1 X2 X3", "G5 X1",
     "G1 X0.00000000000000000000000001 F10", "G1 X9007199254740993 F1", "O100\nG1 X1 F1",
 ])
 def test_malformed_programs_fail_with_the_same_error(bad, monkeypatch):

@@ -173,6 +173,42 @@ def _scan(data, pow10, letters, values, lines, hard, hard_text):
     return w, line + 1, n_hard, t, _OK
 
 
+def _spread(lidx, single, wline, values, n_letters, n_lines):
+    """Per-line presence and value of each single letter; return (row, present, value, line).
+
+    ``row[i]`` is the row of letter ``i`` in ``present`` / ``value`` (-1: not in the chunk);
+    ``line`` is the first line where a letter repeats (-1: none). A repeated letter's last
+    value is kept, as numpy's fancy assignment keeps it.
+    """
+    row = np.full(n_letters, -1, dtype=np.int64)
+    for w in range(lidx.shape[0]):
+        if single[w]:
+            row[lidx[w]] = 0
+    k = 0
+    for i in range(n_letters):
+        if row[i] == 0:
+            row[i] = k
+            k += 1
+    present = np.zeros((k, n_lines), dtype=np.bool_)
+    value = np.full((k, n_lines), np.nan)
+    repeat = -1
+    for w in range(lidx.shape[0]):
+        if single[w]:
+            r = row[lidx[w]]
+            ln = wline[w]
+            if present[r, ln] and repeat < 0:
+                repeat = ln
+            present[r, ln] = True
+            value[r, ln] = values[w]
+    return row, present, value, repeat
+
+
+def spread(lidx, single, wline, values, n_letters: int, n_lines: int):
+    """:func:`_spread` compiled: for :meth:`trajgen.gcode.parser._Parser.interpret`, on the
+    words :func:`read_words` read (so only once the compiled loops are loaded)."""
+    return _compiled()[2](lidx, single, wline, values, n_letters, n_lines)
+
+
 _COMPILED: list = []
 
 
@@ -185,7 +221,7 @@ def _passes(n_bytes: int, program_bytes: int):
 
 
 def _compiled():
-    """(clean, scan) compiled by numba (cached on disk), or None when numba is not installed."""
+    """(clean, scan, spread) compiled by numba (cached on disk), or None when numba is not installed."""
     if not _COMPILED:
         try:
             import numba
@@ -193,7 +229,7 @@ def _compiled():
             _COMPILED.append(None)
         else:
             compile_ = numba.njit(cache=True, nogil=True)
-            _COMPILED.append((compile_(_clean), compile_(_scan)))
+            _COMPILED.append((compile_(_clean), compile_(_scan), compile_(_spread)))
     return _COMPILED[0]
 
 

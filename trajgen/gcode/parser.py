@@ -58,7 +58,7 @@ from .codes import (
 )
 from .collect import ErrorCollector, Priority
 from .fastscan import (
-    BLOCK_DELETE, FRAMING_PERCENT, LANGUAGE_IN_DROPPED, clean_text, read_words,
+    BLOCK_DELETE, FRAMING_PERCENT, LANGUAGE_IN_DROPPED, clean_text, read_words, spread,
 )
 from .lexer import column_of, format_number, lex_line
 from .modal import _chunks, _ffill, _last_index, _ModalState
@@ -404,13 +404,14 @@ class _Parser:
         for chunk in _chunks(data, _CHUNK_BYTES):
             self.offset = offset
             words = read_words(chunk, len(data))  # compiled; None: the numpy passes below
+            compiled = words is not None
             if words is None:
                 local = _first_bad_line(chunk, _byte_classes(chunk))
                 if local is not None:
                     line0 = offset + local
                     raise self._earliest(line0, lambda: self._lexical_error(line0))
                 words = self.words(chunk)
-            moves.add(self.interpret(words, state, moves.done()), len(chunk))
+            moves.add(self.interpret(words, state, moves.done(), compiled), len(chunk))
             offset += words[3]
         self.offset = 0
         if not state.units_given and state.xyz_given:
@@ -468,9 +469,11 @@ class _Parser:
             raise self._earliest(line0 + self.offset, make)
 
     # ------------------------------------------------------------------ interpretation
-    def interpret(self, words: tuple, state: "_ModalState", done: list[dict]) -> dict:
+    def interpret(self, words: tuple, state: "_ModalState", done: list[dict],
+                  compiled: bool = False) -> dict:
         """Moves of one chunk of lines (its :meth:`words`), continuing the modal ``state`` of
-        the chunks ``done``."""
+        the chunks ``done``; ``compiled``: the words came from the compiled loops, which then
+        spread them over the lines too."""
         letters, values, wline, n_lines = words
         errors = ErrorCollector()
 
@@ -496,46 +499,20 @@ class _Parser:
         is_m = letters == ord("M")
         single = ~(is_g | is_m) & known
 
-        # repeated words (G and M may repeat; their modal groups are checked below): a line
-        # repeats a letter where the sum of the letters' bits differs from their OR
-        sl = wline[single]
-        bits = np.left_shift(np.int64(1), lidx[single].astype(np.int64))
-        if sl.size:
-            starts = np.flatnonzero(np.concatenate(([True], sl[1:] != sl[:-1])))
-            repeat = np.add.reduceat(bits, starts) != np.bitwise_or.reduceat(bits, starts)
-            if np.any(repeat):
-                j = int(np.argmax(repeat))
-                first = int(sl[starts[j]])
-                seg = lidx[single][starts[j]:(starts[j + 1] if j + 1 < len(starts) else None)]
-                counts = np.bincount(seg, minlength=len(_USED))
-                ch = _USED[int(np.argmax(counts > 1))]
-                errors.append((first, Priority.REPEATED_WORD,
-                               lambda first=first, ch=ch: self.error_at(
-                    first, ch, f"repeated word: {ch} appears twice on the line", nth=1)))
-
+        # repeated words (G and M may repeat; their modal groups are checked below) and the
         # per-line values of the single letters (only the letters the program uses)
-        P: dict[str, np.ndarray] = {}
-        V: dict[str, np.ndarray] = {}
-        absent_p = np.zeros(n_lines, dtype=bool)
-        absent_v = np.full(n_lines, np.nan)
-        absent_p.flags.writeable = False
-        absent_v.flags.writeable = False
-        si = lidx[single]
-        by_letter = np.argsort(si, kind="stable")
-        bounds = np.concatenate(([0], np.cumsum(np.bincount(si, minlength=len(_USED)))))
-        sv = values[single][by_letter]
-        sl_sorted = sl[by_letter]
-        for c in _USED:
-            i = _LETTER_INDEX[c]
-            lo, hi = bounds[i], bounds[i + 1]
-            if c in "GM" or lo == hi:
-                P[c], V[c] = absent_p, absent_v
-                continue
-            pc = np.zeros(n_lines, dtype=bool)
-            vc = np.full(n_lines, np.nan)
-            pc[sl_sorted[lo:hi]] = True
-            vc[sl_sorted[lo:hi]] = sv[lo:hi]
-            P[c], V[c] = pc, vc
+        if compiled:
+            P, V, first = self._spread_compiled(lidx, single, wline, values, n_lines)
+        else:
+            P, V, first = self._spread(lidx, single, wline, values, n_lines)
+        absent_p = P["G"]  # G and M are never single letters: they hold the shared absent arrays
+        if first >= 0:
+            seg = lidx[single & (wline == first)]
+            counts = np.bincount(seg, minlength=len(_USED))
+            ch = _USED[int(np.argmax(counts > 1))]
+            errors.append((first, Priority.REPEATED_WORD,
+                           lambda first=first, ch=ch: self.error_at(
+                first, ch, f"repeated word: {ch} appears twice on the line", nth=1)))
 
         # G codes
         gv = values[is_g]
@@ -794,6 +771,61 @@ class _Parser:
             line=(mlines + 1 + self.offset).astype(np.int32), exact_stop=exact_stop,
             blend_tol=tol[mlines], blend_q=tq[mlines], pause=pause,
         )
+
+    @staticmethod
+    def _absent(n_lines: int):
+        absent_p = np.zeros(n_lines, dtype=bool)
+        absent_v = np.full(n_lines, np.nan)
+        absent_p.flags.writeable = False
+        absent_v.flags.writeable = False
+        return absent_p, absent_v
+
+    def _spread(self, lidx, single, wline, values, n_lines):
+        """``(P, V, first line with a repeated letter or -1)``: per letter of ``_USED``, whether
+        each line has it and its value there (NaN where absent)."""
+        # a line repeats a letter where the sum of the letters' bits differs from their OR
+        sl = wline[single]
+        bits = np.left_shift(np.int64(1), lidx[single].astype(np.int64))
+        first = -1
+        if sl.size:
+            starts = np.flatnonzero(np.concatenate(([True], sl[1:] != sl[:-1])))
+            repeat = np.add.reduceat(bits, starts) != np.bitwise_or.reduceat(bits, starts)
+            if np.any(repeat):
+                first = int(sl[starts[int(np.argmax(repeat))]])
+        P: dict[str, np.ndarray] = {}
+        V: dict[str, np.ndarray] = {}
+        absent_p, absent_v = self._absent(n_lines)
+        si = lidx[single]
+        by_letter = np.argsort(si, kind="stable")
+        bounds = np.concatenate(([0], np.cumsum(np.bincount(si, minlength=len(_USED)))))
+        sv = values[single][by_letter]
+        sl_sorted = sl[by_letter]
+        for c in _USED:
+            i = _LETTER_INDEX[c]
+            lo, hi = bounds[i], bounds[i + 1]
+            if c in "GM" or lo == hi:
+                P[c], V[c] = absent_p, absent_v
+                continue
+            pc = np.zeros(n_lines, dtype=bool)
+            vc = np.full(n_lines, np.nan)
+            pc[sl_sorted[lo:hi]] = True
+            vc[sl_sorted[lo:hi]] = sv[lo:hi]
+            P[c], V[c] = pc, vc
+        return P, V, first
+
+    def _spread_compiled(self, lidx, single, wline, values, n_lines):
+        """:meth:`_spread` by one compiled loop (:func:`~trajgen.gcode.fastscan.spread`)."""
+        row, present, value, first = spread(lidx, single, wline, values, len(_USED), n_lines)
+        absent_p, absent_v = self._absent(n_lines)
+        P: dict[str, np.ndarray] = {}
+        V: dict[str, np.ndarray] = {}
+        for c in _USED:
+            r = int(row[_LETTER_INDEX[c]])
+            if c in "GM" or r < 0:
+                P[c], V[c] = absent_p, absent_v
+            else:
+                P[c], V[c] = present[r], value[r]
+        return P, V, int(first)
 
     def _pauses(self, ml, m_int, mlines, done) -> np.ndarray:
         """Per move: the M code of the pause after it (-1 none); see ``Program.pause``.
