@@ -5,7 +5,10 @@ whitespace and check that every line is a sequence of words, numpy extracts the 
 the modal state (motion, plane, units, distance modes, feed) from line to line by forward fills
 and cumulative sums. No Python loop runs per word or per line; the only per-line code is the exact
 lexer of :mod:`trajgen.gcode.lexer`, run on a line that has an error (to explain it with a column)
-or on the rare line with a bracket expression.
+or on the rare line with a bracket expression. On a long program the byte-level passes (cleaning,
+the line-shape check and the word reading) run as compiled loops instead
+(:mod:`trajgen.gcode.fastscan`, numba), with the same bytes and arrays bit for bit; the moves
+of the chunks are written in place into the program's arrays (:class:`_Moves`).
 
 A program that uses a construct whose state only a line-by-line reading carries (work offsets,
 G10, G92, G52, G53, G28 / G30, tool length offsets with a tool table, canned cycles, polar
@@ -54,6 +57,9 @@ from .codes import (
     _M_GROUP_LUT, _UNKNOWN_LETTERS, _USED, SEQUENTIAL,
 )
 from .collect import ErrorCollector, Priority
+from .fastscan import (
+    BLOCK_DELETE, FRAMING_PERCENT, LANGUAGE_IN_DROPPED, clean_text, read_words, spread,
+)
 from .lexer import column_of, format_number, lex_line
 from .modal import _chunks, _ffill, _last_index, _ModalState
 from .program import (
@@ -190,7 +196,7 @@ def _language_expansion(text: str, display: str):
 def _parse_text(text: str, display: str, setup: MachineSetup, setup_given: bool) -> dict:
     """The program dict of ``text``: vectorised passes, after the sequential ones it needs."""
     parser = _Parser(text, detect=_DETECT_SETUP if setup_given else _DETECT)
-    expanded = _language_expansion(parser.text, display)
+    expanded = None if parser.plain() else _language_expansion(parser.text, display)
     if expanded is None:
         try:
             return parser.parse()
@@ -258,6 +264,49 @@ def _remap(err: GCodeError, line_map, lowered, source_raw) -> GCodeError:
     return GCodeError(line, col, err.msg)
 
 
+class _Moves:
+    """The move arrays of a program, filled chunk by chunk in place (no copy at the end).
+
+    Room is reserved for the moves the first chunk's density predicts (at most one a line) and
+    grows by reallocation when a later chunk needs more.
+    """
+
+    def __init__(self, data: bytes, max_moves: int):
+        self.bytes, self.max = len(data), max_moves
+        self.out: dict[str, np.ndarray] = {}
+        self.size = 0
+
+    def done(self) -> list[dict]:
+        """The moves so far as one part (views that :meth:`_Parser.interpret` may amend)."""
+        if not self.size:
+            return []
+        return [{k: v[:self.size] for k, v in self.out.items()}]
+
+    def add(self, part: dict, chunk_bytes: int) -> None:
+        n = len(part["kind"])
+        if not self.out:
+            guess = int(1.25 * n * self.bytes / max(chunk_bytes, 1)) + 1024
+            room = min(self.max, max(guess, n))
+            self.out = {k: np.empty((room,) + v.shape[1:], v.dtype) for k, v in part.items()}
+        room = len(self.out["kind"])
+        if self.size + n > room:  # rare: a copy
+            room = min(self.max, max(2 * room, self.size + n))
+            for k, v in self.out.items():
+                self.out[k] = np.empty((room,) + v.shape[1:], v.dtype)
+                self.out[k][:self.size] = v[:self.size]
+        for k, v in part.items():
+            self.out[k][self.size:self.size + n] = v
+        self.size += n
+
+    def arrays(self) -> dict:
+        """The arrays, cut to the moves (a reallocation that shrinks: no copy).
+
+        No view of them is alive here (:meth:`done` hands out views for one chunk only)."""
+        for v in self.out.values():
+            v.resize((self.size,) + v.shape[1:], refcheck=False)
+        return self.out
+
+
 class _Parser:
     """Whole-file passes; see the module docstring."""
 
@@ -270,6 +319,9 @@ class _Parser:
         self.text = text
         self._raw_lines: list[str] | None = None
         self._clean: bytes | None = None
+        self._newlines: int | None = None  # of the program (the cleaned bytes keep each one)
+        self._raw: bytes | None = None  # the text as UTF-8, until it is cleaned
+        self._plain = False
         self.notes: dict[str, None] = {}
         self.offset = 0  # first line (0-based) of the chunk being interpreted
 
@@ -283,13 +335,32 @@ class _Parser:
     # ------------------------------------------------------------------ lexical stage
     def clean(self) -> bytes:
         """The program as bytes: upper case, no comments, no blanks; one line per source line."""
-        if self._clean is None:
+        if self._clean is None and not self.plain():
             self._clean = self._cleaned()
+            self._newlines = self._clean.count(b"\n")
         return self._clean
 
+    def plain(self) -> bool:
+        """Whether the compiled cleaning (:func:`~trajgen.gcode.fastscan.clean_text`) read the
+        program and found no NGC language in it: no O word and no '[' outside comments (that
+        pass leaves those to :meth:`_cleaned`), none in the lines it dropped, and no '#'; so
+        ``ngc.needs_interpreter`` would say False. The cleaned bytes are kept."""
+        if self._clean is None and self._raw is None:
+            self._raw = self.text.encode("utf-8", errors="replace")
+            fast = clean_text(self._raw)
+            if fast is not None:
+                data, newlines, flags = fast
+                for bit, (_, note) in zip((FRAMING_PERCENT, BLOCK_DELETE), _FRAMING):
+                    if flags & bit:
+                        self.notes[note] = None
+                self._clean, self._newlines, self._raw = data, newlines, None
+                self._plain = not flags & LANGUAGE_IN_DROPPED and b"#" not in data
+        return self._clean is not None and self._plain
+
     def _cleaned(self) -> bytes:
+        raw, self._raw = self._raw, None
         # one pass to upper case and drop blanks (comments are removed whole after it)
-        data = b"\n" + self.text.encode("utf-8", errors="replace").translate(_UPPER, b" \t\f\v")
+        data = b"\n" + raw.translate(_UPPER, b" \t\f\v")
         for marker, note in _FRAMING:
             if marker in data:
                 data = _drop_lines_starting(data, marker)
@@ -319,30 +390,36 @@ class _Parser:
         data = self.clean()
         end = _END_RE.search(data)
         if end is not None:
-            end_line = data.count(b"\n", 0, end.start())
             cut = data.find(b"\n", end.end())
             if cut >= 0:
                 if _NONBLANK_RE.search(data, cut):
+                    end_line = data.count(b"\n", 0, end.start())
                     self.notes[f"lines after the program end on line {end_line + 1} ignored"] = None
                 data = data[:cut]
         else:
             self.notes["no program end (M2 or M30): the program ends at the last line"] = None
         state = _ModalState()
-        parts = []
-        for offset, chunk in _chunks(data, _CHUNK_BYTES):
+        moves = _Moves(data, self._newlines + 1)
+        offset = 0
+        for chunk in _chunks(data, _CHUNK_BYTES):
             self.offset = offset
-            local = _first_bad_line(chunk, _byte_classes(chunk))
-            if local is not None:
-                line0 = offset + local
-                raise self._earliest(line0, lambda: self._lexical_error(line0))
-            parts.append(self.interpret(chunk, state, parts))
+            words = read_words(chunk, len(data))  # compiled; None: the numpy passes below
+            compiled = words is not None
+            if words is None:
+                local = _first_bad_line(chunk, _byte_classes(chunk))
+                if local is not None:
+                    line0 = offset + local
+                    raise self._earliest(line0, lambda: self._lexical_error(line0))
+                words = self.words(chunk)
+            moves.add(self.interpret(words, state, moves.done(), compiled), len(chunk))
+            offset += words[3]
         self.offset = 0
         if not state.units_given and state.xyz_given:
             self.notes["no G20/G21: millimetres assumed"] = None
         if np.any(state.first_position != 0):
             self.notes["start position taken from the first coordinates of each axis"] = None
-        program = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
-        program.update(notes=tuple(sorted(self.notes)), lines=self.text.count("\n") + 1)
+        program = moves.arrays()
+        program.update(notes=tuple(sorted(self.notes)), lines=self._newlines + 1)
         return program
 
     def _lexical_error(self, line0: int) -> GCodeError:
@@ -392,9 +469,12 @@ class _Parser:
             raise self._earliest(line0 + self.offset, make)
 
     # ------------------------------------------------------------------ interpretation
-    def interpret(self, data: bytes, state: "_ModalState", done: list[dict]) -> dict:
-        """Moves of one chunk of lines, continuing the modal ``state`` of the chunks ``done``."""
-        letters, values, wline, n_lines = self.words(data)
+    def interpret(self, words: tuple, state: "_ModalState", done: list[dict],
+                  compiled: bool = False) -> dict:
+        """Moves of one chunk of lines (its :meth:`words`), continuing the modal ``state`` of
+        the chunks ``done``; ``compiled``: the words came from the compiled loops, which then
+        spread them over the lines too."""
+        letters, values, wline, n_lines = words
         errors = ErrorCollector()
 
         def char(k: int) -> str:
@@ -419,46 +499,20 @@ class _Parser:
         is_m = letters == ord("M")
         single = ~(is_g | is_m) & known
 
-        # repeated words (G and M may repeat; their modal groups are checked below): a line
-        # repeats a letter where the sum of the letters' bits differs from their OR
-        sl = wline[single]
-        bits = np.left_shift(np.int64(1), lidx[single].astype(np.int64))
-        if sl.size:
-            starts = np.flatnonzero(np.concatenate(([True], sl[1:] != sl[:-1])))
-            repeat = np.add.reduceat(bits, starts) != np.bitwise_or.reduceat(bits, starts)
-            if np.any(repeat):
-                j = int(np.argmax(repeat))
-                first = int(sl[starts[j]])
-                seg = lidx[single][starts[j]:(starts[j + 1] if j + 1 < len(starts) else None)]
-                counts = np.bincount(seg, minlength=len(_USED))
-                ch = _USED[int(np.argmax(counts > 1))]
-                errors.append((first, Priority.REPEATED_WORD,
-                               lambda first=first, ch=ch: self.error_at(
-                    first, ch, f"repeated word: {ch} appears twice on the line", nth=1)))
-
+        # repeated words (G and M may repeat; their modal groups are checked below) and the
         # per-line values of the single letters (only the letters the program uses)
-        P: dict[str, np.ndarray] = {}
-        V: dict[str, np.ndarray] = {}
-        absent_p = np.zeros(n_lines, dtype=bool)
-        absent_v = np.full(n_lines, np.nan)
-        absent_p.flags.writeable = False
-        absent_v.flags.writeable = False
-        si = lidx[single]
-        by_letter = np.argsort(si, kind="stable")
-        bounds = np.concatenate(([0], np.cumsum(np.bincount(si, minlength=len(_USED)))))
-        sv = values[single][by_letter]
-        sl_sorted = sl[by_letter]
-        for c in _USED:
-            i = _LETTER_INDEX[c]
-            lo, hi = bounds[i], bounds[i + 1]
-            if c in "GM" or lo == hi:
-                P[c], V[c] = absent_p, absent_v
-                continue
-            pc = np.zeros(n_lines, dtype=bool)
-            vc = np.full(n_lines, np.nan)
-            pc[sl_sorted[lo:hi]] = True
-            vc[sl_sorted[lo:hi]] = sv[lo:hi]
-            P[c], V[c] = pc, vc
+        if compiled:
+            P, V, first = self._spread_compiled(lidx, single, wline, values, n_lines)
+        else:
+            P, V, first = self._spread(lidx, single, wline, values, n_lines)
+        absent_p = P["G"]  # G and M are never single letters: they hold the shared absent arrays
+        if first >= 0:
+            seg = lidx[single & (wline == first)]
+            counts = np.bincount(seg, minlength=len(_USED))
+            ch = _USED[int(np.argmax(counts > 1))]
+            errors.append((first, Priority.REPEATED_WORD,
+                           lambda first=first, ch=ch: self.error_at(
+                first, ch, f"repeated word: {ch} appears twice on the line", nth=1)))
 
         # G codes
         gv = values[is_g]
@@ -717,6 +771,61 @@ class _Parser:
             line=(mlines + 1 + self.offset).astype(np.int32), exact_stop=exact_stop,
             blend_tol=tol[mlines], blend_q=tq[mlines], pause=pause,
         )
+
+    @staticmethod
+    def _absent(n_lines: int):
+        absent_p = np.zeros(n_lines, dtype=bool)
+        absent_v = np.full(n_lines, np.nan)
+        absent_p.flags.writeable = False
+        absent_v.flags.writeable = False
+        return absent_p, absent_v
+
+    def _spread(self, lidx, single, wline, values, n_lines):
+        """``(P, V, first line with a repeated letter or -1)``: per letter of ``_USED``, whether
+        each line has it and its value there (NaN where absent)."""
+        # a line repeats a letter where the sum of the letters' bits differs from their OR
+        sl = wline[single]
+        bits = np.left_shift(np.int64(1), lidx[single].astype(np.int64))
+        first = -1
+        if sl.size:
+            starts = np.flatnonzero(np.concatenate(([True], sl[1:] != sl[:-1])))
+            repeat = np.add.reduceat(bits, starts) != np.bitwise_or.reduceat(bits, starts)
+            if np.any(repeat):
+                first = int(sl[starts[int(np.argmax(repeat))]])
+        P: dict[str, np.ndarray] = {}
+        V: dict[str, np.ndarray] = {}
+        absent_p, absent_v = self._absent(n_lines)
+        si = lidx[single]
+        by_letter = np.argsort(si, kind="stable")
+        bounds = np.concatenate(([0], np.cumsum(np.bincount(si, minlength=len(_USED)))))
+        sv = values[single][by_letter]
+        sl_sorted = sl[by_letter]
+        for c in _USED:
+            i = _LETTER_INDEX[c]
+            lo, hi = bounds[i], bounds[i + 1]
+            if c in "GM" or lo == hi:
+                P[c], V[c] = absent_p, absent_v
+                continue
+            pc = np.zeros(n_lines, dtype=bool)
+            vc = np.full(n_lines, np.nan)
+            pc[sl_sorted[lo:hi]] = True
+            vc[sl_sorted[lo:hi]] = sv[lo:hi]
+            P[c], V[c] = pc, vc
+        return P, V, first
+
+    def _spread_compiled(self, lidx, single, wline, values, n_lines):
+        """:meth:`_spread` by one compiled loop (:func:`~trajgen.gcode.fastscan.spread`)."""
+        row, present, value, first = spread(lidx, single, wline, values, len(_USED), n_lines)
+        absent_p, absent_v = self._absent(n_lines)
+        P: dict[str, np.ndarray] = {}
+        V: dict[str, np.ndarray] = {}
+        for c in _USED:
+            r = int(row[_LETTER_INDEX[c]])
+            if c in "GM" or r < 0:
+                P[c], V[c] = absent_p, absent_v
+            else:
+                P[c], V[c] = present[r], value[r]
+        return P, V, int(first)
 
     def _pauses(self, ml, m_int, mlines, done) -> np.ndarray:
         """Per move: the M code of the pause after it (-1 none); see ``Program.pause``.
