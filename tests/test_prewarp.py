@@ -83,6 +83,10 @@ def xc():
     return machine, toolpath("sato_xc_circle"), headroom
 
 
+# The X-C tests below pre-warp the default time law (jerk-fir): what a user's command is made
+# of, and seconds where jerk-optimal's IPOPT windows on the blended circle took minutes.
+
+
 def _check_within_limits(result, machine_file=MACHINES / "sato_xyc.toml"):
     """The compensated commands, written and re-read, keep every v, a, j limit of the machine
     file by the tests' own oracle (finite differences, 1 % + file rounding)."""
@@ -97,7 +101,7 @@ def _check_within_limits(result, machine_file=MACHINES / "sato_xyc.toml"):
 
 def test_inverse_cuts_the_contour_error_within_the_limits(xc):
     machine, program, headroom = xc
-    inv = trajgen.convert(program, machine, retime="jerk-optimal", compensate="inverse",
+    inv = trajgen.convert(program, machine, compensate="inverse",
                           timing_limits=headroom)
     # the same time law uncompensated (its header's options; the averaged law alone may
     # exceed a jerk limit, which the comparison allows)
@@ -123,7 +127,7 @@ def test_optimal_improves_on_its_inverse_start_within_the_limits(xc):
     machine, program, headroom = xc
     runs, commands = {}, {}
     for strategy in ("inverse", "optimal"):
-        result = trajgen.convert(program, machine, retime="jerk-optimal", compensate=strategy,
+        result = trajgen.convert(program, machine, compensate=strategy,
                                  timing_limits=headroom)
         _check_within_limits(result)
         runs[strategy] = trajgen.simulate(result, machine, program, plots=False).metrics
@@ -141,6 +145,7 @@ def test_a_compensation_over_a_limit_is_given_headroom(xc):
     """static on the full limits exceeds C's jerk; the headroom loop slows the law until it
     does not (the factor recorded), never ending in an error."""
     machine, program, _ = xc
+    # jerk-optimal's law, at the limits (the default jerk-fir's has room for static here)
     slowed = trajgen.convert(program, machine, retime="jerk-optimal", compensate="static")
     assert float(slowed.metadata["time_scale"]) > 1.0
     assert slowed.summary["headroom_rounds"] >= 2

@@ -13,11 +13,13 @@ from __future__ import annotations
 import tempfile
 from pathlib import Path as FsPath
 
+from .retime import DEFAULT_METHOD
+
 __all__ = ["learn"]
 
 
 def learn(program, machine=None, *, twin=None, iterations: int = 5,
-          retime: str = "jerk-optimal", start: str = "inverse", log_dir=None, callback=None,
+          retime: str = DEFAULT_METHOD, start: str = "inverse", log_dir=None, callback=None,
           **convert_options):
     """Run learning control ``iterations`` times against the twin.
 
@@ -30,6 +32,9 @@ def learn(program, machine=None, *, twin=None, iterations: int = 5,
         The machine the twin simulates (default: ``machine``).
     iterations : int
         Twin runs; the commands returned are learned from the last one.
+    retime : str
+        The time law (default: :data:`trajgen.retime.DEFAULT_METHOD`, as ``convert`` and
+        ``trajgen learn``).
     start : str
         The first run's compensation strategy.
     **convert_options
