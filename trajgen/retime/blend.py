@@ -37,6 +37,7 @@ CORNER_CUT = 0.1875
 _MAX_HALF = 5.0       # widest blend half-width, s units (mm or rad)
 _TRANSITION = 50.0    # a join with a tangent change under 0.5 deg blends over 2 x 50 tol at most
 _MIN_HALF = 1e-6      # narrower than this: the join stays a corner (an exact stop)
+_MIN_SEG = 1e-6       # no segment shorter than this left between two blends, s units
 _CHECK = np.linspace(0.0, 1.0, 17)[1:-1]   # where each blend is checked, fraction of 2 d
 _SHRINK_ROUNDS = 8
 _MARGIN = 0.97     # checked at 15 points: aim a little inside the tolerance between them
@@ -116,13 +117,16 @@ def blend_path(path: Path, tol: float | None = None, tol_rot: float | None = Non
     for _ in range(_SHRINK_ROUNDS):
         if not todo.size:
             break
-        coef[todo] = _hermite(path, j[todo], c[todo], d[todo])
-        ratio = _deviation(path, j[todo], c[todo], d[todo], coef[todo], jt[todo], tol_rot)
+        coef[todo] = _hermite(path, j[todo], c[todo] - d[todo], c[todo] + d[todo])
+        ratio = _deviation(path, j[todo], c[todo], d[todo], d[todo], coef[todo], jt[todo],
+                           tol_rot)
         good = ratio <= _MARGIN
         ok[todo[good]] = True
         bad = todo[~good]
         d[bad] *= 0.9 * _MARGIN / ratio[~good]   # the cut grows at least linearly with d
         todo = bad[d[bad] >= _MIN_HALF]
+    d_in, d_out = d.copy(), d.copy()
+    consumed = _absorb_stubs(path, j, c, d_in, d_out, coef, ok, jt, tol_rot)
     sharp = (~ok) & (path.corner_deg[j] > 1e-6)
     if sharp.any():
         first = int(j[np.flatnonzero(sharp)[0]])
@@ -131,18 +135,57 @@ def blend_path(path: Path, tol: float | None = None, tol_rot: float | None = Non
                         f"{np.degrees(tol_rot):g} deg "
                         f"(a segment too short, or a blend under {_MIN_HALF:g} mm wide) and are "
                         f"exact stops")
-    j, c, d, coef = j[ok], c[ok], d[ok], coef[ok]
+    j, c, d_in, d_out, coef = j[ok], c[ok], d_in[ok], d_out[ok], coef[ok]
     if not j.size:
         return path, warnings
-    return _rebuild(path, j, c, d, coef), warnings
+    return _rebuild(path, j, c, d_in, d_out, coef, consumed), warnings
 
 
-def _hermite(path: Path, j, c, d) -> np.ndarray:
+def _absorb_stubs(path: Path, j, c, d_in, d_out, coef, ok, tol, tol_rot) -> np.ndarray:
+    """Segment indices left shorter than ``_MIN_SEG`` between two back-to-back blends,
+    taken up by those blends (their ``d_in`` / ``d_out`` and ``coef`` updated in place).
+
+    Blends capped at half of each neighbouring segment leave a stub of half the difference
+    of two segment lengths: on a CAM polyline or a chain of arcs, nanometres or less. A
+    segment that short carries nothing of the path, but its third derivative by s jumps
+    against the blends' on both sides and its differences are rounding noise: the retimers'
+    grids (and a minimum-time NLP) cannot be scaled around it. Each blend grows by half the
+    stub (under ``_MIN_SEG / 2``), rechecked against the tolerance; one that would leave it
+    keeps the stub."""
+    good = np.flatnonzero(ok)
+    pair = good[:-1][np.diff(j[good]) == 1]      # blend i and i + 1 around segment j[i] + 1
+    if not pair.size:
+        return np.zeros(0, dtype=int)
+    k = j[pair] + 1
+    stub = path.length[k] - d_out[pair] - d_in[pair + 1]
+    small = stub < _MIN_SEG
+    pair, k, stub = pair[small], k[small], np.maximum(stub[small], 0.0)
+    if not pair.size:
+        return np.zeros(0, dtype=int)
+    saved = d_in.copy(), d_out.copy(), coef.copy()
+    d_out[pair] += 0.5 * stub
+    # the blend after the stub starts exactly where the one before it ends
+    d_in[pair + 1] = c[pair + 1] - (c[pair] + d_out[pair])
+    moved = np.unique(np.concatenate([pair, pair + 1]))
+    coef[moved] = _hermite(path, j[moved], c[moved] - d_in[moved], c[moved] + d_out[moved])
+    ratio = _deviation(path, j[moved], c[moved], d_in[moved], d_out[moved], coef[moved],
+                       tol[moved], tol_rot)
+    out = moved[ratio > 1.0]
+    if out.size:   # a blend pushed outside the tolerance (none on the shipped paths): the
+        undo = np.isin(pair, out) | np.isin(pair + 1, out)   # stubs around it stay
+        back = np.unique(np.concatenate([pair[undo], pair[undo] + 1]))
+        for now, was in zip((d_in, d_out, coef), saved):
+            now[back] = was[back]
+        k = k[~undo]
+    return k
+
+
+def _hermite(path: Path, j, a, b) -> np.ndarray:
     """(n, 6, 6) coefficients [power of sigma, pose coordinate] of the quintic on
-    ``sigma in [0, 2 d]`` matching the path at ``c - d`` (segment j) and ``c + d`` (j + 1)."""
-    p0, v0, a0 = path.evaluate(c - d, 2, segment=j)
-    p1, v1, a1 = path.evaluate(c + d, 2, segment=j + 1)
-    L = (2 * d)[:, None]
+    ``sigma in [0, b - a]`` matching the path at ``s = a`` (segment j) and ``b`` (j + 1)."""
+    p0, v0, a0 = path.evaluate(a, 2, segment=j)
+    p1, v1, a1 = path.evaluate(b, 2, segment=j + 1)
+    L = (b - a)[:, None]
     V0, V1, A0, A1 = v0 * L, v1 * L, a0 * L ** 2, a1 * L ** 2
     dp = p1 - p0
     cs = [p0, V0, A0 / 2,
@@ -152,14 +195,15 @@ def _hermite(path: Path, j, c, d) -> np.ndarray:
     return np.stack([ck / L ** k for k, ck in enumerate(cs)], axis=1)
 
 
-def _deviation(path: Path, j, c, d, coef, tol, tol_rot) -> np.ndarray:
-    """Per blend: the largest deviation from the original path at the same ``s`` over the
-    check points, over the tolerance (linear and rotary; > 1 is outside)."""
+def _deviation(path: Path, j, c, d_in, d_out, coef, tol, tol_rot) -> np.ndarray:
+    """Per blend on ``[c - d_in, c + d_out]``: the largest deviation from the original path
+    at the same ``s`` over the check points, over the tolerance (linear and rotary; > 1 is
+    outside)."""
     n, k = j.size, _CHECK.size
     frac = np.tile(_CHECK, n)
     rows = np.repeat(np.arange(n), k)
-    sigma = frac * np.repeat(2 * d, k)
-    s = np.repeat(c - d, k) + sigma
+    sigma = frac * np.repeat(d_in + d_out, k)
+    s = np.repeat(c - d_in, k) + sigma
     seg = np.where(s < np.repeat(c, k), np.repeat(j, k), np.repeat(j + 1, k))
     (orig,) = path.evaluate(s, 0, segment=seg)
     (mine,) = poly_eval(coef[rows], sigma, 0)
@@ -169,13 +213,14 @@ def _deviation(path: Path, j, c, d, coef, tol, tol_rot) -> np.ndarray:
     return np.maximum(lin / tol, rot / max(tol_rot, 1e-300))
 
 
-def _rebuild(path: Path, j, c, d, coef) -> Path:
-    """The path with segments trimmed around each blended join and the blends between."""
+def _rebuild(path: Path, j, c, d_in, d_out, coef, consumed) -> Path:
+    """The path with segments trimmed around each blended join and the blends between
+    (blend i over ``[c - d_in, c + d_out]``; the segments ``consumed`` by blends dropped)."""
     m = len(path)
     cut_start = np.zeros(m)
     cut_end = np.zeros(m)
-    cut_end[j] = d
-    cut_start[j + 1] = d
+    cut_end[j] = d_in
+    cut_start[j + 1] = d_out
     s_a = path.s0 + cut_start
     s_b = path.s0 + path.length - cut_end
     seg = np.arange(m)
@@ -197,8 +242,9 @@ def _rebuild(path: Path, j, c, d, coef) -> Path:
     b = j.size
     z = np.zeros(b)
     blend = {
-        "kind": np.full(b, SEG_BLEND), "s0": c - d, "length": 2 * d,
-        "q0": coef[:, 0, :], "q1": poly_eval(coef, 2 * d, 0)[0], "center": np.zeros((b, 3)),
+        "kind": np.full(b, SEG_BLEND), "s0": c - d_in, "length": d_in + d_out,
+        "q0": coef[:, 0, :], "q1": poly_eval(coef, d_in + d_out, 0)[0],
+        "center": np.zeros((b, 3)),
         "r0": z, "r1": z, "theta0": z, "sweep": z, "plane": np.zeros(b),
         "feed": np.fmin(path.feed[j], path.feed[j + 1]), "duration": np.full(b, np.nan),
         "rotary_only": path.rotary_only[j], "stop_after": np.zeros(b, dtype=bool),
@@ -207,6 +253,7 @@ def _rebuild(path: Path, j, c, d, coef) -> Path:
     }
     # order: trimmed segment k, then the blend after it; trimmed-away segments dropped
     keep = trim["length"] > 1e-12 * np.maximum(np.abs(path.s0) + path.length, 1.0)
+    keep[consumed] = False
     order_key = np.concatenate([2 * seg, 2 * j + 1])
     take = np.concatenate([keep, np.ones(b, dtype=bool)])
     idx = np.argsort(order_key, kind="stable")

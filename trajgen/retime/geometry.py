@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..path import Path
+from ..path import SEG_BLEND, Path
 from .spans import Span
 
 __all__ = ["AxisGrid", "axis_grid", "grid_for", "resolve_features"]
@@ -33,6 +33,7 @@ class AxisGrid:
     q2: np.ndarray         # (N, m)
     q3: np.ndarray         # (N, m)
     sdot_max: np.ndarray   # (N,) programmed path-speed limit, s units / s
+    left: tuple | None = None   # (q1, q2, q3) from the segment before each point, if asked
 
     def __len__(self) -> int:
         return int(self.s.shape[0])
@@ -48,23 +49,34 @@ def grid_for(path: Path, span: Span, machine, dt: float, n_min: int = 16,
         s_probe = np.linspace(span.s0, span.s1, 64)
         feed = np.full(seg.size, np.nanmax(path.feed_at(s_probe)))
     step = np.where(feed > 0, feed * dt, path.length[seg] / n_min)
+    least = float(np.min(step)) * 1e-2
+    stubs = _stubs(path, seg, least)
     pieces = []
     for k, st in zip(seg, step):
+        if stubs[k - seg[0]]:
+            continue
         n = int(np.clip(np.ceil(path.length[k] / max(st, 1e-12)), 2, n_max))
         pieces.append(path.s0[k] + path.length[k] * np.arange(n) / n)
     pieces.append([span.s1])
+    s = np.unique(np.concatenate(pieces))
     if path.original is not None:  # a blended span: the programmed segments' ends (feed steps)
         ends = path.original.s0
-        pieces.append(ends[(ends > span.s0) & (ends < span.s1)])
-    s = np.unique(np.concatenate(pieces))
+        ends = ends[(ends > span.s0) & (ends < span.s1)]
+        # not where a point is already (a blend's middle, up to rounding): no sliver interval
+        at = np.clip(np.searchsorted(s, ends), 1, s.size - 1)
+        near = np.minimum(np.abs(ends - s[at - 1]), np.abs(s[at] - ends))
+        s = np.unique(np.concatenate([s, ends[near >= least]]))
     if s.size < n_min:
         s = np.linspace(span.s0, span.s1, n_min)
     return s
 
 
-def axis_grid(path: Path, span: Span, sampler, s: np.ndarray) -> AxisGrid:
-    """Machine axes and their first three derivatives by s at the points ``s`` of ``span``."""
-    seg = np.clip(path.segment_of(s), span.first, span.last)
+def axis_grid(path: Path, span: Span, sampler, s: np.ndarray, before: float = 0.0) -> AxisGrid:
+    """Machine axes and their first three derivatives by s at the points ``s`` of ``span``.
+
+    ``before`` > 0 takes them from the segment that holds ``s - before``: the limits from the
+    left at a join, where the third derivative jumps (a quintic blend's peaks at its ends)."""
+    seg = np.clip(path.segment_of(np.maximum(s - before, span.s0)), span.first, span.last)
     lo = path.s0[seg]
     hi = path.s0[seg] + path.length[seg]
     h = np.minimum(1e-3 * np.maximum(path.length[seg], 1e-9), 0.01)  # mm or rad
@@ -78,9 +90,9 @@ def axis_grid(path: Path, span: Span, sampler, s: np.ndarray) -> AxisGrid:
     # differencing noise on a straight stretch: exact zeros instead. The rounding of the axes
     # (about eps |q|, and eps |s| |q'| from rounding s) divided by h^order is the noise floor;
     # a curvature that small (radius > 10 km) is not worth a limit, and noise rows like it
-    # make TOPP-RA's LP lose its way
-    rounding = 4 * np.finfo(float).eps * (np.abs(Q[0]).max(axis=1)
-                                           + np.abs(s) * np.abs(q1).max(axis=1))[:, None]
+    # make TOPP-RA's LP lose its way. Per axis: a rotary axis in rad next to linear axes at
+    # hundreds of mm would otherwise lose its real jerk (a blend's C at 0.015 rad/mm^3)
+    rounding = 4 * np.finfo(float).eps * (np.abs(Q[0]) + np.abs(s)[:, None] * np.abs(q1))
     for order, d in ((1, q1), (2, q2), (3, q3)):
         scale = np.abs(d).max(axis=0, keepdims=True)
         d[(np.abs(d) < 1e-7 * scale) | (np.abs(d) < rounding / hh ** order)] = 0.0
@@ -128,3 +140,16 @@ def resolve_features(path: Path, span: Span, sampler, s: np.ndarray, v, a, j,
         return s
     extra = [s[i] + (s[i + 1] - s[i]) * np.arange(1, p) / p for i, p in zip(split, pieces[split])]
     return np.unique(np.concatenate([s, *extra]))
+
+
+def _stubs(path: Path, seg: np.ndarray, least: float) -> np.ndarray:
+    """Which of the segments ``seg`` (not the first) are stubs: lines or arcs shorter than
+    ``least`` (between two blends, where blends capped at half a segment leave a fraction of
+    a micrometre). Their points in a grid make intervals a thousand times shorter than their
+    neighbours, and the minimum-time NLP on such a grid needs hundreds of IPOPT iterations
+    per window instead of tens. Without them the interval over a stub holds the end of the
+    blend before it (whose jerk the solver reads from the left at the next point) and the
+    stub, which carries nothing of its own. A blend, however short, keeps its points."""
+    stub = (path.kind[seg] != SEG_BLEND) & (path.length[seg] < least)
+    stub[0] = False
+    return stub

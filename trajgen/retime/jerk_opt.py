@@ -31,6 +31,7 @@ intervals near a sample over a limit by more than 1 % are split and the span sol
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 
 import numpy as np
 
@@ -61,7 +62,7 @@ def _solve_span(ctx: Context, span: Span) -> SpanLaw:
     law, added = None, None
     for rounds in range(_ROUNDS + 3):
         s = _padded(s, window)
-        grid = axis_grid(ctx.path, span, ctx.sampler, s)
+        grid = _with_left(axis_grid(ctx.path, span, ctx.sampler, s), ctx, span)
         mids = axis_grid(ctx.path, span, ctx.sampler, 0.5 * (s[:-1] + s[1:]))
         local = None
         if law is not None and added is not None and s.size - 1 > window:
@@ -149,6 +150,15 @@ def _law_from_state(s, sd, sdd, u, h) -> SpanLaw:
     return SpanLaw(np.concatenate(([0.0], np.cumsum(h))), coeffs)
 
 
+def _with_left(grid: AxisGrid, ctx: Context, span: Span) -> AxisGrid:
+    """``grid`` with ``left``: the first three derivatives by s at each point from the
+    segment of the interval before it (where a join lies on a point, the jerk before it is
+    the earlier segment's)."""
+    back = np.concatenate(([0.0], 0.5 * np.diff(grid.s)))
+    left = axis_grid(ctx.path, span, ctx.sampler, grid.s, before=back)
+    return replace(grid, left=(left.q1, left.q2, left.q3))
+
+
 def _refine(s, s_k, axes, ctx):
     bad = []
     for order, lim in ((1, ctx.v), (2, ctx.a), (3, ctx.j)):
@@ -178,9 +188,19 @@ def _padded(s: np.ndarray, window: int) -> np.ndarray:
     return s
 
 
-def _warm_start(ctx: Context, grid: AxisGrid, scale):
-    """Jerk-limited start point: TOPP-RA, then a moving average over 2 a / j."""
-    sd = toppra_velocity(grid, ctx.v * scale[0] * _TIGHT, ctx.a * scale[1] * _TIGHT)
+def _warm_start(ctx: Context, grid: AxisGrid, mids: AxisGrid, scale):
+    """Jerk-limited start point: TOPP-RA under the speed each axis's jerk allows where the
+    path's third derivative alone asks for it (``|q'''| sd^3 <= j``), then a moving average
+    over 2 a / j. Without that bound the start point runs a rotary axis through a blend at a
+    speed its jerk cannot reach: the windows after it start infeasible."""
+    j_lim = ctx.j * scale[2] * _TIGHT
+    q3 = np.maximum(np.abs(grid.q3), np.abs(grid.left[2]) if grid.left is not None else 0.0)
+    q3[:-1] = np.maximum(q3[:-1], np.abs(mids.q3))
+    q3[1:] = np.maximum(q3[1:], np.abs(mids.q3))
+    with np.errstate(divide="ignore"):
+        jerk_speed = np.min(np.cbrt(j_lim[None, :] / q3), axis=1, initial=np.inf)
+    capped = replace(grid, sdot_max=np.minimum(grid.sdot_max, jerk_speed))
+    sd = toppra_velocity(capped, ctx.v * scale[0] * _TIGHT, ctx.a * scale[1] * _TIGHT)
     law = velocity_law(grid.s, sd)
     check_duration(law.duration, ctx)
     moving = np.flatnonzero(np.abs(grid.q1).max(axis=0) > 0)
@@ -191,7 +211,7 @@ def _warm_start(ctx: Context, grid: AxisGrid, scale):
 
 
 def _solve_grid(ctx: Context, grid: AxisGrid, mids: AxisGrid, scale) -> SpanLaw:
-    (sd0, sdd0, u0, h0), warm = _warm_start(ctx, grid, scale)
+    (sd0, sdd0, u0, h0), warm = _warm_start(ctx, grid, mids, scale)
     n = grid.s.size - 1
     window = int(ctx.options.get("window", 200))
     keep = max(window * 2 // 3, 1)
@@ -247,6 +267,7 @@ def _nlp(ctx, grid, mids, scale, a, b, start_state, end_state, guess, exact_end=
     ints = slice(a, b)
     params = np.concatenate([np.diff(grid.s[a:b + 1]), grid.q1[pts][:, active].T.ravel(),
                              grid.q2[pts][:, active].T.ravel(), grid.q3[pts][:, active].T.ravel(),
+                             *(d[a + 1:b + 1][:, active].T.ravel() for d in grid.left),
                              mids.q1[ints][:, active].T.ravel(), mids.q2[ints][:, active].T.ravel(),
                              mids.q3[ints][:, active].T.ravel(),
                              lims, np.minimum(sdmax[:-1], sdmax[1:]), [v_ref, t_ref]])
@@ -294,7 +315,7 @@ def _solver(n: int, m: int, max_iter: int):
     y = ca.SX.sym("y", n + 1)
     z = ca.SX.sym("z", n)
     w = ca.SX.sym("w", n)
-    p = ca.SX.sym("p", n + 3 * m * (n + 1) + 3 * m * n + 3 * m + n + 2)
+    p = ca.SX.sym("p", n + 3 * m * (n + 1) + 6 * m * n + 3 * m + n + 2)
     ds = p[:n]
     at = n
     q1 = ca.reshape(p[at:at + m * (n + 1)], n + 1, m)
@@ -303,6 +324,10 @@ def _solver(n: int, m: int, max_iter: int):
     at += m * (n + 1)
     q3 = ca.reshape(p[at:at + m * (n + 1)], n + 1, m)
     at += m * (n + 1)
+    left = []                                       # from the left at points 1 .. n
+    for _ in range(3):
+        left.append(ca.reshape(p[at:at + m * n], n, m))
+        at += m * n
     m1 = ca.reshape(p[at:at + m * n], n, m)        # path derivatives mid-interval
     at += m * n
     m2 = ca.reshape(p[at:at + m * n], n, m)
@@ -339,7 +364,9 @@ def _solver(n: int, m: int, max_iter: int):
         add((q1[:, k] * sdd + q2[:, k] * sd ** 2) / a_lim, -1.0, 1.0)
         common = 3 * q2[:, k] * sd * sdd + q3[:, k] * sd ** 3
         add((q1[:n, k] * u + common[:n]) / j_lim, -1.0, 1.0)   # jerk after each point
-        add((q1[1:, k] * u + common[1:]) / j_lim, -1.0, 1.0)   # and before it
+        before = left[0][:, k] * u + 3 * left[1][:, k] * sd[i1] * sdd[i1] + \
+            left[2][:, k] * sd[i1] ** 3
+        add(before / j_lim, -1.0, 1.0)   # and before it (the earlier segment's derivatives)
         # and in the middle of each interval, where the path has moved on
         add(m1[:, k] * sd_m / v_lim, -1.0, 1.0)
         add((m1[:, k] * sdd_m + m2[:, k] * sd_m ** 2) / a_lim, -1.0, 1.0)
