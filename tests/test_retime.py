@@ -80,21 +80,16 @@ def test_limits_at_the_servo_period(name, method, tmp_path):
     assert np.all(law.s_dot[moving] * speed[moving] <= feed[moving] * 1.01 + 1e-9)
 
 
-#: jerk-optimal regressed on blended polylines when G64 became the default (issue 15, open;
-#: the causes measured are in the stop-13 note: sliver segments between blends, C's third
-#: derivative zeroed as noise, the jerk before a grid point read from the wrong segment)
-JERK_OPTIMAL_ON_BLENDS = pytest.mark.xfail(strict=False, reason=(
-    "jerk-optimal on the blended ellipse and X-C circle steps back by ~4e-8 mm and is slower "
-    "than the 1.10x TOPP-RA bound on the blended sato polylines (issue 15, open)"))
+#: the X-C circle's blends (C turning at up to 2.5 rad/mm^3 within 1e-4 rad) need C's jerk:
+#: jerk-optimal takes 22.45 s there against TOPP-RA's velocity/acceleration-only 18.97 s
+#: (1.18x; sato, which limits C's jerk alone, takes 29.7 s). Whether 1.10x is reachable under
+#: C's jerk at all is not known (issue 15, open)
+XC_CIRCLE_OVER_THE_TOPPRA_BOUND = pytest.mark.xfail(strict=True, reason=(
+    "jerk-optimal on the blended X-C circle is 1.18x TOPP-RA's v/a-only time (C's jerk in the "
+    "blends), over the 1.10x bound (issue 15, open)"))
 
 
-def _known(name, method):
-    if method == "jerk-optimal" and name in ("sato_ellipse", "sato_xc_circle"):
-        return pytest.param(name, method, marks=JERK_OPTIMAL_ON_BLENDS)
-    return pytest.param(name, method)
-
-
-@pytest.mark.parametrize("name,method", [_known(n, m) for n in sorted(TOOLPATHS_AND_MACHINES)
+@pytest.mark.parametrize("name,method", [(n, m) for n in sorted(TOOLPATHS_AND_MACHINES)
                                          for m in LIMITED])
 def test_path_unchanged_and_monotone(name, method):
     r = converted(name, method)
@@ -113,7 +108,7 @@ def test_path_unchanged_and_monotone(name, method):
 
 
 @pytest.mark.parametrize("name", [
-    pytest.param(n, marks=JERK_OPTIMAL_ON_BLENDS) if n in ("sato_ellipse", "sato_xc_circle")
+    pytest.param(n, marks=XC_CIRCLE_OVER_THE_TOPPRA_BOUND) if n == "sato_xc_circle"
     else n for n in sorted(TOOLPATHS_AND_MACHINES)])
 def test_jerk_optimal_is_between_toppra_and_sato(name):
     t_jerk = converted(name, "jerk-optimal").summary["duration_s"]

@@ -19,8 +19,11 @@ with the path derivatives of :mod:`trajgen.retime.geometry`::
 at a quarter, half and three quarters of each interval; the speed never negative inside an
 interval because its Bernstein coefficients are not), from rest to rest. The objective is the total time.
 
-The start point is the TOPP-RA solution made jerk-limited by a moving average of its path
-position over ``2 a / j`` (the slowest axis's), from which each interval's state follows.
+The start point is the TOPP-RA solution, under the speed at which each axis's jerk from the
+path's third derivative alone (``|q'''| sd^3``) stays within its limit, made jerk-limited by a
+moving average of its path position over ``2 a / j`` (the slowest axis's), from which each
+interval's state follows. The jerk before each grid point is taken with the path derivatives
+of the segment before it (a quintic blend's third derivative peaks at its ends).
 Long spans are solved in windows of ``window`` intervals that overlap by a third: each window
 starts from the state the previous one reached and ends no faster than the start point (at rest
 when that cannot be reached), and only its first two thirds are kept, so the cost grows
