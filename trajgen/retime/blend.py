@@ -10,7 +10,9 @@ arc), is replaced by a short quintic blend over ``s`` in ``[c - d, c + d]`` arou
 axes, and so for the tool axis of a 5-axis program), with ``d`` chosen per corner from an
 analytic tolerance (for two lines meeting at ``theta`` the blend passes the corner at
 ``0.1875 d |t2 - t1| = 0.375 d sin(theta / 2)``) and capped at half of each neighbouring
-segment. Each blend is then checked at 15 points against the original path at the same ``s``
+segment; where two blends so capped leave less than ``_MIN_SEG`` (1e-6 mm or rad) of the
+segment between them, they take it up (each grows by half of it on that side, checked again),
+so no sub-nanometre segment remains between back-to-back blends. Each blend is then checked at 15 points against the original path at the same ``s``
 (a distance at least that to the original path): where it is off by more than ``tol`` mm on
 X Y Z or ``tol_rot`` rad on A B C, ``d`` is shrunk and checked again. A join that cannot be
 blended (a segment too short, joins between a rotary-only and a linear move, whose ``s``

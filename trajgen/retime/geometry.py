@@ -42,7 +42,8 @@ class AxisGrid:
 def grid_for(path: Path, span: Span, machine, dt: float, n_min: int = 16,
              n_max: int = 200_000) -> np.ndarray:
     """An s grid over ``span``: about one point per ``dt`` seconds at the programmed feed,
-    every segment end included, at least ``n_min`` points."""
+    every segment end included (but a stub's, see ``_stubs``; no interval under 1 % of the
+    shortest step), at least ``n_min`` points."""
     seg = np.arange(span.first, span.last + 1)
     feed = np.nan_to_num(path.feed[seg], nan=0.0)
     if path.original is not None and np.any(np.isnan(path.feed[seg])):
