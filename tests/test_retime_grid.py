@@ -42,7 +42,7 @@ def test_grid_on_a_blended_polyline_has_no_sliver_interval(name):
     for span in split_spans(path):
         if span.rapid:
             continue
-        s = grid_for(path, span, m, dt=0.02)
+        s = grid_for(path, span, m, dt=0.02, drop_stubs=True)     # jerk-optimal's grid
         s = resolve_features(path, span, Sampler(path, m), s, *m.limit_arrays())
         h = np.diff(s)
         neighbour = np.maximum(np.r_[h[1:], 0.0], np.r_[0.0, h[:-1]])

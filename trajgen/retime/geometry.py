@@ -40,10 +40,10 @@ class AxisGrid:
 
 
 def grid_for(path: Path, span: Span, machine, dt: float, n_min: int = 16,
-             n_max: int = 200_000) -> np.ndarray:
+             n_max: int = 200_000, drop_stubs: bool = False) -> np.ndarray:
     """An s grid over ``span``: about one point per ``dt`` seconds at the programmed feed,
-    every segment end included (but a stub's, see ``_stubs``; no interval under 1 % of the
-    shortest step), at least ``n_min`` points."""
+    every segment end included (``drop_stubs``: but a stub's, see ``_stubs``, so that no
+    interval is under 1 % of the shortest step), at least ``n_min`` points."""
     seg = np.arange(span.first, span.last + 1)
     feed = np.nan_to_num(path.feed[seg], nan=0.0)
     if path.original is not None and np.any(np.isnan(path.feed[seg])):
@@ -51,7 +51,7 @@ def grid_for(path: Path, span: Span, machine, dt: float, n_min: int = 16,
         feed = np.full(seg.size, np.nanmax(path.feed_at(s_probe)))
     step = np.where(feed > 0, feed * dt, path.length[seg] / n_min)
     least = float(np.min(step)) * 1e-2
-    stubs = _stubs(path, seg, least)
+    stubs = _stubs(path, seg, least) if drop_stubs else np.zeros(seg.size, dtype=bool)
     pieces = []
     for k, st in zip(seg, step):
         if stubs[k - seg[0]]:

@@ -59,7 +59,7 @@ def retime_jerk_optimal(path, machine, period: float, **options):
 def _solve_span(ctx: Context, span: Span) -> SpanLaw:
     dt = ctx.options.get("grid_dt", 0.02)
     window = int(ctx.options.get("window", 200))
-    s = grid_for(ctx.path, span, ctx.machine, dt=dt)
+    s = grid_for(ctx.path, span, ctx.machine, dt=dt, drop_stubs=True)
     s = resolve_features(ctx.path, span, ctx.sampler, s, ctx.v, ctx.a, ctx.j)
     scale = np.ones((3, ctx.v.size))   # per quantity (v, a, j) and axis: limits tightened
     law, added = None, None

@@ -65,7 +65,7 @@ def fir_span(ctx: Context, span: Span, axes: np.ndarray, jerk_bound: bool = Fals
     ``local_factor`` lowers each stretch by its own excess instead of the span's worst."""
     T = ctx.period
     dt = ctx.options.get("grid_dt", 0.002)
-    s = grid_for(ctx.path, span, ctx.machine, dt=dt)
+    s = grid_for(ctx.path, span, ctx.machine, dt=dt, drop_stubs=jerk_bound)
     grid = axis_grid(ctx.path, span, ctx.sampler, s)
     free = np.full(ctx.v.size, np.inf)
     v_lim, a_lim = free.copy(), free.copy()

@@ -38,7 +38,8 @@ def retime_toppra(path, machine, period: float, **options):
 
 
 def _solve_span(ctx: Context, span: Span) -> SpanLaw:
-    s = grid_for(ctx.path, span, ctx.machine, dt=ctx.options.get("grid_dt", 0.002))
+    s = grid_for(ctx.path, span, ctx.machine, dt=ctx.options.get("grid_dt", 0.002),
+                 drop_stubs=True)
     law, _ = toppra_span(ctx, span, s)
     return law
 
