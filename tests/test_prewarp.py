@@ -158,19 +158,10 @@ def test_unknown_strategy_names_the_known_ones():
 
 
 def test_learning_from_twin_runs_with_a_model_off_cuts_the_error(xc, tmp_path):
-    import tomlkit
+    from test_learning_fir import off_model_file   # the compensator 15-20 % off, no friction
 
     machine, program, headroom = xc
-    doc = tomlkit.parse((MACHINES / "sato_xyc.toml").read_text())
-    for table in doc["servo"].values():          # the compensator 15-20 % off, no friction
-        for key, factor in (("Kpp", 1.2), ("wn", 0.8), ("Kvp", 0.85), ("delay", 0.8)):
-            if key in table:
-                table[key] = float(table[key]) * factor
-    for table in doc["twin"].values():
-        table.pop("coulomb", None)
-        table.pop("viscous", None)
-    off = tmp_path / "off.toml"
-    off.write_text(tomlkit.dumps(doc))
+    off = off_model_file(tmp_path)
     runs = []
     result = trajgen.learn(program, off, twin=machine, iterations=3, timing_limits=headroom,
                            log_dir=tmp_path, callback=lambda k, m: runs.append(m))
