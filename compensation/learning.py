@@ -11,38 +11,33 @@ a few runs even with a model 20 % off) and ``Q`` a zero-phase low-pass (Butterwo
 forward and backward) that keeps the learning to the band where the model is trusted. Both are
 offline filters over the whole run, vectorised over samples.
 
-The defaults (:func:`learning_cutoff_hz`, :data:`LEARNING_GAIN`) are narrower and softer than a
-one-shot pre-warp's: learning repeats its correction run after run, so any band where the
-plant answers otherwise than the model (friction at a reversal, which the model lacks, and a
-model 15-20 % off) and any error it cannot remove (encoder quantisation, lost motion outside a
-semi-closed loop) comes back into the command every run. With pre-warp's 10 Hz and the whole
-correction (gain 1), the X-C circle on the default time law (jerk-fir) diverged after the
-second run: at the X reversal the Coulomb glitch's correction changed sign and grew from run
-to run (+2.7, -1.3, +1.4 um), adding reversals of its own.
+The learning gain is below 1 (:data:`LEARNING_GAIN`): learning repeats its correction run
+after run, so where the plant answers a correction more strongly than the model predicts it,
+the error changes sign and grows. Friction at a reversal, which the model lacks, does so: on
+the X-C circle of the default time law (jerk-fir) with the models 15-20 % off, the whole
+correction (gain 1) made the X reversal's Coulomb glitch alternate and grow from the second
+run (contour max 2.82, 1.71, 2.13, 2.69, 3.28 um; the correction there +2.7, -1.3, +1.4 um,
+adding reversals of its own); gain 0.8 learns it down run after run. ``Q`` stays at
+pre-warp's band (:data:`compensation.inversion.CUTOFF_HZ`): a 6 Hz ``Q`` with gain 1 also
+converged on the circle, but left a toppra command's broadband error unlearned.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from .inversion import stable_inverse, zero_phase_lowpass
+from .inversion import CUTOFF_HZ, stable_inverse, zero_phase_lowpass
 
-__all__ = ["learn_step", "aligned_error", "learning_cutoff_hz", "LEARNING_BANDWIDTH_SHARE",
-           "LEARNING_GAIN"]
+__all__ = ["learn_step", "aligned_error", "LEARNING_GAIN"]
 
-#: the learning filter Q as a share of the model's closed-loop bandwidth (its -3 dB
-#: frequency: 11.7 Hz for the default machine's X model 20 % off, 5.9 Hz learned; 25 Hz for
-#: the stiff Table-4 axis). Below it the loop follows its command, and the inverse of a model
-#: 20 % off still predicts the correction's sign and most of its size; towards the bandwidth
-#: the velocity loop and the friction the model lacks decide the answer, and learning there
-#: overcorrects a reversal glitch run after run.
-LEARNING_BANDWIDTH_SHARE = 0.5
-
-#: the share of the predicted correction applied per run. Below 1, a model gain up to
-#: 2 / gain - 1 too high still converges, and what the runs cannot learn (the quantisation of
-#: the feedback, lost motion it does not see) is averaged over the runs instead of being copied
-#: into the next command whole (its variance in the command scaled by gain / (2 - gain)).
-LEARNING_GAIN = 0.6
+#: the share of the predicted correction applied per run. A band where the plant answers up to
+#: 2 / gain = 2.5 times the model's prediction (in phase) still converges, and what the runs
+#: cannot learn (the quantisation of the feedback, lost motion outside a semi-closed loop) is
+#: averaged over the runs instead of copied into the next command whole (its variance in the
+#: command scaled by gain / (2 - gain) = 0.67). 0.8 still cuts the error of a stiff axis 20 %
+#: off to 8 % in four runs (tests/test_prewarp.py) and learns a toppra command's 3.7 um to
+#: 2.2 um in one (tests/test_cli.py).
+LEARNING_GAIN = 0.8
 
 
 def aligned_error(reference: np.ndarray, feedback: np.ndarray, delay_cycles: int) -> np.ndarray:
@@ -54,8 +49,7 @@ def aligned_error(reference: np.ndarray, feedback: np.ndarray, delay_cycles: int
 
 
 def learn_step(u: np.ndarray, error: np.ndarray, model_dt: tuple, period: float,
-               gain: float = LEARNING_GAIN, cutoff_hz: float | None | str = "model"
-               ) -> np.ndarray:
+               gain: float = LEARNING_GAIN, cutoff_hz: float | None = CUTOFF_HZ) -> np.ndarray:
     """One learning update for one axis: ``u + gain Q[G^-1 e]`` (see the module docstring).
 
     Parameters
@@ -64,24 +58,10 @@ def learn_step(u: np.ndarray, error: np.ndarray, model_dt: tuple, period: float,
     model_dt : (num, den) the axis's discrete model at ``period``.
     gain : learning gain (1: the whole inverse-predicted correction); default
         :data:`LEARNING_GAIN`.
-    cutoff_hz : the zero-phase low-pass ``Q``, Hz (None: no filter; "model", the default:
-        :func:`learning_cutoff_hz` of ``model_dt``).
+    cutoff_hz : the zero-phase low-pass ``Q``, Hz (None: no filter).
     """
-    if isinstance(cutoff_hz, str):
-        cutoff_hz = learning_cutoff_hz(model_dt, period)
     e = np.asarray(error, float)
     correction = zero_phase_lowpass(stable_inverse(e - e[0], *model_dt) + e[0], period,
                                     cutoff_hz)
     return np.asarray(u, float) + gain * correction
 
-
-def learning_cutoff_hz(model_dt: tuple, period: float) -> float:
-    """The default band of ``Q``, Hz: :data:`LEARNING_BANDWIDTH_SHARE` of the discrete model's
-    -3 dB frequency (its gain first below 1/sqrt 2; Nyquist if it never falls so low)."""
-    from scipy.signal import freqz
-
-    nyquist = 0.5 / period
-    f = np.geomspace(1e-3, nyquist, 4000)
-    _, h = freqz(*model_dt, worN=f, fs=1.0 / period)
-    below = np.flatnonzero(np.abs(h) < 1.0 / np.sqrt(2.0))
-    return LEARNING_BANDWIDTH_SHARE * float(f[below[0]] if below.size else nyquist)

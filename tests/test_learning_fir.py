@@ -1,4 +1,4 @@
-"""Learning control on the default time law (jerk-fir): the learning filter's band and gain.
+"""Learning control on the default time law (jerk-fir): the learning gain.
 
 The X-C circle of the default machine with the compensator's servo models 15-20 % off and no
 friction, the twin with its Coulomb friction, encoder quantisation and the worm gear's lost
@@ -12,7 +12,7 @@ import pytest
 
 import trajgen
 from conftest import MACHINES, toolpath
-from compensation.learning import LEARNING_BANDWIDTH_SHARE, learning_cutoff_hz
+from compensation.learning import LEARNING_GAIN
 
 
 def off_model_file(folder):
@@ -33,42 +33,43 @@ def off_model_file(folder):
     return off
 
 
-def test_learning_cutoff_is_the_share_of_a_first_order_lag_s_closed_form_bandwidth():
-    period, pole = 1e-3, 0.95
-    # |(1-p) / (1 - p z^-1)|^2 = 1/2  <=>  cos w = (1 + p^2 - 2 (1-p)^2) / (2 p)
-    w = np.arccos((1 + pole ** 2 - 2 * (1 - pole) ** 2) / (2 * pole))
-    expected = LEARNING_BANDWIDTH_SHARE * w / (2 * np.pi * period)
-    got = learning_cutoff_hz((np.array([1 - pole]), np.array([1.0, -pole])), period)
-    assert got == pytest.approx(expected, rel=5e-3)          # the frequency grid's step 0.33 %
+def test_with_the_exact_model_each_run_leaves_one_minus_the_gain_of_the_error():
+    """An in-band reference (0.5 Hz, smooth at both ends) and the model equal to the plant:
+    ``e_k+1 = (1 - gain) e_k`` exactly, so the gain is what the runs apply."""
+    from compensation.learning import aligned_error, learn_step
+    from compensation.servo import from_config
 
-
-def test_learning_cutoff_of_the_default_machine_is_below_its_position_loop():
-    from compensation.prewarp import axis_models
-
-    machine = trajgen.load_machine(MACHINES / "sato_xyc.toml")
-    for name, axis in axis_models(machine.plant()).items():
-        cutoff = learning_cutoff_hz(axis.model.discrete(1e-3), 1e-3)
-        assert 3.0 < cutoff < 6.0, (name, cutoff)            # Kpp R = 37 1/s: 5.9 Hz
+    period = 1e-3
+    plant = from_config(dict(model="three-loop", Kpp=95.1, Kpi=50.0, Kvp=1000.0, Kvi=10.0,
+                             Kt=100.0, J=5.4663e-2, b=0.1))
+    t = np.arange(4000) * period
+    r = 10.0 * (1 - np.cos(np.pi * t)) ** 2
+    u, peaks = r.copy(), []
+    for _ in range(3):
+        e = aligned_error(r, plant.simulate(u, period), 0)
+        peaks.append(float(np.max(np.abs(e))))
+        u = learn_step(u, e, plant.discrete(period), period)
+    assert 0.0 < LEARNING_GAIN < 1.0
+    assert peaks[1] == pytest.approx((1 - LEARNING_GAIN) * peaks[0], rel=1e-3)
+    assert peaks[2] == pytest.approx((1 - LEARNING_GAIN) ** 2 * peaks[0], rel=1e-3)
 
 
 def test_five_runs_on_jerk_fir_never_raise_the_error(tmp_path):
-    """Each run's contour error max at most 2 % above the run before (the floor the runs cannot
-    learn, C's lost motion outside its semi-closed loop, wanders by the encoder quantum), the
-    RMS falling every run, and every command within the limits."""
+    """Each run's contour error max at most 2 % above the run before, the RMS falling every
+    run, and every command within the limits. With gain 1 the max rose from the second run
+    (2.82, 1.71, 2.13, 2.69, 3.28 um) at the X reversal, where the twin's Coulomb friction
+    (which the compensator's model lacks) answered the correction more than twice as strongly
+    as predicted."""
     from test_prewarp import _check_within_limits
 
     machine = trajgen.load_machine(MACHINES / "sato_xyc.toml")
     headroom = {f"{n}.j_max": machine.axes[n].in_file_units()["j_max"] * 0.5
                 for n in machine.axis_names}
     results = []
-
-    def check(k, metrics):
-        results.append(metrics)
-
     program = toolpath("sato_xc_circle")
     off = off_model_file(tmp_path)
     result = trajgen.learn(program, off, twin=machine, iterations=5, timing_limits=headroom,
-                           log_dir=tmp_path, callback=check)
+                           log_dir=tmp_path, callback=lambda k, m: results.append(m))
     assert result.options.retime == trajgen.retime.DEFAULT_METHOD == "jerk-fir"
     peaks = [m["contour_error_max_um"] for m in results]
     rms = [m["contour_error_rms_um"] for m in results]
