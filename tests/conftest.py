@@ -59,6 +59,25 @@ def compare_golden(path: Path, text: str, update: bool, method: str = "feed") ->
     golden.compare(path, text, method, update)
 
 
+#: parametrised cases over 20 s in the full run of 2026-12-15 (`--durations`, 2 cores, load
+#: 1-2), marked ``slow`` here because their siblings are fast; plain tests carry the marker
+SLOW_CASES = frozenset({
+    "tests/test_retime.py::test_limits_at_the_servo_period[sato_xc_circle-jerk-optimal]",
+    "tests/test_retime.py::test_limits_at_the_servo_period[sato_ellipse-jerk-optimal]",
+    "tests/test_retime.py::test_limits_at_the_servo_period[pmm_rabbit-jerk-optimal]",
+    "tests/test_golden.py::test_golden[sato_xc_circle-jerk-optimal]",
+    "tests/test_golden.py::test_golden[sato_ellipse-jerk-optimal]",
+    "tests/test_prewarp.py::test_the_optimal_measure_is_the_simulated_contour_error"
+    "[sato_xyc-sato_xc_circle]",
+})
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if item.nodeid in SLOW_CASES:
+            item.add_marker(pytest.mark.slow)
+
+
 def pytest_terminal_summary(terminalreporter):
     """--update-golden: print the diff of every golden file the run rewrote."""
     import sys

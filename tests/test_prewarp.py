@@ -118,6 +118,7 @@ def test_inverse_cuts_the_contour_error_within_the_limits(xc):
     assert after["tcp_tracking_error_max_um"] < 0.05 * before["tcp_tracking_error_max_um"]
 
 
+@pytest.mark.slow
 def test_optimal_improves_on_its_inverse_start_within_the_limits(xc):
     """On the X-C circle (twin = compensator, friction known to both) the optimal command keeps
     every limit and lands closer than the inverse it starts from (on jerk-optimal's law max 0.69
@@ -143,6 +144,7 @@ def test_optimal_improves_on_its_inverse_start_within_the_limits(xc):
     assert np.all(step_signs(commands["optimal"])[way != 0] * way[way != 0] >= 0)
 
 
+@pytest.mark.slow
 def test_a_compensation_over_a_limit_is_given_headroom(xc):
     """static on the full limits exceeds C's jerk; the headroom loop slows the law until it
     does not (the factor recorded), never ending in an error."""
@@ -287,6 +289,7 @@ def test_the_friction_slope_linearises_the_prediction():
     np.testing.assert_allclose(linear, exact, rtol=0, atol=2e-3 * np.max(np.abs(exact)))
 
 
+@pytest.mark.slow
 def test_optimal_improves_on_its_inverse_start_at_a_pmm_corner(tmp_path):
     """At a sharp corner on the PMM the same-instant linearisation calls a step along the
     corner's bisector free (the rabbit went from 11.3 to 28.9 um that way); judged by the

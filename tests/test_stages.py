@@ -7,6 +7,7 @@ import ast
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 import trajgen
 from trajgen.retime import stretched
@@ -29,6 +30,7 @@ def test_stretch_scales_the_derivatives():
     np.testing.assert_allclose(a2, a / 1.5 ** 2, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_headroom_converges_on_the_xc_circle():
     """The X-C circle pre-warped on the full limits exceeds C's jerk; the loop's second round
     is within every limit (the ratio falls at least as the law's own jerk, c^-3)."""
