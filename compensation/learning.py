@@ -16,8 +16,9 @@ after run, so where the plant answers a correction more strongly than the model 
 the error changes sign and grows. Friction at a reversal, which the model lacks, does so: on
 the X-C circle of the default time law (jerk-fir) with the models 15-20 % off, the whole
 correction (gain 1) made the X reversal's Coulomb glitch alternate and grow from the second
-run (contour max 2.82, 1.71, 2.13, 2.69, 3.28 um; the correction there +2.7, -1.3, +1.4 um,
-adding reversals of its own); gain 0.8 learns it down run after run. ``Q`` stays at
+or third run (contour max 2.42, 1.34, 1.65, 2.32, 3.14 um; the correction there changing sign
+run to run, adding reversals of its own); gain 0.8 learns it down to the floor of what the
+feedback can see (2.42, 1.16, 0.81, 0.86, 0.79 um; tests/test_learning_fir.py). ``Q`` stays at
 pre-warp's band (:data:`compensation.inversion.CUTOFF_HZ`): a 6 Hz ``Q`` with gain 1 also
 converged on the circle, but left a toppra command's broadband error unlearned.
 """
@@ -64,4 +65,3 @@ def learn_step(u: np.ndarray, error: np.ndarray, model_dt: tuple, period: float,
     correction = zero_phase_lowpass(stable_inverse(e - e[0], *model_dt) + e[0], period,
                                     cutoff_hz)
     return np.asarray(u, float) + gain * correction
-

@@ -107,3 +107,32 @@ def test_back_to_back_blends_leave_no_sliver_segment(name):
     assert np.linalg.norm(qb[:, :3] - qp[:, :3], axis=1).max() <= m.blend_tol
     assert np.abs(qb[:, 3:] - qp[:, 3:]).max() <= m.blend_tol_rot
     assert path.total_length == pytest.approx(original.total_length, abs=1e-9)
+
+
+def test_a_stub_a_blend_cannot_take_up_stays_with_every_pair_sharing_that_blend(monkeypatch):
+    """Where taking up a stub would push a blend outside the tolerance, the stubs on both
+    sides of that blend stay, and so do those of the pairs that share a blend restored: the
+    path stays unbroken and continuous (forced here: every third blend that took up a stub on
+    the X-C circle is reported outside)."""
+    import trajgen.retime.blend as blend
+
+    deviation = blend._deviation
+
+    def some_outside(path, j, c, d_in, d_out, coef, tol, tol_rot):
+        ratio = deviation(path, j, c, d_in, d_out, coef, tol, tol_rot)
+        if np.any(d_in != d_out):            # the call that checks the blends taking up stubs
+            ratio = ratio.copy()
+            ratio[::3] = 2.0
+        return ratio
+
+    monkeypatch.setattr(blend, "_deviation", some_outside)
+    p = trajgen.build_path(trajgen.parse(toolpath("sato_xc_circle").read_text()))
+    m = trajgen.load_machine(SATO)
+    path, _ = blend_path(p, default_tol=m.blend_tol, default_tol_rot=m.blend_tol_rot)
+    ends = path.s0 + path.length
+    np.testing.assert_allclose(path.s0[1:], ends[:-1], rtol=0, atol=1e-9)
+    j = np.arange(len(path) - 1)
+    left = path.evaluate(path.s0[1:], 0, segment=j)[0]
+    right = path.evaluate(path.s0[1:], 0, segment=j + 1)[0]
+    assert np.abs(left - right).max() < 1e-9
+    assert path.total_length == pytest.approx(p.total_length, abs=1e-9)

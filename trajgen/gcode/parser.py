@@ -299,12 +299,9 @@ class _Moves:
         self.size += n
 
     def arrays(self) -> dict:
-        """The arrays, cut to the moves (a reallocation that shrinks: no copy).
-
-        No view of them is alive here (:meth:`done` hands out views for one chunk only)."""
-        for v in self.out.values():
-            v.resize((self.size,) + v.shape[1:], refcheck=False)
-        return self.out
+        """The arrays, cut to the moves: views of the room reserved (no copy; the room
+        beyond the moves, at most a quarter more, is kept with them)."""
+        return {k: v[:self.size] for k, v in self.out.items()}
 
 
 class _Parser:

@@ -12,8 +12,8 @@ analytic tolerance (for two lines meeting at ``theta`` the blend passes the corn
 ``0.1875 d |t2 - t1| = 0.375 d sin(theta / 2)``) and capped at half of each neighbouring
 segment; where two blends so capped leave less than ``_MIN_SEG`` (1e-6 mm or rad) of the
 segment between them, they take it up (each grows by half of it on that side, checked again),
-so no sub-nanometre segment remains between back-to-back blends. Each blend is then checked at 15 points against the original path at the same ``s``
-(a distance at least that to the original path): where it is off by more than ``tol`` mm on
+so no sub-nanometre segment remains between back-to-back blends. Each blend is then checked at
+15 points against the original path at the same ``s`` (a distance at least that to the original path): where it is off by more than ``tol`` mm on
 X Y Z or ``tol_rot`` rad on A B C, ``d`` is shrunk and checked again. A join that cannot be
 blended (a segment too short, joins between a rotary-only and a linear move, whose ``s``
 counts different units) stays a corner: an exact stop.
@@ -172,10 +172,16 @@ def _absorb_stubs(path: Path, j, c, d_in, d_out, coef, ok, tol, tol_rot) -> np.n
     coef[moved] = _hermite(path, j[moved], c[moved] - d_in[moved], c[moved] + d_out[moved])
     ratio = _deviation(path, j[moved], c[moved], d_in[moved], d_out[moved], coef[moved],
                        tol[moved], tol_rot)
-    out = moved[ratio > 1.0]
-    if out.size:   # a blend pushed outside the tolerance (none on the shipped paths): the
-        undo = np.isin(pair, out) | np.isin(pair + 1, out)   # stubs around it stay
-        back = np.unique(np.concatenate([pair[undo], pair[undo] + 1]))
+    back = moved[ratio > 1.0]
+    if back.size:  # a blend pushed outside the tolerance (none on the shipped paths): the
+        # stubs around it stay, and so do those of every pair that shares a blend restored
+        undo = np.zeros(pair.size, dtype=bool)
+        while True:
+            grow = ~undo & (np.isin(pair, back) | np.isin(pair + 1, back))
+            if not grow.any():
+                break
+            undo |= grow
+            back = np.union1d(back, np.concatenate([pair[grow], pair[grow] + 1]))
         for now, was in zip((d_in, d_out, coef), saved):
             now[back] = was[back]
         k = k[~undo]
