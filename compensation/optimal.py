@@ -49,6 +49,9 @@ import numpy as np
 __all__ = ["optimise", "contour_jacobians", "corner_weights"]
 
 _SOLVERS: dict = {}
+#: how far the reference may exceed a limit (relative) before a window is left alone: the
+#: limit check's margin (``trajgen.stages.check``), beyond which the time law has failed it
+REFERENCE_MARGIN = 0.01
 
 
 def contour_jacobians(kinematics, poses: np.ndarray, period: float):
@@ -205,7 +208,12 @@ def _solver(w: int, tail: int, m: int, orders: tuple[int, ...], forders: tuple[i
     opts = {"ipopt.print_level": 0, "print_time": 0, "ipopt.sb": "yes", "ipopt.tol": 1e-7,
             "ipopt.max_iter": 60, "ipopt.mu_strategy": "adaptive",
             "ipopt.hessian_constant": "yes", "ipopt.jac_c_constant": "yes",
-            "ipopt.jac_d_constant": "yes", "ipopt.bound_relax_factor": 0.0}
+            "ipopt.jac_d_constant": "yes", "ipopt.bound_relax_factor": 0.0,
+            # MUMPS's own row/column scaling of the KKT matrix off: the rows are scaled here
+            # (um, limits as fractions), and with MUMPS's automatic scaling a window of the
+            # 1250-line CAM contour took 47 iterations and 4.4 s, without it 25 and 0.2 s
+            # (its objective the same to 1e-9 relative)
+            "ipopt.mumps_permuting_scaling": 0}
     solver = ca.nlpsol("prewarp_optimal", "ipopt", nlp, opts)
     if len(_SOLVERS) > 16:
         _SOLVERS.clear()
@@ -248,7 +256,7 @@ def optimise(u0: np.ndarray, predict, models, q_ref: np.ndarray, pj: np.ndarray,
              tj: np.ndarray, limits, period: float, *, window: int = 150, tail: int = 30,
              tolerance: float = 1e-5, mu=1e-2, lam: float = 1e-4,
              settle: int | None = None, measure=None, friction=None, held=None,
-             passes: int = 3, focus: float = 0.5, info=None):
+             passes: int = 3, focus: float = 0.5, law=None, info=None):
     """Improve ``u0`` (n, m) window by window; see the module docstring.
 
     Parameters
@@ -279,6 +287,11 @@ def optimise(u0: np.ndarray, predict, models, q_ref: np.ndarray, pj: np.ndarray,
         with backlash or a worm: a new reversal would move its table by the play).
     passes, focus : sweeps over the command; after the first, only the windows whose error
         exceeds ``focus`` times the largest one left are solved again.
+    law : (n, m) the time law's commands (default ``q_ref``): a window where they exceed a
+        limit by more than :data:`REFERENCE_MARGIN` is left as ``u0`` (no command that follows
+        the path there can keep the limits; the limit check names the law's peak).
+    info : dict, optional
+        Receives ``optimal_windows_solved`` (steps kept) and ``optimal_windows_over_the_law``.
     """
     u = np.array(u0, float)
     n, m = u.shape
@@ -297,8 +310,15 @@ def optimise(u0: np.ndarray, predict, models, q_ref: np.ndarray, pj: np.ndarray,
     if measure is None:
         def measure(axes, rows):
             return np.linalg.norm(np.einsum("nim,nm->ni", pj[rows], axes - q_ref[rows]), axis=1)
+    # a window where the time law itself exceeds a limit by more than the check's margin
+    # cannot be brought within it by a command that follows the path: it is left as the
+    # start command, and the check names the law's peak (the feed law of the 1250-line CAM
+    # contour of tests/programs: 47 such windows; 21.9 -> 5.1 s, the same peaks reported)
+    ref_lim = fixed_lim * (1.0 + REFERENCE_MARGIN)
+    law = q_ref if law is None else np.asarray(law, float)
     y = predict(u)
     solved = 0
+    beyond_the_law = set()
     with _one_blas_thread():
         for sweep in range(max(int(passes), 1)):
             # the error of the whole command, measured once a pass and patched where a step
@@ -310,6 +330,9 @@ def optimise(u0: np.ndarray, predict, models, q_ref: np.ndarray, pj: np.ndarray,
             # the windows' overlaps and the friction's nonlinearity leave for another step
             floor = tolerance if not sweep else max(tolerance, focus * float(np.max(error)))
             for start, stop in _windows(n, window, keep):
+                if start in beyond_the_law or not _within_limits(law, start, stop, ref_lim):
+                    beyond_the_law.add(start)
+                    continue
                 ext = min(stop + tail, n)
                 over = not _within_limits(u, start, stop, fixed_lim)
                 if over or np.max(error[start:ext]) > floor:
@@ -319,6 +342,7 @@ def optimise(u0: np.ndarray, predict, models, q_ref: np.ndarray, pj: np.ndarray,
                     solved += kept
     if info is not None:
         info["optimal_windows_solved"] = solved
+        info["optimal_windows_over_the_law"] = len(beyond_the_law)
     return u
 
 

@@ -199,7 +199,7 @@ def _optimal(t, values, context):
                     window=opts.optimal_window, tolerance=tolerance,
                     passes=opts.optimal_passes,
                     mu=corner_weights(poses[:, :3], mu), settle=_settling_samples(models, period),
-                    measure=measure, info=context.info)
+                    measure=measure, law=context.reference, info=context.info)
 
 
 class ContourMeasure:

@@ -139,10 +139,10 @@ def test_m0_pauses_are_marked_in_the_command_file_at_rest(tmp_path):
         assert step < 0.01, (k, step)
 
 
-@pytest.mark.slow
 def test_cli_check_with_the_default_compensation_never_prints_a_traceback():
     # optimal on the dense CAM contour once accepted a step the drive train refuses: an
-    # internal TypeError (80 s on a loaded 2-core machine)
+    # internal TypeError. On the feed law (far over the jerk limits) it took 281 s until its
+    # windows over the law were left alone and MUMPS's scaling turned off (6 s)
     r = subprocess.run([EXE, "check", "-q", str(HERE / "cam_contour_mm.nc"), "--retime", "feed"],
                        capture_output=True, text=True, timeout=600)
     assert r.returncode in (0, 2), r.stderr

@@ -382,7 +382,10 @@ def _solver(n: int, m: int, max_iter: int):
             # the start point is feasible and close: begin with a small barrier there (measured
             # on CAM polylines: about 30 % fewer iterations than adaptive mu from scratch)
             "ipopt.mu_strategy": "monotone", "ipopt.mu_init": 1e-3,
-            "ipopt.warm_start_init_point": "yes"}
+            "ipopt.warm_start_init_point": "yes",
+            # MUMPS ordered by AMD rather than its automatic choice: the X-C circle's 96 spans
+            # solved in 70 % of the time, each to the same objective (1e-14 relative)
+            "ipopt.mumps_pivot_order": 0}
     solver = ca.nlpsol("jerk_optimal", "ipopt", nlp, opts)
     if len(_SOLVERS) > 16:
         _SOLVERS.clear()
