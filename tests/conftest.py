@@ -36,6 +36,14 @@ def pytest_addoption(parser):
                      help="rewrite the golden files under data/golden instead of comparing")
 
 
+@pytest.hookimpl(tryfirst=True)
+def pytest_configure(config):
+    # the suite runs on every core (pyproject's addopts: pytest-xdist, -n auto); a rewrite of
+    # the golden files runs here, in one process, so that the diff it prints is all of it
+    if config.getoption("--update-golden") and getattr(config.option, "dist", "no") != "no":
+        config.option.dist, config.option.numprocesses = "no", 0
+
+
 @pytest.fixture
 def update_golden(request) -> bool:
     return bool(request.config.getoption("--update-golden"))
