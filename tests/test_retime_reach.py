@@ -3,6 +3,8 @@ LP-based TOPP-RA on the same grid and limits, and the limits they keep."""
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -78,7 +80,13 @@ def test_the_slowed_fallback_keeps_every_limit():
     _, _, values = sample_law(on_grid(slow, 1e-3), ctx)
     assert check_limits(values, 1e-3, v, a, j) is None
     assert slow.duration > law.duration
-    assert "line 7" in ctx.info["warnings"][0]
+    # the warning names where, what was over and by how much, and the factor
+    name = m.axis_names[worst[1]]
+    quantity = {1: "velocity", 2: "acceleration", 3: "jerk"}[worst[3]]
+    assert ctx.info["warnings"][0].startswith(f"line 7: the solver: a span's law reached "
+                                              f"{name} {quantity} {worst[0]:.4g}x its limit")
+    c = float(re.search(r"slowed ([0-9.]+)x", ctx.info["warnings"][0]).group(1))
+    assert slow.duration == pytest.approx(law.duration * c, rel=1e-3)
 
 
 def test_the_compiled_passes_and_the_python_ones_agree():

@@ -57,6 +57,7 @@ class Context:
     options: dict = field(default_factory=dict)
     info: dict = field(default_factory=dict)
     max_samples: int | None = None  # refuse a rapid or span longer than this many periods
+    method: str = "the solver"      # the method's name, for its messages
 
 
 def hermite_law(t: np.ndarray, s: np.ndarray, v: np.ndarray) -> SpanLaw:
@@ -174,6 +175,9 @@ def sample_law(law: SpanLaw, ctx: Context, phase: float = 0.0):
     return t, s, ctx.sampler.axes(s)
 
 
+_QUANTITY = {1: "velocity", 2: "acceleration", 3: "jerk"}
+
+
 def check_limits(values: np.ndarray, period: float, v, a, j, orders=(1, 2, 3), axes=None,
                  margin: float = LIMIT_MARGIN):
     """The worst violation ``(ratio, axis, sample, order, value, limit)`` of the limits by
@@ -197,7 +201,7 @@ def violation_error(machine, worst, offset: int = 0, hint: str = "") -> LimitErr
     ratio, axis, sample, order, value, limit = worst
     name = machine.axis_names[axis]
     f = machine.axes[name].scale
-    quantity = {1: "velocity", 2: "acceleration", 3: "jerk"}[order]
+    quantity = _QUANTITY[order]
     unit = f"{machine.axes[name].units}/s" + ("" if order == 1 else f"^{order}")
     return LimitError(name, offset + sample, quantity, value * f, limit * f, unit, hint)
 
@@ -221,7 +225,7 @@ def run_method(path: Path, machine, period: float, method: str, solve_span, *,
     sampler = Sampler(blended, machine)
     v, a, j = machine.limit_arrays()
     ctx = Context(blended, machine, sampler, period, v, a, j, options,
-                  {"warnings": warnings}, max_samples)
+                  {"warnings": warnings}, max_samples, method)
     knots, coeffs = [np.array([0.0])], []
     clock = 0.0
     if blended.dwell_before > 0:
@@ -278,6 +282,8 @@ def slowed_within(ctx: Context, law: SpanLaw, worst, orders=(1, 2, 3), axes=None
     by ``c^3``) by the least factor that brings the worst sample within the limits, checked
     again at the servo period. Slower, never over a limit; a warning says so."""
     where = f"line {line}: " if line is not None else ""
+    name = ctx.machine.axis_names[worst[1]]
+    first = f"{name} {_QUANTITY[worst[3]]} {worst[0]:.4g}x its limit at the servo period"
     c_total = 1.0
     for _ in range(8):
         ratio, order = worst[0], worst[3]
@@ -288,8 +294,8 @@ def slowed_within(ctx: Context, law: SpanLaw, worst, orders=(1, 2, 3), axes=None
         worst = check_limits(values, ctx.period, ctx.v, ctx.a, ctx.j, orders=orders, axes=axes)
         if worst is None:
             ctx.info.setdefault("warnings", []).append(
-                f"{where}the solver could not meet the limits on a span; its law is slowed "
-                f"{c_total:.4f}x there to keep them")
+                f"{where}{ctx.method}: a span's law reached {first}; slowed "
+                f"{c_total:.4f}x there to keep every limit")
             return law
     raise violation_error(ctx.machine, worst,
                           hint=f"{where}even a uniformly slowed law exceeds it")
