@@ -73,6 +73,14 @@ SLOW_CASES = frozenset({
     "tests/test_retime.py::test_limits_at_the_servo_period[sato_xc_circle-jerk-optimal]",
     "tests/test_retime.py::test_limits_at_the_servo_period[sato_ellipse-jerk-optimal]",
     "tests/test_retime.py::test_limits_at_the_servo_period[pmm_rabbit-jerk-optimal]",
+    # the same jerk-optimal laws (cached per process: the first test to need one pays)
+    "tests/test_retime.py::test_path_unchanged_and_monotone[sato_xc_circle-jerk-optimal]",
+    "tests/test_retime.py::test_path_unchanged_and_monotone[sato_ellipse-jerk-optimal]",
+    "tests/test_retime.py::test_path_unchanged_and_monotone[pmm_rabbit-jerk-optimal]",
+    "tests/test_retime.py::test_jerk_optimal_is_between_toppra_and_sato[sato_xc_circle]",
+    "tests/test_retime.py::test_jerk_optimal_is_between_toppra_and_sato[sato_ellipse]",
+    "tests/test_retime.py::test_jerk_optimal_is_between_toppra_and_sato[pmm_rabbit]",
+    "tests/test_retime.py::test_summary_per_method",
     "tests/test_golden.py::test_golden[sato_xc_circle-jerk-optimal]",
     "tests/test_golden.py::test_golden[sato_ellipse-jerk-optimal]",
     "tests/test_prewarp.py::test_the_optimal_measure_is_the_simulated_contour_error"
