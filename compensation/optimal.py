@@ -209,11 +209,13 @@ def _solver(w: int, tail: int, m: int, orders: tuple[int, ...], forders: tuple[i
             "ipopt.max_iter": 60, "ipopt.mu_strategy": "adaptive",
             "ipopt.hessian_constant": "yes", "ipopt.jac_c_constant": "yes",
             "ipopt.jac_d_constant": "yes", "ipopt.bound_relax_factor": 0.0,
-            # MUMPS's own row/column scaling of the KKT matrix off: the rows are scaled here
-            # (um, limits as fractions), and with MUMPS's automatic scaling a window of the
-            # 1250-line CAM contour took 47 iterations and 4.4 s, without it 25 and 0.2 s
-            # (its objective the same to 1e-9 relative)
-            "ipopt.mumps_permuting_scaling": 0}
+            # MUMPS's own scalings of the KKT matrix off: the rows are scaled here (um, limits
+            # as fractions), and with MUMPS's automatic scaling a window of the 1250-line CAM
+            # contour took 47 iterations and 4.4 s, without it 25 and 0.2 s (its objective
+            # the same to 1e-9 relative). Whole runs: X-C circle under --compensate optimal
+            # 76 s (beside the test suite) -> 25.5 s; PMM rabbit with the defaults 52 -> 34 s
+            # (one scaling off alone: 26.7 / 49 s, the other 36 / 13 s), the same errors
+            "ipopt.mumps_permuting_scaling": 0, "ipopt.mumps_scaling": 0}
     solver = ca.nlpsol("prewarp_optimal", "ipopt", nlp, opts)
     if len(_SOLVERS) > 16:
         _SOLVERS.clear()
