@@ -117,18 +117,23 @@ _SIMPLE_MOVE = re.compile(
     r"[ \t]*(?:[Nn][ \t]*\d+[ \t]*)?(?:[Gg][ \t]*0*([01])(?![\d.])[ \t]*)?"
     r"((?:[XYZABCFxyzabcf][ \t]*[+-]?(?:\d+\.?\d*|\.\d+)[ \t]*)+)(?:\([^()]*\)[ \t]*|;.*)?")
 _AXIS_INDEX = {a: k for k, a in enumerate(AXES)}
-_NUM = r"[ \t]*[+-]?(?:\d+\.?\d*|\.\d+)[ \t]*"
-# lines of _SIMPLE_MOVE with an axis word and no comment, one after another
+# the lines verbatim_run lowers as a whole, in the upper-cased text (possessive quantifiers:
+# no backtracking): a G0 / G1 line whose G code comes before its first axis word, or a line of
+# axis, F, S and spindle / coolant M words (M3-M5, M7-M9) without a G code, each with an
+# optional N before and a comment after; blank and comment-only lines
+_NUM = r"[ \t]*+[+-]?+(?:\d++\.?+\d*+|\.\d++)[ \t]*+"
+_RUN_M = r"M[ \t]*+0*+[345789](?![\d.])[ \t]*+"
+_RUN_ANY = rf"(?:[XYZABCFS]{_NUM}|{_RUN_M})"
 _VERBATIM_RUN = re.compile(
-    r"(?:[ \t]*(?:[Nn][ \t]*\d+[ \t]*)?(?:[Gg][ \t]*0*[01](?![\d.])[ \t]*)?"
-    rf"(?:[Ff]{_NUM})?[XYZABCxyzabc]{_NUM}(?:[XYZABCFxyzabcf]{_NUM})*"
-    r"(?:\([^()\n]*\)[ \t]*|;[^\n]*)?\n)+")
+    r"(?:[ \t]*+(?:(?:N[ \t]*+\d++[ \t]*+)?+(?:G[ \t]*+0*[01](?![\d.])[ \t]*+"
+    rf"(?:[FS]{_NUM}|{_RUN_M})*+[XYZABC]{_NUM}{_RUN_ANY}*+|{_RUN_ANY}++))?+"
+    r"(?:\([^()\n]*+\)[ \t]*+|;[^\n]*+)?+\n)++")
 _COMMENT = re.compile(r"\([^()\n]*\)|;[^\n]*")
-# a letter twice on one line of an upper-case run without comments (its only other letters: N G)
-_REPEATED_WORD = re.compile("|".join(f"{a}[^\\n{a}]*{a}" for a in "XYZABCF"))
-_RUN_WORD = re.compile(r"([XYZABCF])[ \t]*([+-]?(?:\d+\.?\d*|\.\d+))")  # of an upper run
+# a letter twice on one line of an upper-case run without comments (M may repeat: M3 M8)
+_REPEATED = {a: re.compile(f"{a}[^\\n{a}]*+{a}") for a in "XYZABCFS"}
+_RUN_NUMBER = re.compile(r"[ \t]*([+-]?(?:\d+\.?\d*|\.\d+))")
+_SPINDLE_WORD = re.compile(r"M[ \t]*0*([345])(?![\d.])")
 _AXIS_WORD_SPLIT = re.compile(r"([XYZABC])[ \t]*([+-]?(?:\d+\.?\d*|\.\d+))")  # upper run
-_FEED_WORD = re.compile(r"F[ \t]*([+-]?(?:\d+\.?\d*|\.\d+))")
 _LETTER_AXIS = np.zeros(128, dtype=np.intp)
 _LETTER_AXIS[[ord(a) for a in AXES]] = np.arange(6)
 _ROTARY_MASK = np.array(_ROTARY)
@@ -244,9 +249,25 @@ class _Canon:
         off0, rot0, g920 = self.frame0
         if self.in_start_frame():
             return list(p)  # the frame of the start (the common case): nothing to transform
+        d = self.translation()
+        if d is not None:  # no XY rotation: one addition an axis (what shift_run computes)
+            return [v + e if e else v for v, e in zip(p, d)]
         m = self.machine(p)
         x, y = _rot(m[0] - off0[0], m[1] - off0[1], -rot0)
         return [x - g920[0], y - g920[1]] + [m[k] - off0[k] - g920[k] for k in range(2, 6)]
+
+    def translation(self) -> list[float] | None:
+        """Per-axis shift from the current frame to the start frame; None with an XY rotation.
+
+        ``((g92 + g5x) - g5x0) - g920`` an axis: :meth:`to_out` adds it to a program point (an
+        exact zero leaves the coordinate as it is, bit for bit, so a frame whose offsets cancel,
+        a G92 that undoes a G5x shift, lowers by copy).
+        """
+        if self.rotation[self.system] != 0.0 or self.frame0[1] != 0.0:
+            return None
+        off0, _, g920 = self.frame0
+        off = self.g5x[self.system]
+        return [((self.g92[k] + off[k]) - off0[k]) - g920[k] for k in range(6)]
 
     def changing_frame(self, change):
         """Apply ``change`` (a function) to the offsets keeping the machine position."""
@@ -288,6 +309,11 @@ class _Canon:
     # ------------------------------------------------------------------ main loop
     def run(self, lines):
         text = "\n".join(lines) + "\n"
+        if text.isascii():
+            upper = text.upper()  # what verbatim_run reads (the offsets are those of text)
+        else:  # a non-ASCII line may change its length in upper case: it takes block()
+            upper = "\n".join(ln.upper() if ln.isascii() else "\0" * len(ln)
+                               for ln in lines) + "\n"
         at = 0        # offset of line n in text
         n = 0
         while n < len(lines):
@@ -299,7 +325,7 @@ class _Canon:
                 n += 1
                 continue
             if self.verbatim:
-                count, at, lowered = self.verbatim_run(text, at)
+                count, at, lowered = self.verbatim_run(upper, at)
                 if count:
                     self.out.extend(lowered)
                     self.map.extend(range(n + 1, n + count + 1))
@@ -327,78 +353,97 @@ class _Canon:
         self.map.insert(0, 1)
         return self.out, self.map
 
-    def verbatim_run(self, text: str, at: int) -> tuple[int, int, list[str]]:
-        """Take the lines of ``text`` from offset ``at`` that need no more than a shift.
+    def verbatim_run(self, upper: str, at: int) -> tuple[int, int, list[str]]:
+        """Take the lines of ``upper`` (the program upper-cased) from offset ``at`` as a whole.
 
-        While :attr:`verbatim` holds (see :meth:`fast_line`), a run of G0 / G1 lines of axis and
-        F words (a comment on them is dropped, as :meth:`block` drops it) is lowered as a whole: copied as it is (``"copy"``: the frame of
-        the start, mm) or with each axis word moved into the start frame by the same arithmetic
-        as :meth:`to_out` (``"shift"``: frames without XY rotation). Only the state after its
-        last line is read, by regular expressions over the run. Returns ``(number of lines,
-        offset after, lowered lines)``.
+        While :attr:`verbatim` holds (see :meth:`fast_line`), a run of lines of
+        ``_VERBATIM_RUN`` (G0 / G1 moves, lines of axis, F, S and M3-M5 / M7-M9 words, blank
+        and comment-only lines; a comment is dropped, as :meth:`block` drops it and the
+        vectorised passes ignore it) is lowered at once: copied as it is (``"copy"``: the frame
+        of the start or one that differs from it by no translation, mm) or with each axis word
+        moved into the start frame by the same arithmetic as :meth:`to_out` (``"shift"``:
+        frames without XY rotation). Only the state after its last line is read, by ``rfind``
+        and regular expressions over the run. Returns ``(number of lines, offset after,
+        lowered lines)``.
         """
-        match = _VERBATIM_RUN.match(text, at)
+        match = _VERBATIM_RUN.match(upper, at)
         if match is None:
             return 0, at, []
-        source = match.group()
-        run = source.upper()
+        run = match.group()
+        end = match.end()
         if "(" in run or ";" in run:
             run = _COMMENT.sub("", run)  # as block() writes the lowered line
-        end = match.end()
-        repeated = _REPEATED_WORD.search(run)
-        if repeated is not None:  # up to the line with a repeated word (block() emits it)
-            run = run[:run.rfind("\n", 0, repeated.start()) + 1]
-            end = at + len("".join(source.splitlines(True)[:run.count("\n")]))
+        first = min((m.start() for a, pattern in _REPEATED.items() if a in run
+                     and (m := pattern.search(run)) is not None), default=None)
+        if first is not None:  # up to the line with a repeated word (block() emits it)
+            run = run[:run.rfind("\n", 0, first) + 1]
+            end = at
+            for _ in range(run.count("\n")):
+                end = upper.index("\n", end) + 1
         count = run.count("\n")
         if not count:
             return 0, at, []
         if self.verbatim == "shift":
-            run_out = self.shift_run(run)
+            run_out, moved = self.shift_run(run)
         else:
-            run_out = run
-            for letter, value in dict(_RUN_WORD.findall(run)).items():  # the last of each
-                if letter != "F":
-                    k = _AXIS_INDEX[letter]
-                    self.pos[k] = self.last_out[k] = float(value)
-        feeds = _FEED_WORD.findall(run)
-        if feeds:
-            self.feed = float(feeds[-1])
-        codes = _MOTION_WORD.findall(run)
-        if codes:
-            self.motion = int(codes[-1]) * 10
-        self.comp_exit = False
+            run_out, moved = run, False
+            for k, letter in enumerate(AXES):
+                i = run.rfind(letter)
+                if i >= 0:  # the last word of each axis
+                    self.pos[k] = self.last_out[k] = float(_RUN_NUMBER.match(run, i + 1)[1])
+                    moved = True
+        i = run.rfind("F")
+        if i >= 0:
+            self.feed = float(_RUN_NUMBER.match(run, i + 1)[1])
+        i = run.rfind("G")
+        if i >= 0:
+            self.motion = int(_MOTION_WORD.match(run, i)[1]) * 10
+            self.cycle_il = None
+        if "M" in run and (spindle := _SPINDLE_WORD.findall(run)):
+            self.spindle = {"3": 1, "4": -1, "5": 0}[spindle[-1]]
+        if moved:
+            self.comp_exit = False
         return count, end, run_out.split("\n")[:-1]
 
-    def shift_run(self, run: str) -> str:
+    def shift_run(self, run: str) -> tuple[str, bool]:
         """``run`` (upper case) with its axis words in the start frame; updates the position.
 
         :meth:`word`, :meth:`to_out` and :meth:`value` over all the words at once, in the same
-        order of operations (so to the same bits), for frames without XY rotation.
+        order of operations (so to the same bits), for frames without XY rotation; a word whose
+        axis the frame does not move (in mm) keeps its text. Returns the lowered run and whether
+        it has an axis word.
         """
         parts = _AXIS_WORD_SPLIT.split(run)  # text, letter, number, text, letter, number, ...
         letters, numbers = parts[1::3], parts[2::3]
         if not letters:
-            return run
-        k = _LETTER_AXIS[np.frombuffer("".join(letters).encode(), dtype=np.uint8)]
-        scale = np.where(_ROTARY_MASK, 1.0, self.scale)[k]
-        p = np.array(list(map(float, numbers))) * scale
+            return run, False
+        joined = "".join(letters)
+        k = _LETTER_AXIS[np.frombuffer(joined.encode(), dtype=np.uint8)]
+        scale = np.where(_ROTARY_MASK, 1.0, self.scale)
+        p = np.array(numbers, dtype=np.float64) * scale[k]
         if self.in_start_frame():
-            out = p
+            d = np.zeros(6)
         else:
-            off0, _, g920 = self.frame0
-            g92, off = np.array(self.g92), np.array(self.g5x[self.system])
-            out = (((p + g92[k]) + off[k]) - np.array(off0)[k]) - np.array(g920)[k]
-        texts = list(map(repr, (out / scale).tolist()))
-        joined = " ".join(texts)
-        if "e" in joined or "n" in joined:  # _number's exceptions, rare
-            texts = [_number(float(t)) for t in texts]
-        parts[2::3] = texts
-        last = dict(zip(letters, range(len(letters))))  # the last word of each letter
-        p_list, out_list = p.tolist(), out.tolist()
-        for letter, i in last.items():
-            self.pos[_AXIS_INDEX[letter]] = p_list[i]
-            self.last_out[_AXIS_INDEX[letter]] = out_list[i]
-        return "".join(parts)
+            d = np.array(self.translation())
+        out = np.where(d[k] != 0.0, p + d[k], p)
+        change = np.flatnonzero(((d != 0.0) | (scale != 1.0))[k])
+        if len(change):
+            texts = list(map(repr, (out[change] / scale[k[change]]).tolist()))
+            joined_texts = " ".join(texts)
+            if "e" in joined_texts or "n" in joined_texts:  # _number's exceptions, rare
+                texts = [_number(float(t)) for t in texts]
+            if len(change) == len(numbers):
+                parts[2::3] = texts
+            else:
+                new = np.array(numbers, dtype=object)
+                new[change] = texts
+                parts[2::3] = new.tolist()
+        for axis, letter in enumerate(AXES):
+            i = joined.rfind(letter)  # the last word of each axis
+            if i >= 0:
+                self.pos[axis] = float(p[i])
+                self.last_out[axis] = float(out[i])
+        return "".join(parts), True
 
     def fast_line(self, raw: str) -> bool:
         """Move a straight G0 / G1 line of axis and F words the short way; False: not such a line.
@@ -430,6 +475,8 @@ class _Canon:
             return False
         self.prev_motion = self.motion
         self.motion = code
+        if match.group(1) is not None:
+            self.cycle_il = None  # as block() on a G0 / G1 word
         self.comp_exit = False
         if feed is not None:
             self.feed = feed
@@ -459,11 +506,11 @@ class _Canon:
             return False
         if not all(v is None or v == o for v, o in zip(self.last_out, self.pos_out())):
             return False  # a lowered line would carry an axis the source line does not give
-        if self.scale == 1.0 and self.in_start_frame():
-            return "copy"
-        if self.rotation[self.system] == 0.0 and self.frame0[1] == 0.0:
-            return "shift"
-        return False
+        if self.in_start_frame():
+            d = [0.0]
+        elif (d := self.translation()) is None:
+            return False
+        return "copy" if self.scale == 1.0 and not any(d) else "shift"
 
     def in_start_frame(self) -> bool:
         off0, rot0, g920 = self.frame0
