@@ -129,8 +129,9 @@ _VERBATIM_RUN = re.compile(
     rf"(?:[FS]{_NUM}|{_RUN_M})*+[XYZABC]{_NUM}{_RUN_ANY}*+|{_RUN_ANY}++))?+"
     r"(?:\([^()\n]*+\)[ \t]*+|;[^\n]*+)?+\n)++")
 _COMMENT = re.compile(r"\([^()\n]*\)|;[^\n]*")
-# a letter twice on one line of an upper-case run without comments (M may repeat: M3 M8)
-_REPEATED = {a: re.compile(f"{a}[^\\n{a}]*+{a}") for a in "XYZABCFS"}
+# a letter twice on one line of an upper-case run without comments: block() keeps the
+# state of before the line (S carries none; M may repeat: M3 M8)
+_REPEATED = {a: re.compile(f"{a}[^\\n{a}]*+{a}") for a in "XYZABCF"}
 _RUN_NUMBER = re.compile(r"[ \t]*([+-]?(?:\d+\.?\d*|\.\d+))")
 _SPINDLE_WORD = re.compile(r"M[ \t]*0*([345])(?![\d.])")
 _AXIS_WORD_SPLIT = re.compile(r"([XYZABC])[ \t]*([+-]?(?:\d+\.?\d*|\.\d+))")  # upper run
@@ -251,7 +252,7 @@ class _Canon:
             return list(p)  # the frame of the start (the common case): nothing to transform
         d = self.translation()
         if d is not None:  # no XY rotation: one addition an axis (what shift_run computes)
-            return [v + e if e else v for v, e in zip(p, d)]
+            return [v + e for v, e in zip(p, d)]
         m = self.machine(p)
         x, y = _rot(m[0] - off0[0], m[1] - off0[1], -rot0)
         return [x - g920[0], y - g920[1]] + [m[k] - off0[k] - g920[k] for k in range(2, 6)]
@@ -383,40 +384,36 @@ class _Canon:
         count = run.count("\n")
         if not count:
             return 0, at, []
+        # a run follows a move of fast_line (after which comp_exit is False and cycle_il None)
         if self.verbatim == "shift":
-            run_out, moved = self.shift_run(run)
+            run_out = self.shift_run(run)
         else:
-            run_out, moved = run, False
+            run_out = run
             for k, letter in enumerate(AXES):
                 i = run.rfind(letter)
                 if i >= 0:  # the last word of each axis
                     self.pos[k] = self.last_out[k] = float(_RUN_NUMBER.match(run, i + 1)[1])
-                    moved = True
         i = run.rfind("F")
         if i >= 0:
             self.feed = float(_RUN_NUMBER.match(run, i + 1)[1])
         i = run.rfind("G")
         if i >= 0:
             self.motion = int(_MOTION_WORD.match(run, i)[1]) * 10
-            self.cycle_il = None
         if "M" in run and (spindle := _SPINDLE_WORD.findall(run)):
             self.spindle = {"3": 1, "4": -1, "5": 0}[spindle[-1]]
-        if moved:
-            self.comp_exit = False
         return count, end, run_out.split("\n")[:-1]
 
-    def shift_run(self, run: str) -> tuple[str, bool]:
+    def shift_run(self, run: str) -> str:
         """``run`` (upper case) with its axis words in the start frame; updates the position.
 
         :meth:`word`, :meth:`to_out` and :meth:`value` over all the words at once, in the same
         order of operations (so to the same bits), for frames without XY rotation; a word whose
-        axis the frame does not move (in mm) keeps its text. Returns the lowered run and whether
-        it has an axis word.
+        axis the frame does not move (in mm) keeps its text.
         """
         parts = _AXIS_WORD_SPLIT.split(run)  # text, letter, number, text, letter, number, ...
         letters, numbers = parts[1::3], parts[2::3]
         if not letters:
-            return run, False
+            return run
         joined = "".join(letters)
         k = _LETTER_AXIS[np.frombuffer(joined.encode(), dtype=np.uint8)]
         scale = np.where(_ROTARY_MASK, 1.0, self.scale)
@@ -425,7 +422,7 @@ class _Canon:
             d = np.zeros(6)
         else:
             d = np.array(self.translation())
-        out = np.where(d[k] != 0.0, p + d[k], p)
+        out = p + d[k]
         change = np.flatnonzero(((d != 0.0) | (scale != 1.0))[k])
         if len(change):
             texts = list(map(repr, (out[change] / scale[k[change]]).tolist()))
@@ -443,7 +440,7 @@ class _Canon:
             if i >= 0:
                 self.pos[axis] = float(p[i])
                 self.last_out[axis] = float(out[i])
-        return "".join(parts), True
+        return "".join(parts)
 
     def fast_line(self, raw: str) -> bool:
         """Move a straight G0 / G1 line of axis and F words the short way; False: not such a line.
