@@ -134,7 +134,7 @@ _COMMENT = re.compile(r"\([^()\n]*\)|;[^\n]*")
 _REPEATED = {a: re.compile(f"{a}[^\\n{a}]*+{a}") for a in "XYZABCF"}
 _RUN_NUMBER = re.compile(r"[ \t]*([+-]?(?:\d+\.?\d*|\.\d+))")
 _SPINDLE_WORD = re.compile(r"M[ \t]*0*([345])(?![\d.])")
-_AXIS_WORD_SPLIT = re.compile(r"([XYZABC])[ \t]*([+-]?(?:\d+\.?\d*|\.\d+))")  # upper run
+_AXIS_WORD_SPLIT: dict[str, re.Pattern] = {}  # the words of some axes in an upper run
 _LETTER_AXIS = np.zeros(128, dtype=np.intp)
 _LETTER_AXIS[[ord(a) for a in AXES]] = np.arange(6)
 _ROTARY_MASK = np.array(_ROTARY)
@@ -389,10 +389,7 @@ class _Canon:
             run_out = self.shift_run(run)
         else:
             run_out = run
-            for k, letter in enumerate(AXES):
-                i = run.rfind(letter)
-                if i >= 0:  # the last word of each axis
-                    self.pos[k] = self.last_out[k] = float(_RUN_NUMBER.match(run, i + 1)[1])
+            self.copy_last(run, AXES)
         i = run.rfind("F")
         if i >= 0:
             self.feed = float(_RUN_NUMBER.match(run, i + 1)[1])
@@ -407,40 +404,47 @@ class _Canon:
         """``run`` (upper case) with its axis words in the start frame; updates the position.
 
         :meth:`word`, :meth:`to_out` and :meth:`value` over all the words at once, in the same
-        order of operations (so to the same bits), for frames without XY rotation; a word whose
-        axis the frame does not move (in mm) keeps its text.
+        order of operations (so to the same bits), for frames without XY rotation. Only the
+        words of the axes the frame moves (or scales: inch) are read and rewritten; the others
+        keep their text (``v + 0.0`` is ``v``).
         """
-        parts = _AXIS_WORD_SPLIT.split(run)  # text, letter, number, text, letter, number, ...
-        letters, numbers = parts[1::3], parts[2::3]
+        scale = [1.0 if _ROTARY[k] else self.scale for k in range(6)]
+        d = [0.0] * 6 if self.in_start_frame() else self.translation()
+        moved = "".join(a for k, a in enumerate(AXES) if d[k] != 0.0 or scale[k] != 1.0)
+        self.copy_last(run, [a for a in AXES if a not in moved])
+        if not moved:
+            return run
+        if moved not in _AXIS_WORD_SPLIT:
+            _AXIS_WORD_SPLIT[moved] = re.compile(
+                rf"([{moved}])[ \t]*+([+-]?+(?:\d++\.?+\d*+|\.\d++))")
+        parts = _AXIS_WORD_SPLIT[moved].split(run)  # text, letter, number, text, ...
+        letters = "".join(parts[1::3])
         if not letters:
             return run
-        joined = "".join(letters)
-        k = _LETTER_AXIS[np.frombuffer(joined.encode(), dtype=np.uint8)]
-        scale = np.where(_ROTARY_MASK, 1.0, self.scale)
-        p = np.array(numbers, dtype=np.float64) * scale[k]
-        if self.in_start_frame():
-            d = np.zeros(6)
-        else:
-            d = np.array(self.translation())
-        out = p + d[k]
-        change = np.flatnonzero(((d != 0.0) | (scale != 1.0))[k])
-        if len(change):
-            texts = list(map(repr, (out[change] / scale[k[change]]).tolist()))
-            joined_texts = " ".join(texts)
-            if "e" in joined_texts or "n" in joined_texts:  # _number's exceptions, rare
-                texts = [_number(float(t)) for t in texts]
-            if len(change) == len(numbers):
-                parts[2::3] = texts
-            else:
-                new = np.array(numbers, dtype=object)
-                new[change] = texts
-                parts[2::3] = new.tolist()
+        k = _LETTER_AXIS[np.frombuffer(letters.encode(), dtype=np.uint8)]
+        scale_k = np.array(scale)[k]
+        p = np.array(parts[2::3], dtype=np.float64) * scale_k
+        out = p + np.array(d)[k]
+        texts = list(map(repr, (out / scale_k).tolist()))
+        joined = " ".join(texts)
+        if "e" in joined or "n" in joined:  # _number's exceptions, rare
+            texts = [_number(float(t)) for t in texts]
+        parts[2::3] = texts
         for axis, letter in enumerate(AXES):
-            i = joined.rfind(letter)  # the last word of each axis
+            i = letters.rfind(letter)  # the last word of each axis
             if i >= 0:
                 self.pos[axis] = float(p[i])
                 self.last_out[axis] = float(out[i])
         return "".join(parts)
+
+    def copy_last(self, run: str, letters):
+        """The position after ``run`` (upper case) on the axes of ``letters``, whose words the
+        frame leaves as they are (mm, no translation): the last word of each."""
+        for letter in letters:
+            i = run.rfind(letter)
+            if i >= 0:
+                k = _AXIS_INDEX[letter]
+                self.pos[k] = self.last_out[k] = float(_RUN_NUMBER.match(run, i + 1)[1])
 
     def fast_line(self, raw: str) -> bool:
         """Move a straight G0 / G1 line of axis and F words the short way; False: not such a line.
