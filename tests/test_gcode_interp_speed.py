@@ -30,6 +30,14 @@ _BODY = ("G1 X1.25 Y-0.5 F1000\nX-0 Y2.125 Z-1.000\n(a comment line)\n\n  \n"
          "F300\nX0.0007 Y0.0002 Z0.0004\nG0 Z5.0 ; retract\ng1 x0.3 y0.7 f250\nX0.2 Y0.3 A12.5\nM9\nG0 X0.0001 Y0\n")
 
 
+# arcs of each plane: I J K centre offsets, R, a full circle, a modal arc line (no G code: an arc,
+# block() reads it), an arc before a line without G code, one of several turns (P: block())
+_ARCS = {"G17": "G2 X1.5 Y1.5 I1.5 J0\nG3 X0.5 Y2.5 R1.25 F800\nG2 I0.5\nX1.5 Y2.5 I0.5 J0\n"
+                "G1 X2 Y2\nG3 X3.1 Y2 J0.6 I0.55\nS900\nG1 X1 Y1\nG2 X2 Y1 I0.5 P2\nG1 X0 Y0\n",
+         "G18": "G2 X1.5 Z1.5 I1.5 K0\nG3 X0.5 Z2.5 R1.25\nG1 X1 Z0\nG2 X2 Z0 I0.5\nG0 Z5\n",
+         "G19": "G2 Y1.5 Z1.5 J1.5 K0\nG3 Y0.5 Z2.5 R-1.25\nG1 Y1 Z0\nG2 Y2 K0 J0.5\nG0 Z5\n"}
+
+
 def _block_lines(text, monkeypatch, **kw):
     """How many source lines take ``_Canon.block`` on the run path."""
     calls = []
@@ -135,3 +143,49 @@ def test_non_ascii_comments_and_tool_changes_between_runs(monkeypatch):
     for kw in ({}, {"setup": _setup()}):
         fast, slow = _both(text, monkeypatch, **kw)
         _assert_same(fast, slow)
+
+
+@pytest.mark.parametrize("head", [
+    _CANCEL,
+    "G21 G90 G0 X0 Y0 Z5\nG10 L2 P2 X10.125 Y3.3 Z-1.7\nG55\n",
+    "G20 G90 G0 X0 Y0 Z0.2\nG55\n",
+    "G21 G90 G0 X0 Y0 Z5\nG57\n",                       # rotated: block lines
+])
+def test_arcs_in_runs_are_the_same_on_both_paths(head, monkeypatch):
+    # (G57's XY rotation would tilt the G18 / G19 arcs out of their plane: refused on both)
+    planes = ["G17"] if "G57" in head else list(_ARCS)
+    body = "".join(f"{plane}\nG1 X0 Y0 Z0 F500\n{_ARCS[plane]}" for plane in planes)
+    text = head + body + "G17\n" + _BODY + "M2\n"
+    for kw in ({}, {"setup": _setup()}):
+        fast, slow = _both(text, monkeypatch, **kw)
+        _assert_same(fast, slow)
+        arcs = sum({"G17": 6, "G18": 3, "G19": 3}[plane] for plane in planes)
+        assert np.isfinite(fast.center[:, 0]).sum() == arcs  # they are arcs
+
+
+def test_absolute_arc_centres_are_the_same_on_both_paths(monkeypatch):
+    text = _CANCEL + "G90.1 G1 X0 Y0 F500\nG2 X2 Y0 I1 J0\nG1 X3\nG3 X5 Y0 I4 J0\nG1 X0\nM2\n"
+    for kw in ({}, {"setup": _setup()}):
+        fast, slow = _both(text, monkeypatch, **kw)
+        _assert_same(fast, slow)
+
+
+def test_arcs_take_the_runs(monkeypatch):
+    text = _CANCEL + "G1 X0 Y0 F500\n" + _ARCS["G17"] + "M2\n"
+    # block(): the set-up, the arcs before a line without G code and that line (twice), the
+    # arc of two turns, M2
+    assert _block_lines(text, monkeypatch) == 4 + 4 + 1 + 1
+
+
+@pytest.mark.parametrize("bad", [
+    "G1 X0 Y0 F500\nG2 X1 Y1 I0.5 R1\nG1 X0\nM2\n",     # mixed R and I J
+    "G1 X0 Y0 F500\nG2 X1 Y1 I0.5 K1\nG1 X0\nM2\n",     # K in the XY plane
+    "G1 X0 Y0 F500\nG2 X1 Y1 I0.5 I0.7\nG1 X0\nM2\n",   # I twice
+    # I twice: block() keeps the point of before the line (the origin), where polar
+    # coordinates in G91 are refused
+    "G1 X0 Y0 F500\nG2 X1 Y0 I0.5 I0.5\nG1 Z1\nG91 G1 @1 ^10\nM2\n",
+    "G1 X0 Y0 F500\nG2 X1 Y1 I3 J3\nG1 X0\nM2\n",       # radius to end differs
+    "G1 X0 Y0 F500\nG2 X1 Y1\nG1 X0\nM2\n",             # neither centre nor R
+])
+def test_arc_errors_are_the_same_on_both_paths(bad, monkeypatch):
+    _same_error(_CANCEL + bad, monkeypatch, setup=_setup())

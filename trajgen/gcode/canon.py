@@ -124,21 +124,36 @@ _AXIS_INDEX = {a: k for k, a in enumerate(AXES)}
 _NUM = r"[ \t]*+[+-]?+(?:\d++\.?+\d*+|\.\d++)[ \t]*+"
 _RUN_M = r"M[ \t]*+0*+[345789](?![\d.])[ \t]*+"
 _RUN_ANY = rf"(?:[XYZABCFS]{_NUM}|{_RUN_M})"
-_VERBATIM_RUN = re.compile(
-    r"(?:[ \t]*+(?:(?:N[ \t]*+\d++[ \t]*+)?+(?:G[ \t]*+0*[01](?![\d.])[ \t]*+"
-    rf"(?:[FS]{_NUM}|{_RUN_M})*+[XYZABC]{_NUM}{_RUN_ANY}*+|{_RUN_ANY}++))?+"
-    r"(?:\([^()\n]*+\)[ \t]*+|;[^\n]*+)?+\n)++")
+_RUN_LINE = (r"[ \t]*+(?:(?:N[ \t]*+\d++[ \t]*+)?+(?:G[ \t]*+0*[01](?![\d.])[ \t]*+"
+             rf"(?:[FS]{_NUM}|{_RUN_M})*+[XYZABC]{_NUM}{_RUN_ANY}*+|{_RUN_ANY}++))?+")
+_RUN_END = r"(?:\([^()\n]*+\)[ \t]*+|;[^\n]*+)?+\n"
+
+
+def _arc_line(centre: str) -> str:
+    """A G2 / G3 line of the plane whose centre words are ``centre`` (I J, I K or J K) or R,
+    not both, no P; the next line starts with a G0-G3 word (a line without a G code after it
+    would be an arc too: block() reads those)."""
+    return (rf"[ \t]*+(?:N[ \t]*+\d++[ \t]*+)?+G[ \t]*+0*[23](?![\d.])[ \t]*+(?:{_RUN_ANY}*+"
+            rf"[{centre}]{_NUM}(?:{_RUN_ANY}|[{centre}]{_NUM})*+|{_RUN_ANY}*+R{_NUM}{_RUN_ANY}*+)"
+            rf"{_RUN_END}(?=[ \t]*+(?:N[ \t]*+\d++[ \t]*+)?+G[ \t]*+0*[0-3](?![\d.]))")
+
+
+# the runs of lines verbatim_run takes, by plane (None: absolute arc centres, G90.1: no arcs)
+_VERBATIM_RUN = {None: re.compile(rf"(?:{_RUN_LINE}{_RUN_END})++")}
+for _plane, _centre in _PLANE_OFFSET_LETTERS.items():
+    _VERBATIM_RUN[_plane] = re.compile(
+        rf"(?:{_RUN_LINE}{_RUN_END}|{_arc_line(_centre)})++")
 _COMMENT = re.compile(r"\([^()\n]*\)|;[^\n]*")
 # a letter twice on one line of an upper-case run without comments: block() keeps the
 # state of before the line (S carries none; M may repeat: M3 M8)
-_REPEATED = {a: re.compile(f"{a}[^\\n{a}]*+{a}") for a in "XYZABCF"}
+_REPEATED = {a: re.compile(f"{a}[^\\n{a}]*+{a}") for a in "XYZABCFIJKR"}
 _RUN_NUMBER = re.compile(r"[ \t]*([+-]?(?:\d+\.?\d*|\.\d+))")
 _SPINDLE_WORD = re.compile(r"M[ \t]*0*([345])(?![\d.])")
 _AXIS_WORD_SPLIT: dict[str, re.Pattern] = {}  # the words of some axes in an upper run
 _LETTER_AXIS = np.zeros(128, dtype=np.intp)
 _LETTER_AXIS[[ord(a) for a in AXES]] = np.arange(6)
 _ROTARY_MASK = np.array(_ROTARY)
-_MOTION_WORD = re.compile(r"G[ \t]*0*([01])(?![\d.])")
+_MOTION_WORD = re.compile(r"G[ \t]*0*([0-3])(?![\d.])")
 
 
 def _rot(x: float, y: float, deg: float) -> tuple[float, float]:
@@ -359,15 +374,17 @@ class _Canon:
 
         While :attr:`verbatim` holds (see :meth:`fast_line`), a run of lines of
         ``_VERBATIM_RUN`` (G0 / G1 moves, lines of axis, F, S and M3-M5 / M7-M9 words, blank
-        and comment-only lines; a comment is dropped, as :meth:`block` drops it and the
-        vectorised passes ignore it) is lowered at once: copied as it is (``"copy"``: the frame
-        of the start or one that differs from it by no translation, mm) or with each axis word
-        moved into the start frame by the same arithmetic as :meth:`to_out` (``"shift"``:
-        frames without XY rotation). Only the state after its last line is read, by ``rfind``
+        and comment-only lines; with incremental arc centres, G2 / G3 lines of the plane's
+        centre words or R followed by a line with a G code; a comment is dropped, as
+        :meth:`block` drops it and the vectorised passes ignore it) is lowered at once: copied
+        as it is (``"copy"``: the frame of the start or one that differs from it by no
+        translation, mm) or with each axis word moved into the start frame by the same
+        arithmetic as :meth:`to_out` (``"shift"``: frames without XY rotation; a translation
+        leaves centre offsets and radii as written, as :meth:`arc` writes them). Only the state after its last line is read, by ``rfind``
         and regular expressions over the run. Returns ``(number of lines, offset after,
         lowered lines)``.
         """
-        match = _VERBATIM_RUN.match(upper, at)
+        match = _VERBATIM_RUN[None if self.arc_absolute else self.plane].match(upper, at)
         if match is None:
             return 0, at, []
         run = match.group()
@@ -398,6 +415,8 @@ class _Canon:
             self.motion = int(_MOTION_WORD.match(run, i)[1]) * 10
         if "M" in run and (spindle := _SPINDLE_WORD.findall(run)):
             self.spindle = {"3": 1, "4": -1, "5": 0}[spindle[-1]]
+        if self.motion not in (G.RAPID, G.LINE):
+            self.verbatim = False  # after an arc: a line without G code is an arc (block())
         return count, end, run_out.split("\n")[:-1]
 
     def shift_run(self, run: str) -> str:
@@ -794,10 +813,17 @@ class _Canon:
                 elif self.arc_absolute:
                     raise b.fail(f"{letter} word missing in absolute center arc",
                                  code=self.motion)
-            c_out = self.to_out(centre)
-            s_out = self.pos_out()
-            arc = "".join("IJK"[a] + format_number((c_out[a] - s_out[a]) / self.scale)
-                          for a in sorted((iu, iv)))
+            if not self.arc_absolute and (self.in_start_frame() or
+                                          self.translation() is not None):
+                # a translation leaves the offsets from the start as written (verbatim_run
+                # copies them): (c + d) - (s + d) would only round them
+                arc = "".join("IJK"[a] + format_number(w.get("IJK"[a], 0.0))
+                              for a in sorted((iu, iv)))
+            else:
+                c_out = self.to_out(centre)
+                s_out = self.pos_out()
+                arc = "".join("IJK"[a] + format_number((c_out[a] - s_out[a]) / self.scale)
+                              for a in sorted((iu, iv)))
         self.move(self.motion, end, self.take_prefix() + extra, given, arc=arc)
 
     def g53(self, b: _Block):
