@@ -27,7 +27,8 @@ from bench_interp import program as bench_program  # noqa: E402
 _CANCEL = "G21 G90 G17 G0 X0 Y0 Z5\nG10 L2 P2 X10 Y5\nG55\nG92 X0 Y0\n"
 _BODY = ("G1 X1.25 Y-0.5 F1000\nX-0 Y2.125 Z-1.000\n(a comment line)\n\n  \n"
          "N20 G1 X3.5 Y0.1 F1200 (MSG, Hello)\nS1200 M3\nX0.1234 Y-9.8766\nM8 M3 S1300\n"
-         "F300\nX0.0007 Y0.0002 Z0.0004\nG0 Z5.0 ; retract\ng1 x0.3 y0.7 f250\nX0.2 Y0.3 A12.5\nM9\nG0 X0.0001 Y0\n")
+         "F300\nX0.0007 Y0.0002 Z0.0004\nG0 Z5.0 ; retract\ng1 x0.3 y0.7 f250\nX0.2 Y0.3 A12.5\n"
+         "M9\nG0 X0.0001 Y0\n")
 
 
 # arcs of each plane: I J K centre offsets, R, a full circle, a modal arc line (no G code: an arc,

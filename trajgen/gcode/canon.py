@@ -276,8 +276,8 @@ class _Canon:
         """Per-axis shift from the current frame to the start frame; None with an XY rotation.
 
         ``((g92 + g5x) - g5x0) - g920`` an axis: :meth:`to_out` adds it to a program point (an
-        exact zero leaves the coordinate as it is, bit for bit, so a frame whose offsets cancel,
-        a G92 that undoes a G5x shift, lowers by copy).
+        exact zero leaves the coordinate as it is, ``v + 0.0 == v``, so a frame whose offsets
+        cancel, a G92 that undoes a G5x shift, lowers by copy: :meth:`verbatim_mode`).
         """
         if self.rotation[self.system] != 0.0 or self.frame0[1] != 0.0:
             return None
@@ -380,9 +380,9 @@ class _Canon:
         as it is (``"copy"``: the frame of the start or one that differs from it by no
         translation, mm) or with each axis word moved into the start frame by the same
         arithmetic as :meth:`to_out` (``"shift"``: frames without XY rotation; a translation
-        leaves centre offsets and radii as written, as :meth:`arc` writes them). Only the state after its last line is read, by ``rfind``
-        and regular expressions over the run. Returns ``(number of lines, offset after,
-        lowered lines)``.
+        leaves centre offsets and radii as written, as :meth:`arc` writes them). Only the state
+        after its last line is read, by ``rfind`` and regular expressions over the run. Returns
+        ``(number of lines, offset after, lowered lines)``.
         """
         match = _VERBATIM_RUN[None if self.arc_absolute else self.plane].match(upper, at)
         if match is None:
