@@ -133,8 +133,8 @@ def test_s2_is_the_worm_wave_and_fades_out_at_speed(speed):
     c = np.radians(speed) * t                             # CCW at ``speed`` deg/s
     values = np.zeros((t.size, 4))
     values[:, 3] = c
-    s = np.degrees(loop_target(values, machine, period)[:, 3] - c)
-    assert np.all(loop_target(values, machine, period)[:, :3] == 0.0)   # C only
+    s = np.degrees(loop_target(values, machine.plant(), period)[:, 3] - c)
+    assert np.all(loop_target(values, machine.plant(), period)[:, :3] == 0.0)   # C only
     inner = slice(300, -300)                              # after the start's switch
     amp = _wave(s[inner], np.degrees(c[inner]), table["worm_teeth"])
     n_omega = table["worm_teeth"] * math.radians(speed)  # rad/s of the wave

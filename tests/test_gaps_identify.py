@@ -75,7 +75,7 @@ def test_delay_through_cli_and_api(tmp_path):
 
 
 def test_counts_are_read_back_in_millimetres(tmp_path):
-    from compensation.identify import read_log
+    from trajgen.io import read_log
 
     t = np.arange(3000) * PERIOD
     command = np.where(t < 0.5, 0.0, 20.0 * (t - 0.5))

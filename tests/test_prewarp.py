@@ -184,7 +184,7 @@ def test_optimal_updates_the_prediction_locally_and_exactly(machine_name):
     from compensation.prewarp import _settling_samples, axis_models, predict
 
     machine = trajgen.load_machine(MACHINES / f"{machine_name}.toml")
-    models = axis_models(machine)
+    models = axis_models(machine.plant())
     names = machine.axis_names
     settle = _settling_samples(models, PERIOD)
     assert settle is not None and 10 < settle < 5000
@@ -244,7 +244,7 @@ def test_the_optimal_measure_is_the_simulated_contour_error(machine_name, progra
     result = trajgen.convert(program, machine, compensate="inverse", **options)
     sim = trajgen.simulate(result, machine, program, plots=False)
     poses = _instant_points(result.path, result.time_law, machine)
-    models, names = axis_models(machine), machine.axis_names
+    models, names = axis_models(machine.plant()), machine.axis_names
     y = predict(models, names, result.trajectory.values, PERIOD)
     measure = ContourMeasure(machine.kinematics, poses, reference_polyline(result.path, machine),
                              None, models, names, y)
@@ -269,7 +269,7 @@ def test_the_friction_slope_linearises_the_prediction():
     from compensation.prewarp import _friction_slopes, axis_models, predict
 
     machine = trajgen.load_machine(MACHINES / "sato_xyc.toml")
-    models = axis_models(machine)
+    models = axis_models(machine.plant())
     names = machine.axis_names
     filters, gain = _friction_slopes(models, names, PERIOD)
     i = names.index("X")

@@ -31,10 +31,10 @@ def test_twin_without_nonlinearities_is_the_linear_model():
     r = trajgen.convert("G21 G90 G0 X50 Y0 C0\nG1 X20 C90 F600\nG1 X60 C-30\nM2", plain,
                         retime="feed", compensate="none", allow_limit_exceed=True)
     traj = r.trajectory
-    run = twin_from_machine(plain).run(traj.t, traj.values)
+    run = twin_from_machine(plain.plant()).run(traj.t, traj.values)
     for i, name in enumerate(traj.names):
         if name in plain.servo:
-            model = twin_from_machine(plain).axes[name].model
+            model = twin_from_machine(plain.plant()).axes[name].model
             expect = model.simulate(traj.values[:, i], PERIOD)
             assert np.max(np.abs(run.actual[:, i] - expect)) <= 1e-12
             assert np.max(np.abs(run.loop[:, i] - expect)) <= 1e-12
@@ -174,3 +174,16 @@ def test_coulomb_friction_is_a_tanh_of_the_velocity():
     assert torque[2] == 0.0 and abs(torque[1]) < 1e-4 * 0.08       # no flip at rest
     assert torque[4] == pytest.approx(0.08 + 5e-3, rel=1e-9)
     assert torque[0] == pytest.approx(-torque[4])
+
+
+def test_a_machine_object_still_builds_the_twin_with_a_deprecation_warning():
+    """compensation takes a Plant (``Machine.plant()``); trajgen's Machine is deprecated there
+    but still works, with a warning that names the replacement."""
+    m = trajgen.default_machine()
+    with pytest.warns(DeprecationWarning, match=r"Machine\.plant\(\)"):
+        old = twin_from_machine(m)
+    new = twin_from_machine(m.plant())
+    assert sorted(old.axes) == sorted(new.axes) == sorted(m.servo)
+    t = np.arange(2000) * 1e-3
+    values = np.column_stack([np.sin(t)] * len(m.axis_names))
+    np.testing.assert_array_equal(old.run(t, values).actual, new.run(t, values).actual)
