@@ -316,11 +316,12 @@ def optimise(u0: np.ndarray, predict, models, q_ref: np.ndarray, pj: np.ndarray,
     # cannot be brought within it by a command that follows the path: it is left as the
     # start command, and the check names the law's peak (the feed law of the 1250-line CAM
     # contour of tests/programs: 47 such windows; 21.9 -> 5.1 s, the same peaks reported)
-    ref_lim = fixed_lim * (1.0 + REFERENCE_MARGIN)
     law = q_ref if law is None else np.asarray(law, float)
+    ref_lim = fixed_lim * (1.0 + REFERENCE_MARGIN)
+    every = list(_windows(n, window, keep))
+    windows = [(a, b) for a, b in every if _within_limits(law, a, b, ref_lim)]
     y = predict(u)
     solved = 0
-    beyond_the_law = set()
     with _one_blas_thread():
         for sweep in range(max(int(passes), 1)):
             # the error of the whole command, measured once a pass and patched where a step
@@ -331,10 +332,7 @@ def optimise(u0: np.ndarray, predict, models, q_ref: np.ndarray, pj: np.ndarray,
             # the first pass visits every window; later ones only those near the peak, which
             # the windows' overlaps and the friction's nonlinearity leave for another step
             floor = tolerance if not sweep else max(tolerance, focus * float(np.max(error)))
-            for start, stop in _windows(n, window, keep):
-                if start in beyond_the_law or not _within_limits(law, start, stop, ref_lim):
-                    beyond_the_law.add(start)
-                    continue
+            for start, stop in windows:
                 ext = min(stop + tail, n)
                 over = not _within_limits(u, start, stop, fixed_lim)
                 if over or np.max(error[start:ext]) > floor:
@@ -344,7 +342,7 @@ def optimise(u0: np.ndarray, predict, models, q_ref: np.ndarray, pj: np.ndarray,
                     solved += kept
     if info is not None:
         info["optimal_windows_solved"] = solved
-        info["optimal_windows_over_the_law"] = len(beyond_the_law)
+        info["optimal_windows_over_the_law"] = len(every) - len(windows)
     return u
 
 

@@ -58,8 +58,8 @@ def test_five_runs_on_jerk_fir_never_raise_the_error(tmp_path):
     """Each run's contour error max and RMS at most 3 % of the first run's above the run
     before (the floor's wobble, ~0.6-0.8 um here: run 4 was 0.05 um above run 3 with the
     blended circle, 2.1 % of run 1), and every command within the limits. With gain 1 the max
-    rose from the second run
-    (2.82, 1.71, 2.13, 2.69, 3.28 um) at the X reversal, where the twin's Coulomb friction
+    rose from the third run (2.42, 1.34, 1.65, 2.32, 3.14 um on the blended circle) at the X
+    reversal, where the twin's Coulomb friction
     (which the compensator's model lacks) answered the correction more than twice as strongly
     as predicted."""
     from test_prewarp import _check_within_limits

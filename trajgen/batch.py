@@ -668,11 +668,11 @@ def _dask_task(task: dict, machine) -> dict:
 #: dask configuration of the LocalCluster batch starts; set the same on the workers of a
 #: cluster of your own (``DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False`` and
 #: ``MALLOC_TRIM_THRESHOLD_=1073741824`` in the workers' environment, which the nanny keeps).
-#: Measured on the bench's programs (one worker, the same tasks): the nanny's default ``MALLOC_TRIM_THRESHOLD_=65536`` makes
-#: glibc hand every freed numpy buffer over 64 KiB back to the kernel and fault it in again,
-#: 0.55 s per conversion against 0.31 s in a pool worker; without it, 0.22 s. The workers'
-#: statistical profiler (a thread sampling the task's stack every 10 ms under the GIL) costs
-#: another 15-35 % of CPU per conversion.
+#: Measured on the bench's programs (one worker, the same tasks): the nanny's default
+#: ``MALLOC_TRIM_THRESHOLD_=65536`` makes glibc hand every freed numpy buffer over 64 KiB back
+#: to the kernel and fault it in again, 0.55 s per conversion against 0.31 s in a pool worker;
+#: without it, 0.22 s. The workers' statistical profiler (a thread sampling the task's stack
+#: every 10 ms under the GIL) costs another 15-35 % of CPU per conversion.
 WORKER_CONFIG = {"distributed.worker.profile.enabled": False,
                  "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}
 

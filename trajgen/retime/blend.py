@@ -13,10 +13,11 @@ analytic tolerance (for two lines meeting at ``theta`` the blend passes the corn
 segment; where two blends so capped leave less than ``_MIN_SEG`` (1e-6 mm or rad) of the
 segment between them, they take it up (each grows by half of it on that side, checked again),
 so no sub-nanometre segment remains between back-to-back blends. Each blend is then checked at
-15 points against the original path at the same ``s`` (a distance at least that to the original path): where it is off by more than ``tol`` mm on
-X Y Z or ``tol_rot`` rad on A B C, ``d`` is shrunk and checked again. A join that cannot be
-blended (a segment too short, joins between a rotary-only and a linear move, whose ``s``
-counts different units) stays a corner: an exact stop.
+15 points against the original path at the same ``s`` (a distance at least that to the
+original path): where it is off by more than ``tol`` mm on X Y Z or ``tol_rot`` rad on A B C,
+``d`` is shrunk and checked again. A join that cannot be blended (a segment too short, joins
+between a rotary-only and a linear move, whose ``s`` counts different units) stays a corner:
+an exact stop.
 
 The path parameter ``s`` is unchanged (the blend is parameterised by the original ``s``, so
 ``|dq/ds|`` is a little below 1 in a blend): the programmed feed at each ``s`` is still the

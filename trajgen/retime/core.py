@@ -175,7 +175,8 @@ def sample_law(law: SpanLaw, ctx: Context, phase: float = 0.0):
     return t, s, ctx.sampler.axes(s)
 
 
-_QUANTITY = {1: "velocity", 2: "acceleration", 3: "jerk"}
+#: the names of the limited quantities by order (of the derivative by time)
+QUANTITY_NAMES = {1: "velocity", 2: "acceleration", 3: "jerk"}
 
 
 def check_limits(values: np.ndarray, period: float, v, a, j, orders=(1, 2, 3), axes=None,
@@ -201,7 +202,7 @@ def violation_error(machine, worst, offset: int = 0, hint: str = "") -> LimitErr
     ratio, axis, sample, order, value, limit = worst
     name = machine.axis_names[axis]
     f = machine.axes[name].scale
-    quantity = _QUANTITY[order]
+    quantity = QUANTITY_NAMES[order]
     unit = f"{machine.axes[name].units}/s" + ("" if order == 1 else f"^{order}")
     return LimitError(name, offset + sample, quantity, value * f, limit * f, unit, hint)
 
@@ -283,7 +284,7 @@ def slowed_within(ctx: Context, law: SpanLaw, worst, orders=(1, 2, 3), axes=None
     again at the servo period. Slower, never over a limit; a warning says so."""
     where = f"line {line}: " if line is not None else ""
     name = ctx.machine.axis_names[worst[1]]
-    first = f"{name} {_QUANTITY[worst[3]]} {worst[0]:.4g}x its limit at the servo period"
+    first = f"{name} {QUANTITY_NAMES[worst[3]]} {worst[0]:.4g}x its limit at the servo period"
     c_total = 1.0
     for _ in range(8):
         ratio, order = worst[0], worst[3]

@@ -17,12 +17,11 @@ from ..errors import LimitError
 from ..machine import Machine
 from ..path import Path
 from ..retime import QUANTITIES, TimeLaw
-from ..retime.core import LIMIT_MARGIN, check_stroke
+from ..retime.core import LIMIT_MARGIN, QUANTITY_NAMES, check_stroke
 from ..trajectory import PeakTracker
 
 __all__ = ["Exceeded", "check_commands", "limit_error", "QUANTITY_NAMES"]
 
-QUANTITY_NAMES = {1: "velocity", 2: "acceleration", 3: "jerk"}
 #: rows of rest before and after a file (the highest order checked)
 REST = 3
 
