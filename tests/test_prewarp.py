@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import trajgen
+from trajgen.resolve import parse_limits
 from conftest import MACHINES, toolpath
 from compensation.inversion import stable_inverse
 from compensation.learning import aligned_error, learn_step
@@ -146,12 +147,15 @@ def test_optimal_improves_on_its_inverse_start_within_the_limits(xc):
 
 @pytest.mark.slow
 def test_a_compensation_over_a_limit_is_given_headroom(xc):
-    """static on the full limits exceeds C's jerk; the headroom loop slows the law until it
-    does not (the factor recorded), never ending in an error."""
+    """static on the full limits exceeds C's jerk; the headroom is reserved (jerk by
+    retiming on reduced jerk limits, what is left by a stretch; both recorded), never ending
+    in an error."""
     machine, program, _ = xc
     # jerk-optimal's law, at the limits (the default jerk-fir's has room for static here)
     slowed = trajgen.convert(program, machine, retime="jerk-optimal", compensate="static")
-    assert float(slowed.metadata["time_scale"]) > 1.0
+    timed = parse_limits(slowed.metadata["timing_limits"])
+    assert timed["C.j_max"] < machine.axes["C"].in_file_units()["j_max"]
+    assert float(slowed.metadata["time_scale"]) >= 1.0
     assert slowed.summary["headroom_rounds"] >= 2
     _check_within_limits(slowed)
 
@@ -161,6 +165,7 @@ def test_unknown_strategy_names_the_known_ones():
         trajgen.convert(toolpath("sato_xc_circle"), retime="feed", compensate="magic")
 
 
+@pytest.mark.slow
 def test_learning_from_twin_runs_with_a_model_off_cuts_the_error(xc, tmp_path):
     from test_learning_fir import off_model_file   # the compensator 15-20 % off, no friction
 

@@ -11,7 +11,8 @@ import pytest
 
 import trajgen
 from trajgen.retime import stretched
-from trajgen.stages.headroom import MARGIN, MAX_ROUNDS, peak_ratios, reserve
+from trajgen.options import ConvertOptions
+from trajgen.stages.headroom import JERK_FLOOR, JERK_ROUNDS, MARGIN, MAX_ROUNDS, peak_ratios, reserve
 
 from conftest import ROOT, TOOLPATHS, toolpath
 
@@ -32,23 +33,35 @@ def test_stretch_scales_the_derivatives():
 
 @pytest.mark.slow
 def test_headroom_converges_on_the_xc_circle():
-    """The X-C circle pre-warped on the full limits exceeds C's jerk; the loop's second round
-    is within every limit (the ratio falls at least as the law's own jerk, c^-3)."""
+    """The X-C circle pre-warped on the full limits exceeds C's jerk. The pipeline retimes on
+    a reduced jerk first (the header records the limits, the commands keep every limit, the
+    cycle is shorter than the stretch alone gives); the stretch loop alone, from the full
+    limits, is within every limit in its second round (the ratio falls at least as the law's
+    own jerk, c^-3)."""
     # jerk-optimal's law, at the limits (the default jerk-fir's has room on this circle: its
     # first round is within them already, 0.985)
     r = trajgen.convert(toolpath("sato_xc_circle"), retime="jerk-optimal", compensate="inverse",
                         period=0.002)
     rounds = r.summary["headroom_rounds"]
-    assert 1 <= rounds <= MAX_ROUNDS
+    assert 2 <= rounds <= MAX_ROUNDS + JERK_ROUNDS + 1
     machine = r.machine
     promised = frozenset((n, o) for n in machine.axis_names for o in (1, 2, 3))
     assert max(peak_ratios(r.trajectory.values, 0.002, machine, promised).values()) <= 1.0
-    # the loop itself, from the retimer's law (the options of the run but its factor)
+    # the jerk reserved by retiming: every axis on the same share of its limit, below it
+    timed = r.summary["timing_limits"]
+    assert set(timed) == {f"{n}.j_max" for n in machine.axis_names}
+    shares = [timed[f"{n}.j_max"] / machine.axes[n].in_file_units()["j_max"]
+              for n in machine.axis_names]
+    assert JERK_FLOOR <= min(shares) and max(shares) < 1.0
+    assert np.ptp(shares) < 1e-3                  # rounded to 4 digits
+    assert ConvertOptions.from_metadata(r.metadata).timing_limits == timed
+    assert r.summary["time_scale"] < 1.1           # the stretch takes what is left, if any
+    # the stretch loop alone, from the retimer's law on the full limits
     from trajgen.stages.compensate import compensate
     from trajgen.stages.reference import reference
     from trajgen.stages.sample import sample
 
-    options = r.options.model_copy(update={"time_scale": 1.0})
+    options = r.options.model_copy(update={"time_scale": 1.0, "timing_limits": {}})
     ref = reference(toolpath("sato_xc_circle"), machine, options, compensating=True)
 
     def run(law):
@@ -64,7 +77,8 @@ def test_headroom_converges_on_the_xc_circle():
     # blended circle (C's jerk bound in the blends) takes two steps: 3.65, 1.23, 0.93. The
     # last round is within the limits without slowing the law more than it needs.
     assert 2 <= len(ratios) <= MAX_ROUNDS and 0.8 / MARGIN < ratios[-1] < 1.0
-    assert np.isclose(room.scale, r.summary["time_scale"], rtol=1e-12)
+    # the jerk reserved costs less cycle time than the stretch
+    assert r.summary["duration_s"] < room.law.duration
 
 
 def test_check_stage_finds_what_differences_find():
@@ -102,3 +116,77 @@ def test_old_import_paths_still_work():
     from trajgen.simulate import reference_polyline  # noqa: F401
 
     assert parse_limits("C.j_max=1800;X.a_max=2.5") == {"C.j_max": 1800.0, "X.a_max": 2.5}
+
+
+class _Law:
+    period = 0.001
+
+
+class _Reference:
+    """A stand-in for a Reference: the share of the jerk limits its law was timed on."""
+
+    period = _Law.period
+
+    def __init__(self, share: float):
+        self.share, self.raw = share, _Law()
+
+    def law_at(self, factor: float):
+        assert factor == 1.0
+        return self
+
+
+def _jerk_pulse(peaks: np.ndarray, period: float) -> np.ndarray:
+    """Samples at rest before and after whose largest third difference / period^3 is
+    ``peaks`` (per axis): jerk +p, -p, -p, +p."""
+    shape = np.array([0, 0, 1, 2, 2, 2, 2, 2], float)
+    return shape[:, None] * peaks[None, :] * period ** 3
+
+
+def _reserve_with(correction, share=1.0):
+    """reserve_jerk on the Sato machine with a command whose jerk / limit per axis is
+    ``correction(timing share, axis index)``."""
+    from trajgen.stages.headroom import reserve_jerk
+
+    machine = trajgen.load_machine(ROOT / "data" / "machines" / "sato_xyc.toml")
+    promised = frozenset((n, 3) for n in machine.axis_names)
+    _, _, j = machine.limit_arrays()
+    limit_file = {n: machine.axes[n].in_file_units()["j_max"] for n in machine.axis_names}
+
+    def retime(limits):
+        shares = {limits[f"{n}.j_max"] / limit_file[n] for n in machine.axis_names}
+        assert max(shares) - min(shares) < 1e-3        # every axis on the same share
+        return _Reference(shares.pop())
+
+    def run(law):
+        ratio = np.array([correction(law.share, i) for i in range(j.size)])
+        return None, _jerk_pulse(ratio * j, law.period)
+
+    return reserve_jerk(_Reference(1.0), retime, machine, promised, run, share=share), limit_file
+
+
+def test_jerk_reserve_times_on_the_share_the_correction_leaves():
+    # the correction grows with the law: C's command at twice its limit on the full limits
+    grows = lambda s, i: s * (2.0 if i == 2 else 0.5)
+    res, limit = _reserve_with(grows)
+    assert len(res.rounds) == 2 and res.ref.share == pytest.approx(1 / (2 * MARGIN), rel=1e-3)
+    assert res.timing_limits["C.j_max"] == float(f"{limit['C'] / (2 * MARGIN):.4g}")
+    assert max(res.rounds[-1][1].values()) <= 1.0
+    # sizing a costlier strategy: down to 75 %
+    res, _ = _reserve_with(grows, share=0.75)
+    assert max(res.rounds[-1][1].values()) <= 0.75
+    assert res.ref.share == pytest.approx(0.75 / (2 * MARGIN), rel=1e-3)
+    # within the limits already: no retime, nothing recorded
+    res, _ = _reserve_with(lambda s, i: 0.9 * s, share=0.75)
+    assert res.timing_limits == {} and len(res.rounds) == 1 and res.ref.share == 1.0
+
+
+def test_jerk_reserve_undoes_a_retime_that_buys_nothing_and_keeps_the_floor():
+    from trajgen.stages.headroom import JERK_FLOOR
+
+    # a correction whose jerk does not fall with the law's (a friction step): undone
+    res, _ = _reserve_with(lambda s, i: 2.0)
+    assert res.timing_limits == {} and res.ref.share == 1.0 and len(res.rounds) == 2
+    # a correction ten times over: never timed below the floor
+    res, limit = _reserve_with(lambda s, i: 10.0 * s)
+    assert res.ref.share == pytest.approx(JERK_FLOOR, rel=1e-3)
+    assert res.timing_limits["X.j_max"] == pytest.approx(JERK_FLOOR * limit["X"], rel=1e-3)

@@ -30,9 +30,9 @@ from compensation.strategies import STRATEGIES
 
 from .stages.check import check_commands, limit_error
 from .stages.compensate import compensate, learned, resolve_strategy
-from .stages.headroom import reserve
+from .stages.headroom import SIZED_SHARE, reserve, reserve_jerk
 from .stages.plan import check_axes
-from .stages.reference import reference
+from .stages.reference import check_samples, reference, retimed
 from .stages.sample import sample
 from .trajectory import Trajectory
 
@@ -278,6 +278,7 @@ def convert(program, machine=None, options: ConvertOptions | None = None, *, run
     promised = ref.method.keeps(mach, ref.method.options.model_validate(opts.retime_options))
     rounds = []
     scale = opts.time_scale
+    reserved_jerk = {}          # the jerk limits the headroom's retime used (file units)
 
     def header(current: TimeLaw) -> dict:
         used = opts.model_dump()
@@ -306,11 +307,28 @@ def convert(program, machine=None, options: ConvertOptions | None = None, *, run
 
         adjust = learn_from is None and bool(promised)
         sizer = STRATEGIES[strategy].headroom_by if learn_from is None else None
+        sizing = (lambda c: one_round(c, sizer)) if sizer is not None else one_round
+        measured = None
+        if adjust and scale == 1.0 and not opts.timing_limits:
+            # jerk reserved by retiming on reduced jerk limits before any stretch
+            def timed_on(limits: dict):
+                slower = retimed(ref, mach, build(**{**opts.model_dump(), "timing_limits": limits}))
+                check_samples(prog, slower.law_at(1.0), opts.max_samples)
+                return slower
+
+            jerk = reserve_jerk(ref, timed_on, mach, promised, sizing,
+                                share=SIZED_SHARE if sizer is not None else 1.0)
+            if jerk.timing_limits:
+                ref, reserved_jerk = jerk.ref, jerk.timing_limits
+                opts = build(**{**opts.model_dump(), "timing_limits": jerk.timing_limits})
+            rounds = [(1.0, {3: max(r.values())}) for _, r in jerk.rounds if r]
+            measured = jerk.measured
         if sizer is not None and adjust and scale == 1.0:
             # the headroom sized by the cheaper strategy the costly one starts from
-            first = reserve(ref.law_at, mach, promised, lambda c: one_round(c, sizer))
-            scale, rounds = first.scale, first.rounds
-        room = reserve(ref.law_at, mach, promised, one_round, scale=scale, adjust=adjust)
+            first = reserve(ref.law_at, mach, promised, sizing, measured=measured)
+            scale, rounds, measured = first.scale, rounds + first.rounds, None
+        room = reserve(ref.law_at, mach, promised, one_round, scale=scale, adjust=adjust,
+                       measured=measured)
         law, scale, rounds = room.law, room.scale, rounds + room.rounds
         report("compensate", 1, 1)
         meta, final = header(law)
@@ -334,8 +352,17 @@ def convert(program, machine=None, options: ConvertOptions | None = None, *, run
                         ref.solve_s)
     summary["method"] = {k: v for k, v in law.info.items()
                          if isinstance(v, (int, float, str)) and not isinstance(v, bool)}
+    if reserved_jerk or (rounds and scale != 1.0):
+        reserved = []
+        if reserved_jerk:
+            reserved.append("timed on " + ", ".join(
+                f"{k}={v:g}" for k, v in sorted(reserved_jerk.items())))
+        if scale != 1.0:
+            reserved.append(f"the law {scale:.4g} times slower")
+        warnings.append(f"headroom for the {strategy} correction: {'; '.join(reserved)}")
     summary.update(compensate=meta["compensate"], compensate_reason=reason,
                    time_scale=scale, headroom_rounds=len(rounds),
+                   timing_limits=dict(opts.timing_limits),
                    limits_exceeded=[e.as_dict() for e in exceeded])
     return ConvertResult(commands=commands, summary=summary, warnings=warnings,
                          program=prog, path=geometry, time_law=law, machine=mach,

@@ -6,7 +6,7 @@ options :meth:`ConvertOptions.from_metadata` reads) to have the reference of eve
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from ..errors import ProgramTooLongError
 from ..gcode import Program
@@ -18,7 +18,7 @@ from .blend import blend
 from .plan import plan
 from .timing import servo_widths, smooth, stretch, time_law
 
-__all__ = ["Reference", "reference"]
+__all__ = ["Reference", "reference", "retimed", "check_samples"]
 
 
 @dataclass(eq=False)
@@ -32,7 +32,12 @@ class Reference:
     timing: Machine              # the machine with the limits the law was timed on
     solve_s: float
     widths: tuple | bool         # the smoothing widths used (s), False for none
-    warnings: list = field(default_factory=list)
+    path_warnings: list = field(default_factory=list)     # the blend's
+    law_warnings: list = field(default_factory=list)      # the retimer's
+
+    @property
+    def warnings(self) -> list:
+        return self.path_warnings + self.law_warnings
 
     def law_at(self, factor: float) -> TimeLaw:
         """The retimer's law ``factor`` times slower, then averaged over the widths (when
@@ -52,18 +57,25 @@ def reference(program, machine: Machine, options: ConvertOptions,
     method = METHODS[options.retime]
     geometry, warnings = blend(geometry, method, options.blend_tol, options.blend_tol_rot,
                                machine)
-    timing = machine.with_limits(options.timing_limits) if options.timing_limits else machine
-    law, solve_s = time_law(geometry, timing, options.period, options.retime,
-                            options.retime_options, options.max_samples)
     widths = compensating if options.smooth is None else options.smooth
     if widths is True:
         widths = servo_widths(machine, options.period)
     if widths is not False:
         widths = tuple(float(w) for w in widths)
-    ref = Reference(prog, geometry, law, method, timing, solve_s, widths,
-                    warnings + list(law.info.get("warnings", [])))
+    ref = retimed(Reference(prog, geometry, None, method, machine, 0.0, widths, warnings),
+                  machine, options)
     check_samples(prog, ref.law_at(options.time_scale), options.max_samples)
     return ref
+
+
+def retimed(ref: Reference, machine: Machine, options: ConvertOptions) -> Reference:
+    """``ref``'s path (planned and blended once) retimed on ``machine``'s limits with
+    ``options.timing_limits`` in place of some (file units); the solve time adds up."""
+    timing = machine.with_limits(options.timing_limits) if options.timing_limits else machine
+    law, solve_s = time_law(ref.path, timing, options.period, options.retime,
+                            options.retime_options, options.max_samples)
+    return replace(ref, raw=law, timing=timing, solve_s=ref.solve_s + solve_s,
+                   law_warnings=list(law.info.get("warnings", [])))
 
 
 def check_samples(prog: Program, law: TimeLaw, max_samples: int) -> None:
