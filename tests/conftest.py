@@ -83,6 +83,13 @@ SLOW_CASES = frozenset({
     "tests/test_retime.py::test_summary_per_method",
     "tests/test_golden.py::test_golden[sato_xc_circle-jerk-optimal]",
     "tests/test_golden.py::test_golden[sato_ellipse-jerk-optimal]",
+    # the PMM's jerk-optimal laws (the fast lane keeps the 3-axis path's)
+    "tests/test_retime.py::test_limits_at_the_servo_period[pmm_rtcp_sweep-jerk-optimal]",
+    "tests/test_retime.py::test_path_unchanged_and_monotone[pmm_rtcp_sweep-jerk-optimal]",
+    "tests/test_golden.py::test_golden[pmm_rtcp_sweep-jerk-optimal]",
+    "tests/test_golden.py::test_golden[pmm_rabbit-jerk-optimal]",
+    # pinocchio's inverse row by row, twice (CLI and API): 14 s of a 3.6 s program
+    "tests/test_gaps.py::test_end_to_end_convert_on_every_kinematics[xyc_urdf.toml]",
     "tests/test_prewarp.py::test_the_optimal_measure_is_the_simulated_contour_error"
     "[sato_xyc-sato_xc_circle]",
 })

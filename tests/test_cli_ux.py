@@ -165,20 +165,28 @@ COMMANDS = ["convert", "check", "simulate", "tune", "batch", "identify", "learn"
 
 
 def test_help_texts_are_clean():
-    env = {**os.environ, "COLUMNS": "100"}
-    top = run("--help", env=env)
-    assert top.returncode == 0
+    # in process (the texts are typer's, the same in a subprocess): 8 interpreter starts saved
+    from typer.testing import CliRunner
+
+    from cli.main import app
+
+    runner = CliRunner(env={"COLUMNS": "100"})
+    top = runner.invoke(app, ["--help"], terminal_width=100, prog_name="trajgen")
+    assert top.exit_code == 0
     for cmd in COMMANDS:
         line = next(x for x in top.stdout.splitlines() if x.strip().startswith(cmd + " "))
         assert not line.rstrip().endswith("..."), line        # no sentence cut short
     for cmd in COMMANDS:
-        r = run(cmd, "--help", env=env)
-        assert r.returncode == 0, r.stderr
+        r = runner.invoke(app, [cmd, "--help"], terminal_width=100, prog_name="trajgen")
+        assert r.exit_code == 0, r.output
         text = r.stdout
         assert "<bool>" not in text, (cmd, text)                # flags take no value
         assert "``" not in text and "[bold" not in text and "╭" not in text, (cmd, text)
         usage = text.splitlines()[0]
         assert re.fullmatch(r"Usage: trajgen \w+ \[OPTIONS\]( \{[A-Z]+\}(\.\.\.)?)+", usage), usage
+    # and once as a user runs it
+    real = run("convert", "--help", env={**os.environ, "COLUMNS": "100"})
+    assert real.returncode == 0 and real.stdout.splitlines()[0].startswith("Usage: trajgen convert")
 
 
 # -- progress ---------------------------------------------------------------------------------

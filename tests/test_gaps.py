@@ -191,9 +191,9 @@ KINEMATICS = {
 def test_end_to_end_convert_on_every_kinematics(machine, tmp_path):
     source = tmp_path / "p.nc"
     source.write_text(KINEMATICS[machine])
-    # jerk-optimal keeps v, a and j: the oracle checks all three on the written file
+    # jerk-fir (the default) keeps v, a and j: the oracle checks all three on the written file
     r = cli("convert", source, "-m", MACHINES / machine, "-o", tmp_path, "--retime",
-            "jerk-optimal", "--compensate", "none", "-q")
+            "jerk-fir", "--compensate", "none", "-q")
     assert r.returncode == 0, r.stderr
     cmds = oracles.assert_within_limits(tmp_path / "p.csv", MACHINES / machine)
     m = trajgen.load_machine(MACHINES / machine)
@@ -202,7 +202,7 @@ def test_end_to_end_convert_on_every_kinematics(machine, tmp_path):
     # the program's end point, and every sample is within 1 um of the path's poses
     values = cmds.values * np.array([math.pi / 180 if m.axes[n].units == "deg" else 1.0
                                      for n in cmds.names])
-    result = trajgen.convert(source, m, retime="jerk-optimal", compensate="none")
+    result = trajgen.convert(source, m, retime="jerk-fir", compensate="none")
     ref = m.poses(result.path.evaluate(result.time_law.s, 0)[0])
     poses = m.kinematics.forward(values, guess=ref)
     assert len(poses) == len(ref)

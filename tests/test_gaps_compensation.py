@@ -170,6 +170,7 @@ def test_s1_s2_through_the_pipeline_cut_the_table_error(setup, tmp_path):
     assert a < 0.4 * b, (a, b)
 
 
+@pytest.mark.slow
 def test_convert_learn_from_a_run_log_cuts_the_error(setup):
     folder, program = setup["folder"], setup["program"]
     out = folder / "learn_from"
