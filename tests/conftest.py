@@ -88,6 +88,7 @@ SLOW_CASES = frozenset({
     "tests/test_retime.py::test_path_unchanged_and_monotone[pmm_rtcp_sweep-jerk-optimal]",
     "tests/test_golden.py::test_golden[pmm_rtcp_sweep-jerk-optimal]",
     "tests/test_golden.py::test_golden[pmm_rabbit-jerk-optimal]",
+    "tests/test_retime.py::test_jerk_optimal_is_between_toppra_and_sato[pmm_rtcp_sweep]",
     # pinocchio's inverse row by row, twice (CLI and API): 14 s of a 3.6 s program
     "tests/test_gaps.py::test_end_to_end_convert_on_every_kinematics[xyc_urdf.toml]",
     "tests/test_prewarp.py::test_the_optimal_measure_is_the_simulated_contour_error"
