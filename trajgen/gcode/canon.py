@@ -39,7 +39,7 @@ from .setup import (
     ACTIVE_SYSTEM, G28_HOME, G30_HOME, G5X_BASE, G92_BASE, MachineSetup, Tool,
 )
 
-__all__ = ["lower", "CANON_G", "CANON_G_SETUP", "CANON_M_SETUP"]
+__all__ = ["lower", "Shifts", "CANON_G", "CANON_G_SETUP", "CANON_M_SETUP"]
 
 AXES = "XYZABC"
 _ROTARY = (False, False, False, True, True, True)
@@ -80,8 +80,13 @@ CANON_G_SETUP = (G.TOOL_LENGTH, G.G54)
 CANON_M_SETUP = (6, 61)
 
 
-def lower(lines: list[str], setup: MachineSetup, notes: dict) -> tuple[list[str], list[int]]:
-    """Lower the source ``lines`` to plain G-code; returns ``(lowered lines, source line of each)``.
+def lower(lines: list[str], setup: MachineSetup, notes: dict) -> tuple[str, list[int],
+                                                                      "Shifts | None"]:
+    """Lower the source ``lines`` to plain G-code.
+
+    Returns ``(lowered text, source line of each of its lines, shifts)``: ``shifts`` (None
+    when there are none) are the ranges of lowered lines copied from the source whose axis
+    words the vectorised passes still move into the start frame (:class:`Shifts`).
 
     Raises
     ------
@@ -149,10 +154,6 @@ _COMMENT = re.compile(r"\([^()\n]*\)|;[^\n]*")
 _REPEATED = {a: re.compile(f"{a}[^\\n{a}]*+{a}") for a in "XYZABCFIJKR"}
 _RUN_NUMBER = re.compile(r"[ \t]*([+-]?(?:\d+\.?\d*|\.\d+))")
 _SPINDLE_WORD = re.compile(r"M[ \t]*0*([345])(?![\d.])")
-_AXIS_WORD_SPLIT: dict[str, re.Pattern] = {}  # the words of some axes in an upper run
-_LETTER_AXIS = np.zeros(128, dtype=np.intp)
-_LETTER_AXIS[[ord(a) for a in AXES]] = np.arange(6)
-_ROTARY_MASK = np.array(_ROTARY)
 _MOTION_WORD = re.compile(r"G[ \t]*0*([0-3])(?![\d.])")
 
 
@@ -161,6 +162,64 @@ def _rot(x: float, y: float, deg: float) -> tuple[float, float]:
         return x, y
     c, s = math.cos(math.radians(deg)), math.sin(math.radians(deg))
     return c * x - s * y, s * x + c * y
+
+
+class Shifts:
+    """Ranges of lowered lines copied from the source whose axis words are not yet in the
+    start frame: the vectorised passes move them (:meth:`apply`) instead of the interpreter
+    rewriting their text.
+
+    Lines ``start[i] <= line < stop[i]`` (0-based, of the lowered text) hold the axis words of
+    a frame without XY rotation that differs from the start's by the translation
+    ``offset[i]`` (mm / deg an axis) and the units ``scale[i]`` (25.4: inch). A word ``v`` of
+    axis ``k`` where ``moved[i, k]`` becomes ``(v * s + offset[i, k]) / s`` (``s`` the scale
+    for X Y Z, 1 for A B C): :meth:`_Canon.word`, :meth:`_Canon.to_out` and
+    :meth:`_Canon.value` in the same order of operations, so the same bits as the lowered text
+    that :meth:`_Canon.block` writes for the line (tests/test_gcode_interp_speed.py).
+    """
+
+    def __init__(self, start, stop, offset, scale, moved):
+        self.start, self.stop = start, stop
+        self.offset, self.scale, self.moved = offset, scale, moved
+
+    @classmethod
+    def of(cls, runs: list[tuple], first: int = 0) -> "Shifts | None":
+        """From ``(first lowered line, count, offset, scale, moved)`` tuples, the lines
+        counted from ``first``; None without runs."""
+        if not runs:
+            return None
+        start = np.array([r[0] for r in runs], dtype=np.int64) + first
+        stop = start + np.array([r[1] for r in runs], dtype=np.int64)
+        return cls(start, stop, np.array([r[2] for r in runs], dtype=np.float64),
+                   np.array([r[3] for r in runs], dtype=np.float64),
+                   np.array([r[4] for r in runs], dtype=bool))
+
+    def apply(self, first_line: int, n_lines: int, present: dict, values: dict) -> None:
+        """Move, in place, the axis words of lines ``first_line`` to ``first_line + n_lines``
+        (a chunk of the lowered text); ``present`` and ``values``: per axis letter, whether
+        each line of the chunk has the word and its value (program units, degrees)."""
+        i0 = int(np.searchsorted(self.stop, first_line, side="right"))
+        i1 = int(np.searchsorted(self.start, first_line + n_lines, side="left"))
+        if i0 >= i1:
+            return
+        run = np.full(n_lines, -1, dtype=np.intp)  # the range of each line of the chunk
+        for i in range(i0, i1):
+            run[max(self.start[i] - first_line, 0):self.stop[i] - first_line] = i
+        for k, letter in enumerate(AXES):
+            if letter not in present:
+                continue
+            at = np.flatnonzero(present[letter] & (run >= 0))
+            r = run[at]
+            keep = self.moved[r, k]
+            at, r = at[keep], r[keep]
+            if not at.size:
+                continue
+            v = values[letter]
+            if _ROTARY[k]:
+                v[at] = v[at] + self.offset[r, k]
+            else:
+                s = self.scale[r]
+                v[at] = (v[at] * s + self.offset[r, k]) / s
 
 
 class _Block:
@@ -245,6 +304,7 @@ class _Canon:
         self.prev_motion: int | None = None
         self.verbatim: str | bool = False  # see fast_line and verbatim_run
         self.moves = 0                # moves written by move()
+        self.shifts: list[tuple] = []  # runs copied in a moved frame: see shift_run
 
     # ------------------------------------------------------------------ frames
     def machine(self, p) -> list[float]:
@@ -343,7 +403,7 @@ class _Canon:
             if self.verbatim:
                 count, at, lowered = self.verbatim_run(upper, at)
                 if count:
-                    self.out.extend(lowered)
+                    self.out.append(lowered)  # its count lines
                     self.map.extend(range(n + 1, n + count + 1))
                     n += count
                     continue
@@ -367,9 +427,9 @@ class _Canon:
         self.comp_flush()
         self.out.insert(0, "G90 G91.1")
         self.map.insert(0, 1)
-        return self.out, self.map
+        return "\n".join(self.out), self.map, Shifts.of(self.shifts, first=1)
 
-    def verbatim_run(self, upper: str, at: int) -> tuple[int, int, list[str]]:
+    def verbatim_run(self, upper: str, at: int) -> tuple[int, int, str]:
         """Take the lines of ``upper`` (the program upper-cased) from offset ``at`` as a whole.
 
         While :attr:`verbatim` holds (see :meth:`fast_line`), a run of lines of
@@ -377,16 +437,17 @@ class _Canon:
         and comment-only lines; with incremental arc centres, G2 / G3 lines of the plane's
         centre words or R followed by a line with a G code; a comment is dropped, as
         :meth:`block` drops it and the vectorised passes ignore it) is lowered at once: copied
-        as it is (``"copy"``: the frame of the start or one that differs from it by no
-        translation, mm) or with each axis word moved into the start frame by the same
-        arithmetic as :meth:`to_out` (``"shift"``: frames without XY rotation; a translation
-        leaves centre offsets and radii as written, as :meth:`arc` writes them). Only the state
-        after its last line is read, by ``rfind`` and regular expressions over the run. Returns
-        ``(number of lines, offset after, lowered lines)``.
+        as it is, in the frame of the start or one that differs from it by no translation, mm
+        (``"copy"``), or in any frame without XY rotation (``"shift"``) with its range recorded
+        for the vectorised passes to move its axis words into the start frame by the same
+        arithmetic as :meth:`to_out` (:meth:`shift_run`; a translation leaves centre offsets
+        and radii as written, as :meth:`arc` writes them). Only the state after its last line is
+        read, by ``rfind`` and regular expressions over the run. Returns ``(number of lines,
+        offset after, the lowered lines as one text without the last newline)``.
         """
         match = _VERBATIM_RUN[None if self.arc_absolute else self.plane].match(upper, at)
         if match is None:
-            return 0, at, []
+            return 0, at, ""
         run = match.group()
         end = match.end()
         if "(" in run or ";" in run:
@@ -400,12 +461,11 @@ class _Canon:
                 end = upper.index("\n", end) + 1
         count = run.count("\n")
         if not count:
-            return 0, at, []
+            return 0, at, ""
         # a run follows a move of fast_line (after which comp_exit is False and cycle_il None)
         if self.verbatim == "shift":
-            run_out = self.shift_run(run)
+            self.shift_run(run, count)
         else:
-            run_out = run
             self.copy_last(run, AXES)
         i = run.rfind("F")
         if i >= 0:
@@ -417,44 +477,28 @@ class _Canon:
             self.spindle = {"3": 1, "4": -1, "5": 0}[spindle[-1]]
         if self.motion not in (G.RAPID, G.LINE):
             self.verbatim = False  # after an arc: a line without G code is an arc (block())
-        return count, end, run_out.split("\n")[:-1]
+        return count, end, run[:-1]
 
-    def shift_run(self, run: str) -> str:
-        """``run`` (upper case) with its axis words in the start frame; updates the position.
+    def shift_run(self, run: str, count: int):
+        """Record that the ``count`` lines of ``run`` (upper case), copied as they are, have
+        their axis words in the current frame and units; updates the position.
 
-        :meth:`word`, :meth:`to_out` and :meth:`value` over all the words at once, in the same
-        order of operations (so to the same bits), for frames without XY rotation. Only the
-        words of the axes the frame moves (or scales: inch) are read and rewritten; the others
-        keep their text (``v + 0.0`` is ``v``).
+        The vectorised passes move those words into the start frame (:class:`Shifts`) by the
+        arithmetic of :meth:`word`, :meth:`to_out` and :meth:`value`, in the same order of
+        operations (so to the same bits as the lines :meth:`block` lowers), for frames without
+        XY rotation. Axes the frame neither moves nor scales (inch) are not touched.
         """
         scale = [1.0 if _ROTARY[k] else self.scale for k in range(6)]
         d = [0.0] * 6 if self.in_start_frame() else self.translation()
-        moved = "".join(a for k, a in enumerate(AXES) if d[k] != 0.0 or scale[k] != 1.0)
-        self.copy_last(run, [a for a in AXES if a not in moved])
-        if not moved:
-            return run
-        if moved not in _AXIS_WORD_SPLIT:
-            _AXIS_WORD_SPLIT[moved] = re.compile(
-                rf"([{moved}])[ \t]*+([+-]?+(?:\d++\.?+\d*+|\.\d++))")
-        parts = _AXIS_WORD_SPLIT[moved].split(run)  # text, letter, number, text, ...
-        letters = "".join(parts[1::3])
-        if not letters:
-            return run
-        k = _LETTER_AXIS[np.frombuffer(letters.encode(), dtype=np.uint8)]
-        scale_k = np.array(scale)[k]
-        p = np.array(parts[2::3], dtype=np.float64) * scale_k
-        out = p + np.array(d)[k]
-        texts = list(map(repr, (out / scale_k).tolist()))
-        joined = " ".join(texts)
-        if "e" in joined or "n" in joined:  # _number's exceptions, rare
-            texts = [_number(float(t)) for t in texts]
-        parts[2::3] = texts
+        moved = [d[k] != 0.0 or scale[k] != 1.0 for k in range(6)]
+        if any(moved):
+            self.shifts.append((len(self.map), count, d, self.scale, moved))
         for axis, letter in enumerate(AXES):
-            i = letters.rfind(letter)  # the last word of each axis
+            i = run.rfind(letter)  # the last word of each axis
             if i >= 0:
-                self.pos[axis] = float(p[i])
-                self.last_out[axis] = float(out[i])
-        return "".join(parts)
+                p = float(_RUN_NUMBER.match(run, i + 1)[1]) * scale[axis]
+                self.pos[axis] = p
+                self.last_out[axis] = p + d[axis] if moved[axis] else p
 
     def copy_last(self, run: str, letters):
         """The position after ``run`` (upper case) on the axes of ``letters``, whose words the

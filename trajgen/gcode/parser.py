@@ -219,17 +219,17 @@ def _parse_text(text: str, display: str, setup: MachineSetup, setup_given: bool)
     source_raw = parser.text.split("\n")
     notes: dict[str, None] = {}
     try:
-        lowered, lmap = lower(lines, setup, notes)
+        lowered, lmap, shifts = lower(lines, setup, notes)
     except GCodeError as err:
         raise _remap(err, source_line, None, source_raw) from None
     lmap = np.asarray(lmap, dtype=np.int64)
     if source_line is not None:
         lmap = np.asarray(source_line, dtype=np.int64)[lmap - 1]
-    low = _Parser("\n".join(lowered))
+    low = _Parser(lowered, shifts=shifts)
     try:
         program = low.parse()
     except GCodeError as err:
-        raise _remap(err, lmap, lowered, source_raw) from None
+        raise _remap(err, lmap, low.raw_lines, source_raw) from None
     program["line"] = lmap[program["line"] - 1].astype(np.int32)
     program["notes"] = tuple(sorted(set(program["notes"]) | set(notes)))
     program["lines"] = len(source_raw)
@@ -307,8 +307,9 @@ class _Moves:
 class _Parser:
     """Whole-file passes; see the module docstring."""
 
-    def __init__(self, text: str, detect=None):
+    def __init__(self, text: str, detect=None, shifts=None):
         self.detect = detect  # (G x10, M) lookup tables of the codes that need canon, or None
+        self.shifts = shifts  # canon.Shifts of lowered text: axis words still to move, or None
         if text.startswith("\ufeff"):
             text = text[1:]
         if "\r" in text:
@@ -430,7 +431,8 @@ class _Parser:
 
     def _earliest(self, line0: int, make_error) -> GCodeError:
         """The error at ``line0``, unless the lines before it hold an earlier one."""
-        prefix = _Parser("\n".join(self.raw_lines[:line0]), detect=self.detect)
+        prefix = _Parser("\n".join(self.raw_lines[:line0]), detect=self.detect,
+                         shifts=self.shifts)
         try:
             prefix.parse()
         except GCodeError as err:
@@ -503,6 +505,9 @@ class _Parser:
         else:
             P, V, first = self._spread(lidx, single, wline, values, n_lines)
         absent_p = P["G"]  # G and M are never single letters: they hold the shared absent arrays
+        if self.shifts is not None:
+            self.shifts.apply(self.offset, n_lines, {a: P[a] for a in AXES if P[a] is not absent_p},
+                              V)
         if first >= 0:
             seg = lidx[single & (wline == first)]
             counts = np.bincount(seg, minlength=len(_USED))
