@@ -52,9 +52,16 @@ _PLANE_NAME = {G.PLANE_XY: "XY", G.PLANE_XZ: "XZ", G.PLANE_YZ: "YZ"}
 _CYCLES = {G.PECK_CHIP_BREAK, G.TAP_LEFT, G.DRILL, G.DRILL_DWELL, G.PECK, G.TAP, G.BORE,
            G.BORE_SPINDLE_STOP, G.BACK_BORE, G.BORE_MANUAL, G.BORE_DWELL}
 _SPLINES = {G.CUBIC_SPLINE, G.QUADRATIC_SPLINE, G.NURBS, G.NURBS_END}
+_PROBES = {G.PROBE, G.PROBE_NO_ERROR, G.PROBE_AWAY, G.PROBE_AWAY_NO_ERROR}
+#: where LinuxCNC's standalone interpreter leaves the tool after a probe move: this far back
+#: from the probe point toward the start, mm (0.254 mm in mm programs, 0.01 in in inch ones)
+PROBE_BACKOFF_MM = 0.254
+PROBE_NOTE = ("G38.2-G38.5 probing offline, as LinuxCNC's standalone interpreter (rs274) runs "
+              "it: each probe move feeds to its target and is taken to trip there (#5061-#5069 "
+              "the target, #5070 0), then backs off 0.254 mm (0.01 in) toward its start")
 #: largest distance between a spline (G5, G5.1, G5.2) and the chords that replace it, mm
 SPLINE_TOL_MM = 1e-3
-_MOTION = {G.RAPID, G.LINE, G.ARC_CW, G.ARC_CCW, G.CYCLE_OFF} | _CYCLES | _SPLINES
+_MOTION = {G.RAPID, G.LINE, G.ARC_CW, G.ARC_CCW, G.CYCLE_OFF} | _CYCLES | _SPLINES | _PROBES
 _AXIS_USERS = {G.SET_OFFSETS: "G10", G.HOME: "G28", G.HOME_2: "G30", G.LOCAL_OFFSET: "G52",
                G.AXIS_OFFSET: "G92"}
 _PASS_G = {G.PLANE_XY, G.PLANE_XZ, G.PLANE_YZ, G.INCH, G.MM, G.INVERSE_TIME, G.UNITS_PER_MINUTE,
@@ -815,11 +822,43 @@ class _Canon:
                              code=code)
             self.spline(b, end)
             return
+        if code in _PROBES:
+            self.probe(b, end, given)
+            return
         self.comp_exit = False
         if self.comp_side:
             self.comp_move(b, code, end, None, self.take_prefix())
             return
         self.move(code, end, self.take_prefix(), given)
+
+    def probe(self, b: _Block, end, given):
+        """G38.2-G38.5 as LinuxCNC's standalone interpreter runs them (``rs274``; LinuxCNC
+        documentation, "G38.x Straight Probe"; ``interp_convert.cc`` ``convert_probe`` and the
+        standalone canon ``saicanon.cc`` ``STRAIGHT_PROBE``).
+
+        Offline no probe input exists: the probe move is a straight feed to the target at the
+        current feed, taken to trip there, and the tool then stands :data:`PROBE_BACKOFF_MM`
+        back from the target toward the start along X Y Z (not at all when only A B C move),
+        where rs274 puts the position the next move starts from. Both moves end in an exact
+        stop (G9). The probe results ``#5061``-``#5070`` are :mod:`trajgen.ngc`'s to set.
+        """
+        if self.comp_side:
+            raise b.fail("Cannot probe with cutter radius comp on", code=self.motion)
+        if self.inverse_time:
+            raise b.fail("Cannot probe in inverse time feed mode", code=self.motion)
+        if self.feed == 0.0:
+            raise b.fail("Cannot probe with zero feed rate", code=self.motion)
+        start = list(self.pos)
+        if end == start:
+            raise b.fail("Start point too close to probe point", code=self.motion)
+        self.note(PROBE_NOTE)
+        self.comp_exit = False
+        self.move(G.LINE, end, self.take_prefix() + "G9", given)
+        d = [start[k] - end[k] for k in range(3)]
+        distance = math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+        if distance != 0.0:
+            back = [end[k] + PROBE_BACKOFF_MM * d[k] / distance for k in range(3)] + end[3:]
+            self.move(G.LINE, back, "G9")
 
     def arc(self, b: _Block, end, given):
         w = b.w

@@ -137,6 +137,7 @@ SEQUENTIAL = (
     G.PECK_CHIP_BREAK, G.TAP_LEFT, G.DRILL, G.DRILL_DWELL, G.PECK, G.TAP, G.BORE,
     G.BORE_SPINDLE_STOP, G.BACK_BORE, G.BORE_MANUAL, G.BORE_DWELL, G.CUTTER_COMP_LEFT,
     G.CUTTER_COMP_RIGHT, G.CUTTER_COMP_LEFT_DYNAMIC, G.CUTTER_COMP_RIGHT_DYNAMIC,
+    G.PROBE, G.PROBE_NO_ERROR, G.PROBE_AWAY, G.PROBE_AWAY_NO_ERROR,
 )
 
 # G codes of the vectorised passes: code -> (modal group, status, name). status: "ok", "ignore"
@@ -182,10 +183,6 @@ _G: dict[int, tuple[int, str, str]] = {
     G.PLANE_VW: (Group.PLANE, "G19.1 VW plane is not supported", ""),
     G.SPINDLE_SYNC: (Group.MOTION, "G33 spindle-synchronised motion is not supported", ""),
     G.RIGID_TAP: (Group.MOTION, "G33.1 rigid tapping is not supported", ""),
-    G.PROBE: (Group.MOTION, "G38.2 probing is not supported", ""),
-    G.PROBE_NO_ERROR: (Group.MOTION, "G38.3 probing is not supported", ""),
-    G.PROBE_AWAY: (Group.MOTION, "G38.4 probing is not supported", ""),
-    G.PROBE_AWAY_NO_ERROR: (Group.MOTION, "G38.5 probing is not supported", ""),
     G.CUTTER_COMP_LEFT: (Group.CUTTER_COMP, "G41 cutter radius compensation is not supported "
                          "(post-process with compensation in the CAM system)", ""),
     G.CUTTER_COMP_LEFT_DYNAMIC: (Group.CUTTER_COMP,
@@ -205,7 +202,7 @@ _G: dict[int, tuple[int, str, str]] = {
 }
 for _code in SEQUENTIAL:  # never reached: the vectorised pass hands these programs on
     _G[_code] = (Group.MOTION if _code >= G.PECK_CHIP_BREAK or _code < G.SET_OFFSETS
-                 else Group.NON_MODAL, f"internal: {g_name(_code)} in the vectorised pass", "")
+                 or G.PROBE <= _code <= G.PROBE_AWAY_NO_ERROR else Group.NON_MODAL, f"internal: {g_name(_code)} in the vectorised pass", "")
 
 _G_GROUP = np.full(1000, -1, dtype=np.int16)
 # 1 supported, 2 ignored with a note, 3 work offset, 0 refused

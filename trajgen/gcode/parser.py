@@ -70,7 +70,7 @@ from .scan import (
     _END_RE, _FRAMING, _NONBLANK_RE, _NUMBERS_ONLY, _PROGRAM_NUMBER_RE, _SKELETON, _UPPER,
     _byte_classes, _drop_lines_starting, _first_bad_line, _strip_comments,
 )
-from .setup import MachineSetup, read_tool_table, read_var_file
+from .setup import G92_BASE, MachineSetup, read_tool_table, read_var_file
 
 __all__ = ["parse"]
 
@@ -177,7 +177,7 @@ def _setup(setup, var_file, tool_table) -> MachineSetup:
     return out
 
 
-def _language_expansion(text: str, display: str):
+def _language_expansion(text: str, display: str, setup: MachineSetup):
     """Hook for the NGC language layer (parameters, expressions, O-word control flow).
 
     Returns ``(lines, source line of each)`` when ``trajgen.ngc`` is present and the program
@@ -189,14 +189,15 @@ def _language_expansion(text: str, display: str):
         return None
     if not ngc.needs_interpreter(text):
         return None
-    pairs = list(ngc.expand(text, display))
+    start = {n: setup.param(n) for n in range(G92_BASE - 1, G92_BASE + 9)}
+    pairs = list(ngc.expand(text, display, start=start))
     return [t for _, t in pairs], [int(n) for n, _ in pairs]
 
 
 def _parse_text(text: str, display: str, setup: MachineSetup, setup_given: bool) -> dict:
     """The program dict of ``text``: vectorised passes, after the sequential ones it needs."""
     parser = _Parser(text, detect=_DETECT_SETUP if setup_given else _DETECT)
-    expanded = None if parser.plain() else _language_expansion(parser.text, display)
+    expanded = None if parser.plain() else _language_expansion(parser.text, display, setup)
     if expanded is None:
         try:
             return parser.parse()
