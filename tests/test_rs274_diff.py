@@ -68,7 +68,7 @@ def rs274(tmp_path, text, tools=None, params=None):
             g92 = [v[k] * (1 if k > 2 else scale) for k in range(6)]
         elif name == "SET_XY_ROTATION":
             rot = v[0]
-        elif name in ("STRAIGHT_TRAVERSE", "STRAIGHT_FEED", "ARC_FEED"):
+        elif name in ("STRAIGHT_TRAVERSE", "STRAIGHT_FEED", "ARC_FEED", "STRAIGHT_PROBE"):
             if frame is None:
                 frame = (list(g5x), rot, list(g92))
 
@@ -97,6 +97,15 @@ def rs274(tmp_path, text, tools=None, params=None):
                 end = [v[k] * (scale if k < 3 else 1.0) for k in range(6)]
                 moves.append((0 if name == "STRAIGHT_TRAVERSE" else 1,
                               start_frame(machine(end)), None))
+                if name == "STRAIGHT_PROBE" and len(moves) > 1:
+                    # rs274's standalone canon (saicanon.cc) then puts the tool 0.254 mm
+                    # (0.01 in) back toward the start along X Y Z: the next move starts there
+                    target, before = np.array(moves[-1][1]), np.array(moves[-2][1])
+                    d = before[:3] - target[:3]
+                    if np.linalg.norm(d) > 0:
+                        back = target.copy()
+                        back[:3] += 0.254 * d / np.linalg.norm(d)
+                        moves.append((1, back.tolist(), None))
     return moves
 
 
@@ -306,6 +315,10 @@ def test_pauses_keep_the_program_going(tmp_path):
     ("M3 G86 X1 Z-1 R1 F1\n", "Dwell time P word missing with G86"),
     ("G86 X1 Z-1 R1 P1 F1\n", "Spindle not turning in G86"),
     ("G83 X1 Z-1 R1 F1\n", "Q word missing with G83"),
+    ("G38.2 Z-1\n", "Cannot probe with zero feed rate"),
+    ("G0 Z1\nG38.2 Z1 F10\n", "Start point too close to probe point"),
+    ("G0 X0 Y0 Z0\nG41.1 D2 G1 X5 F100\nG38.2 Z-3\n",
+     "Cannot probe with cutter radius comp on"),
 ])
 def test_refusals_match_linuxcnc(tmp_path, text, message):
     prog = tmp_path / "bad.ngc"
@@ -316,7 +329,7 @@ def test_refusals_match_linuxcnc(tmp_path, text, message):
     with pytest.raises(trajgen.GCodeError) as info:
         trajgen.parse(prog)
     assert message.lower() in info.value.msg.lower()
-    assert info.value.line == 2
+    assert info.value.line == 1 + text.count("\n")  # the last line of text
 
 
 def test_linuxcnc_back_end_reads_what_the_native_front_end_reads(tmp_path):

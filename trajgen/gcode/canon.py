@@ -849,9 +849,11 @@ class _Canon:
         if self.feed == 0.0:
             raise b.fail("Cannot probe with zero feed rate", code=self.motion)
         start = list(self.pos)
-        if end == start:
-            raise b.fail("Start point too close to probe point", code=self.motion)
         self.note(PROBE_NOTE)
+        if end == start:  # G38.3 / G38.5 do not signal errors: no move
+            if self.motion in (G.PROBE, G.PROBE_AWAY):
+                raise b.fail("Start point too close to probe point", code=self.motion)
+            return
         self.comp_exit = False
         self.move(G.LINE, end, self.take_prefix() + "G9", given)
         d = [start[k] - end[k] for k in range(3)]
