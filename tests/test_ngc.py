@@ -18,6 +18,7 @@ import pytest
 
 from trajgen.errors import GCodeError
 from trajgen.ngc import expand, needs_interpreter, parse_ngc
+from trajgen.gcode.linuxcnc import run_rs274  # rs274 processes at once crash
 
 
 def flat(text, **kw):
@@ -420,7 +421,7 @@ M30
 def _rs274_points(path: Path) -> np.ndarray:
     tools = path.parent / "tools.tbl"
     tools.write_text("T1 P1 D0.25 Z0 ;\n")
-    r = subprocess.run([RS274, "-t", str(tools), "-g", str(path)], capture_output=True,
+    r = run_rs274([RS274, "-t", str(tools), "-g", str(path)], capture_output=True,
                        text=True, timeout=60, cwd=path.parent, stdin=subprocess.DEVNULL)
     assert r.returncode == 0, r.stdout[-500:] + r.stderr[-500:]
     scale, pts = 1.0, []

@@ -22,6 +22,7 @@ import pytest
 
 import trajgen
 from trajgen.gcode import CCW, CW, DWELL
+from trajgen.gcode.linuxcnc import run_rs274  # rs274 processes at once crash: one at a time
 
 pytestmark = pytest.mark.skipif(shutil.which("rs274") is None,
                                 reason="rs274 (LinuxCNC's interpreter, apt package "
@@ -49,7 +50,7 @@ def rs274(tmp_path, text, tools=None, params=None):
         var.write_text("".join(f"{k}\t{v / 25.4 if _linear(k) else v!r}\n"
                                for k, v in sorted(params.items())))
         cmd += ["-v", str(var)]
-    r = subprocess.run(cmd + ["-g", str(prog)], capture_output=True, text=True, timeout=60,
+    r = run_rs274(cmd + ["-g", str(prog)], capture_output=True, text=True, timeout=60,
                        cwd=tmp_path, stdin=subprocess.DEVNULL)
     assert r.returncode == 0, r.stdout[-500:] + r.stderr[-500:]
     scale, plane = 1.0, "XY"
@@ -287,7 +288,7 @@ def test_cutter_compensation_in_inch_and_inverse_time(tmp_path):
 def test_cutter_compensation_refusals_match_linuxcnc(tmp_path, text, message):
     prog = tmp_path / "bad.ngc"
     prog.write_text("G21 G90 G0 X0 Y0 Z0\n" + text + "M2\n")
-    r = subprocess.run(["rs274", "-g", str(prog)], capture_output=True, text=True, timeout=60,
+    r = run_rs274(["rs274", "-g", str(prog)], capture_output=True, text=True, timeout=60,
                        cwd=tmp_path, stdin=subprocess.DEVNULL)
     assert message.lower() in (r.stdout + r.stderr).lower(), "LinuxCNC refuses it too"
     with pytest.raises(trajgen.GCodeError) as info:
@@ -323,7 +324,7 @@ def test_pauses_keep_the_program_going(tmp_path):
 def test_refusals_match_linuxcnc(tmp_path, text, message):
     prog = tmp_path / "bad.ngc"
     prog.write_text("G21 G90\n" + text + "M2\n")
-    r = subprocess.run(["rs274", "-g", str(prog)], capture_output=True, text=True, timeout=60,
+    r = run_rs274(["rs274", "-g", str(prog)], capture_output=True, text=True, timeout=60,
                        cwd=tmp_path, stdin=subprocess.DEVNULL)
     assert message.lower() in (r.stdout + r.stderr).lower(), "LinuxCNC refuses it too"
     with pytest.raises(trajgen.GCodeError) as info:

@@ -26,7 +26,7 @@ import numpy as np
 from ..errors import GCodeError, InputFileError
 from .program import CCW, CW, DWELL, FEED_PER_MINUTE, LINE, RAPID, Program
 
-__all__ = ["parse_linuxcnc", "available"]
+__all__ = ["parse_linuxcnc", "available", "run_rs274"]
 
 _CALL = re.compile(r"^\s*\d+ N[.0-9]+\s+([A-Z_0-9]+)\((.*)\)\s*$", re.M)
 _NUM = re.compile(r"-?\d+(?:\.\d+)?(?:e[-+]?\d+)?")
@@ -36,6 +36,24 @@ _PLANES = {"XY": (0, 1, 2, 0), "XZ": (2, 0, 1, 1), "YZ": (1, 2, 0, 2)}  # first,
 def available(executable: str = "rs274") -> bool:
     """Whether LinuxCNC's standalone interpreter is installed."""
     return shutil.which(executable) is not None
+
+
+def run_rs274(cmd: list[str], **kw) -> subprocess.CompletedProcess:
+    """``subprocess.run(cmd, **kw)`` for an ``rs274`` command line, one at a time per machine.
+
+    Standalone rs274 processes that run at once share memory and some die of SIGBUS (return
+    code -7; seen with LinuxCNC 2.9's ``linuxcnc-uspace``): an exclusive lock on a file in the
+    temporary directory serialises them (other processes, pytest-xdist workers, batch workers).
+    """
+    import fcntl
+
+    lock = os.path.join(tempfile.gettempdir(), "trajgen-rs274.lock")
+    with open(lock, "a") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            return subprocess.run(cmd, **kw)
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
 
 
 def parse_linuxcnc(path, *, text: str, display: str, digest: str, var_file=None, tool_table=None,
@@ -66,7 +84,7 @@ def parse_linuxcnc(path, *, text: str, display: str, digest: str, var_file=None,
             shutil.copyfile(var_file, copy)
             cmd += ["-v", copy]
         try:
-            run = subprocess.run(cmd + ["-g", os.path.abspath(path)], capture_output=True,
+            run = run_rs274(cmd + ["-g", os.path.abspath(path)], capture_output=True,
                                  text=True, timeout=timeout, cwd=work, stdin=subprocess.DEVNULL)
         except subprocess.TimeoutExpired:
             raise InputFileError(str(display), f"{executable} did not finish in {timeout:g} s") \
