@@ -62,3 +62,13 @@ def test_g92_offsets_are_readable_while_the_program_cannot_change_them(tmp_path)
     with pytest.raises(trajgen.GCodeError) as info:
         trajgen.parse(HEAD + "#1 = #5211\nG92 X1\nG1 X[#1 + 1] F100\nM2\n")
     assert "#5211 (G92 offset)" in info.value.msg
+
+
+def test_linuxcnc_back_end_reads_probes_as_the_native_front_end(tmp_path):
+    path = tmp_path / "probe.ngc"
+    path.write_text(HEAD + "G0 X1 Y2 Z5 A0\nG38.2 X4 Y6 Z-1 F100\nG91 G1 X1\nG90 G38.3 A10\n"
+                    "G1 Y0\nM2\n")
+    a, b = trajgen.parse(path, interpreter="linuxcnc"), trajgen.parse(path)
+    assert a.kind.tolist() == b.kind.tolist()
+    np.testing.assert_allclose(a.end, b.end, atol=1e-4)
+    assert a.exact_stop.tolist() == b.exact_stop.tolist()

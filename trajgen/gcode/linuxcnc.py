@@ -24,6 +24,7 @@ import tempfile
 import numpy as np
 
 from ..errors import GCodeError, InputFileError
+from .canon import PROBE_BACKOFF_MM
 from .program import CCW, CW, DWELL, FEED_PER_MINUTE, LINE, RAPID, Program
 
 __all__ = ["parse_linuxcnc", "available", "run_rs274"]
@@ -162,7 +163,7 @@ def _read_calls(out: str) -> dict:
         elif name == "SET_MOTION_CONTROL_MODE":
             exact = "EXACT" in args
             tol = v[0] * scale if "CONTINUOUS" in args and v and v[0] > 0 else np.nan
-        elif name in ("STRAIGHT_TRAVERSE", "STRAIGHT_FEED", "ARC_FEED"):
+        elif name in ("STRAIGHT_TRAVERSE", "STRAIGHT_FEED", "ARC_FEED", "STRAIGHT_PROBE"):
             if frame is None:
                 frame = (list(g5x), rot, list(g92))
             if name == "ARC_FEED":
@@ -187,7 +188,16 @@ def _read_calls(out: str) -> dict:
                 else:
                     linear = any(abs(end[k] - pos[k]) > 0 for k in range(3))
                     f = feed * scale / 60.0 if linear else math.radians(feed) / 60.0
+                    before = list(pos)
                     add(LINE, end, f)
+                    if name == "STRAIGHT_PROBE":  # and rs274's back-off (canon._Canon.probe)
+                        rows["exact_stop"][-1] = True
+                        d = [before[k] - end[k] for k in range(3)]
+                        distance = math.sqrt(sum(x * x for x in d))
+                        if distance > 0:
+                            add(LINE, [end[k] + PROBE_BACKOFF_MM * d[k] / distance
+                                       for k in range(3)] + end[3:], f)
+                            rows["exact_stop"][-1] = True
         elif name == "DWELL":
             add(DWELL, list(pos), duration=v[0])
         elif name in ("PROGRAM_STOP", "OPTIONAL_PROGRAM_STOP", "PALLET_SHUTTLE"):
