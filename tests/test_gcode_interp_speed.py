@@ -190,3 +190,34 @@ def test_arcs_take_the_runs(monkeypatch):
 ])
 def test_arc_errors_are_the_same_on_both_paths(bad, monkeypatch):
     _same_error(_CANCEL + bad, monkeypatch, setup=_setup())
+
+
+@pytest.mark.parametrize("inch", [False, True], ids=["translated", "inch"])
+@pytest.mark.parametrize("chunk", [None, 4096], ids=["one-chunk", "small-chunks"])
+def test_translated_and_inch_runs_are_moved_in_the_arrays_as_block_lowers_them(
+        inch, chunk, monkeypatch):
+    # bench_interp's programs: G55 and G92 X1 Y2 leave a real translation (X-1 Y-2 mm), in mm
+    # or in inch; the runs are copied and their ranges moved by the vectorised passes
+    # (canon.Shifts), to the same bits as block() writes each line; small chunks put range
+    # ends inside chunks and ranges across chunk ends
+    from trajgen.gcode import parser
+
+    if chunk is not None:
+        monkeypatch.setattr(parser, "_CHUNK_BYTES", chunk)
+    text = bench_program(3000, inch)
+    fast, slow = _both(text, monkeypatch)
+    _assert_same(fast, slow)
+    ranges = []
+    apply = canon.Shifts.apply
+    with monkeypatch.context() as m:
+        m.setattr(canon.Shifts, "apply",
+                  lambda self, *a: (ranges.append(len(self.start)), apply(self, *a))[1])
+        parse(text)
+    assert ranges and min(ranges) >= 3  # the body between the cycles: one range each
+    assert _block_lines(text, monkeypatch) < 20
+    # the translation is real: G55's X10 Y5 and the G92 leave X-1 Y-2 mm against the source
+    first = next(i for i in range(len(fast)) if fast.line[i] > 8)
+    src = text.split("\n")[fast.line[first] - 1]
+    words = dict((w[0], float(w[1:])) for w in src.split() if w[0] in "XY")
+    scale = 25.4 if inch else 1.0
+    np.testing.assert_allclose(fast.end[first, 0], words["X"] * scale - 1.0 * scale, atol=1e-9)

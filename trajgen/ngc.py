@@ -28,8 +28,12 @@ What is interpreted, as LinuxCNC does it:
   ``#<_units_per_minute>``, ``#<_units_per_rev>``, ``#<_ijk_absolute_mode>``, ``#<_plane>``,
   ``#<_motion_mode>``, ``#<_coord_system>``, ``#<_feed>``, ``#<_rpm>``, ``#<_call_level>``,
   ``#<_value>``, ``#<_value_returned>``; ``#5399`` (the M66 result) reads 0 unless given;
-- parameters that depend on the machine or on things trajgen does not track here (probe
-  results ``#5061``-``#5070``, G28/G30 positions, G92 and work offsets ``#5161``-``#5390``, tool
+- the probe results ``#5061``-``#5070`` after a G38.2-G38.5 line, as LinuxCNC's standalone
+  interpreter sets them offline (the target of each axis on the line in G90, #5070 0; an axis
+  not on the line or in G91 stays unknown); the G92 offsets ``#5210``-``#5219`` while the
+  program has no G92 / G52 (their values at the start, mm: 0 or the parameter file's);
+- parameters that depend on the machine or on things trajgen does not track here (other
+  probe results, G28/G30 positions, G92 and work offsets ``#5161``-``#5390``, tool
   data ``#5400``-``#5413``, the current position ``#5420``-``#5428`` and ``#<_x>``..., HAL pins and
   INI values) are an error naming the parameter, unless the caller gives their values
   (``parameters=``).

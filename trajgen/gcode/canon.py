@@ -4,16 +4,20 @@ Work offsets (G54-G59.3, G10 L2 / L20 with the XY rotation R), G92 / G92.1 / G92
 G52, machine-coordinate moves (G53), the returns G28 / G30 (and G28.1 / G30.1), tool length
 offsets (G43 / G43.1 / G43.2 / G49 with T, M6, M61 and G10 L1 / L10 / L11), the canned
 cycles G73, G74, G81-G89 (G80, G98 / G99, L repeats, incremental mode, every plane), polar
-coordinates (@ ^), splines (G5, G5.1, G5.2 / G5.3) and cutter radius compensation (G40-G42.1,
-:mod:`trajgen.gcode.cutter`) follow LinuxCNC's interpreter (``rs274ngc``:
+coordinates (@ ^), splines (G5, G5.1, G5.2 / G5.3), cutter radius compensation (G40-G42.1,
+:mod:`trajgen.gcode.cutter`) and straight probes (G38.2-G38.5, offline as LinuxCNC's standalone
+interpreter runs them: :meth:`_Canon.probe`) follow LinuxCNC's interpreter (``rs274ngc``:
 ``interp_convert.cc``, ``interp_cycles.cc``; LinuxCNC documentation "G Codes" and "Coordinate
-Systems"), checked against LinuxCNC 2.9's ``rs274`` (tests/test_rs274_diff.py).
+Systems"), checked against LinuxCNC 2.9's ``rs274`` (tests/test_rs274_diff.py,
+tests/test_rs274_probe.py).
 
 A program that uses any of them is *lowered* here to plain G-code: every move becomes an
 absolute ``G0``/``G1``/``G2``/``G3`` line in the program's units, every canned cycle its
 moves, and the offsets disappear into the coordinates. The vectorised passes of
 :mod:`trajgen.gcode.parser` then read the lowered lines (checks, feeds, arcs) exactly as they
-read any program; ``line_map`` keeps each lowered line's source line.
+read any program; ``line_map`` keeps each lowered line's source line. Runs of plain lines in a
+translated frame or in inch are copied as written and their words moved into the start frame
+by those passes (:class:`Shifts`), with the same arithmetic as here.
 
 The frame of the lowered coordinates (so of ``Program.start``/``end``): the tool tip in the work
 coordinate system in effect when the program starts (G54 unless the parameter file selects
@@ -840,7 +844,9 @@ class _Canon:
         current feed, taken to trip there, and the tool then stands :data:`PROBE_BACKOFF_MM`
         back from the target toward the start along X Y Z (not at all when only A B C move),
         where rs274 puts the position the next move starts from. Both moves end in an exact
-        stop (G9). The probe results ``#5061``-``#5070`` are :mod:`trajgen.ngc`'s to set.
+        stop (G9). The probe results ``#5061``-``#5070`` ("in the coordinate system in which
+        the G38 took place", LinuxCNC's ``interp_parameter_def.hh``) are :mod:`trajgen.ngc`'s
+        to set.
         """
         if self.comp_side:
             raise b.fail("Cannot probe with cutter radius comp on", code=self.motion)

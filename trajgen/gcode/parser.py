@@ -34,8 +34,9 @@ Conventions chosen where RS274 dialects differ (each is stated in the Program's 
   (cycle start); the move before each is an exact stop and the pause is recorded in
   ``Program.pause``. User M codes M100-M199 are ignored with a note;
 - G40, G49, G80, G43 (tool lengths 0 without a tool table), G54, G17-G19, G96/G97 and G98/G99
-  are accepted; a G code still unsupported (cutter radius compensation G41 / G42, G33, G38.x,
-  G76, G7 / G8, ...) is refused with its name;
+  are accepted; a G code still unsupported (G33, G76, G7 / G8, ...) is refused with its name;
+- G38.2-G38.5 probes run as LinuxCNC's standalone interpreter runs them offline: a feed to the
+  target, taken to trip there, then 0.254 mm (0.01 in) back toward the start (noted);
 - a feed set in one unit mode keeps its physical value when the units change; switching from G93
   to G94 clears the feed, so the next feed move needs an F.
 """
