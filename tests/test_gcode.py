@@ -281,6 +281,7 @@ def test_len_and_source(tmp_path):
     ("G1 X1 F1\nG90.1 G2 X2 Y0 J0 F1\n", 2, 1, "I word missing in an absolute-centre"),
     ("G2 X1 Y0 I1 P1.5 F1\n", 1, 13, "arc P (number of turns) must be an integer"),
     ("G38.2 Z-1\n", 1, 1, "Cannot probe with zero feed rate"),
+    ("G1 X1 F1\nG38.5 F5\n", 2, 1, "All axes missing with motion code"),
     ("G0 Z1\nG38.4 Z1 F10\n", 2, 1, "Start point too close to probe point"),
     ("G1 X1 F10\nG93 G38.4 Z1 F10\n", 2, 5, "Cannot probe in inverse time feed mode"),
     ("G1 X1 F1\n$H\n", 2, 1, "controller command '$'"),

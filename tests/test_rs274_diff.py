@@ -317,6 +317,7 @@ def test_pauses_keep_the_program_going(tmp_path):
     ("G86 X1 Z-1 R1 P1 F1\n", "Spindle not turning in G86"),
     ("G83 X1 Z-1 R1 F1\n", "Q word missing with G83"),
     ("G38.2 Z-1\n", "Cannot probe with zero feed rate"),
+    ("G38.3 F1\n", "All axes missing with motion code"),
     ("G0 Z1\nG38.2 Z1 F10\n", "Start point too close to probe point"),
     ("G0 X0 Y0 Z0\nG41.1 D2 G1 X5 F100\nG38.2 Z-3\n",
      "Cannot probe with cutter radius comp on"),

@@ -692,6 +692,8 @@ class _Canon:
                 self.nurbs_end(b)
         users = [c for c in codes if c in _AXIS_USERS]
         has_axes = any(a in w for a in AXES + POLAR_WORDS)
+        if motion_codes and motion_codes[0] in _PROBES and not has_axes:
+            raise b.fail("All axes missing with motion code", code=motion_codes[0])
         if users and motion_codes and motion_codes[0] != G.CYCLE_OFF and has_axes:
             raise b.fail("Cannot use two G codes that both use axis values", code=users[0])
         self.check_words(b, codes, users)
