@@ -154,7 +154,7 @@ def test_ngc_language_hook_expands_first_and_keeps_source_lines(monkeypatch):
     fake = types.ModuleType("trajgen.ngc")
     fake.needs_interpreter = lambda text: "o100" in text
     # a subroutine called twice: lines 3 and 4 of the source run twice, then line 7
-    fake.expand = lambda text, source, start=None: [
+    fake.expand = lambda text, source: [
         (1, "G21 G0 X0 Y0 Z5"), (3, "G81 X1 Y1 Z-1 R1 F100"), (4, "G80"),
         (3, "G81 X2 Y1 Z-1 R1"), (4, "G80"), (7, "G1 X9 Y9 F100"), (8, "M2")]
     monkeypatch.setitem(sys.modules, "trajgen.ngc", fake)
@@ -162,7 +162,7 @@ def test_ngc_language_hook_expands_first_and_keeps_source_lines(monkeypatch):
     p = parse("G21 G0 X0 Y0 Z5\no100 sub\n...\n...\no100 endsub\no100 call\nG1 X9 Y9\nM2\n")
     assert sorted(set(p.line.tolist())) == [1, 3, 7]
     assert p.end[-1, :2].tolist() == [9.0, 9.0]
-    fake.expand = lambda text, source, start=None: [(1, "G21 G0 X0 Y0"), (6, "G2 X10 I4 J0 F10")]
+    fake.expand = lambda text, source: [(1, "G21 G0 X0 Y0"), (6, "G2 X10 I4 J0 F10")]
     with pytest.raises(GCodeError) as info:
         parse("G21 G0 X0 Y0\no100 sub\n\n\n\n  G2 X10 I4 J0 F10\n")
     assert info.value.line == 6 and info.value.col == 3

@@ -46,22 +46,29 @@ def test_probe_is_a_feed_to_the_target_then_the_back_off_each_an_exact_stop():
     np.testing.assert_allclose(prog.feed[1:3], 2.0)  # F120 mm/min in mm/s
 
 
-@pytest.mark.parametrize("text, parameter", [
-    ("G0 X1 Z5\nG38.2 Z-3 F100\nG1 X#5061\n", 5061),        # X not on the probe line
-    ("G0 X1 Z5\nG91 G38.2 Z-3 F100\nG90 G1 X#5063\n", 5063),  # incremental target
-    ("G0 X1 Z5\nG1 X#5063 F100\n", 5063),                    # before any probe
-])
-def test_probe_results_that_need_the_position_are_refused_by_name(text, parameter):
-    with pytest.raises(trajgen.GCodeError) as info:
-        trajgen.parse("G21 G90\n" + text + "M2\n")
-    assert f"#{parameter} (probe result)" in info.value.msg
+@pytest.mark.parametrize("body", [
+    # results of axes not on the probe line and of an incremental probe: the machine state
+    "G0 X1 Y2 Z5 A0\nG38.2 Z-3 F100\nG1 X[#5061 + 1] Y#5062\nG91 G38.3 Z-1\n"
+    "G90 G1 X[#5063 + 2] Y[#5061]\n",
+    # the current position after a probe is the back-off point
+    "G0 X1 Y2 Z5\nG38.2 Z-3 F100\nG1 X[#5420 + 1] Y[#5422]\n",
+    # a tiled program: a subroutine run at G92 shifts taken from the current position, the
+    # shift read back from #5211 (machine units: rs274's are inch, so an inch program)
+    "G20 G0 X0 Y0 Z0.1\no1 sub\nG1 X[0.5 + #5211] Y0.25 F10\nG1 X1 Y[0.5 - #5212]\no1 endsub\n"
+    "o1 call\nG92 X[#5420 - 2]\no1 call\nG92 Y[#5421 + 1.5]\no1 call\nG92.1\n"
+    "G1 X[#5420] Y[#5211 + 0.1]\n",
+    # work offsets, G28 home and the tool (inch: machine units)
+    "G20 G0 X0.5 Y0.25 Z0.1\nG10 L2 P2 X1 Y2 R0\nG55 G1 X[#5241 + #5242] F10\n"
+    "G28.1\nG1 Y[#5162 + #5220] Z[#5400 + 0.2]\nG54 G1 X[#5161]\n",
+], ids=["probe-results", "position-after-probe", "tiles", "offsets-homes"])
+def test_machine_parameters_read_as_linuxcnc_holds_them(tmp_path, body):
+    assert_same(tmp_path, HEAD + body + "M2\n")
 
 
-def test_g92_offsets_are_readable_while_the_program_cannot_change_them(tmp_path):
-    assert_same(tmp_path, HEAD + "#1 = #5211\nG1 X[#1 + 1] Y[#5212 + 2] F100\nM2\n")
+def test_probe_results_before_any_probe_are_refused_by_name():
     with pytest.raises(trajgen.GCodeError) as info:
-        trajgen.parse(HEAD + "#1 = #5211\nG92 X1\nG1 X[#1 + 1] F100\nM2\n")
-    assert "#5211 (G92 offset)" in info.value.msg
+        trajgen.parse("G21 G90\nG0 X1 Z5\nG1 X#5063 F100\nM2\n")
+    assert "#5063 (probe result)" in info.value.msg and info.value.line == 3
 
 
 def test_linuxcnc_back_end_reads_probes_as_the_native_front_end(tmp_path):

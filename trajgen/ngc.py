@@ -28,12 +28,13 @@ What is interpreted, as LinuxCNC does it:
   ``#<_units_per_minute>``, ``#<_units_per_rev>``, ``#<_ijk_absolute_mode>``, ``#<_plane>``,
   ``#<_motion_mode>``, ``#<_coord_system>``, ``#<_feed>``, ``#<_rpm>``, ``#<_call_level>``,
   ``#<_value>``, ``#<_value_returned>``; ``#5399`` (the M66 result) reads 0 unless given;
-- the probe results ``#5061``-``#5070`` after a G38.2-G38.5 line, as LinuxCNC's standalone
-  interpreter sets them offline (the target of each axis on the line in G90, #5070 0; an axis
-  not on the line or in G91 stays unknown); the G92 offsets ``#5210``-``#5219`` while the
-  program has no G92 / G52 (their values at the start, mm: 0 or the parameter file's);
-- parameters that depend on the machine or on things trajgen does not track here (other
-  probe results, G28/G30 positions, G92 and work offsets ``#5161``-``#5390``, tool
+- machine parameters from the machine state the lines run so far leave, when the caller runs
+  the lines as they come (``machine=``; :func:`trajgen.gcode.parse` does for a program that
+  names one: ``trajgen.gcode.canon._Canon.parameter``): probe results ``#5061``-``#5070``,
+  G28/G30 positions, G92 and work offsets ``#5161``-``#5390``, the tool ``#5400``, the current
+  position ``#5420``-``#5425``;
+- parameters that depend on the machine or on things trajgen does not track here (without
+  ``machine=``: probe results, G28/G30 positions, G92 and work offsets ``#5161``-``#5390``, tool
   data ``#5400``-``#5413``, the current position ``#5420``-``#5428`` and ``#<_x>``..., HAL pins and
   INI values) are an error naming the parameter, unless the caller gives their values
   (``parameters=``).
@@ -74,13 +75,6 @@ _TRACKED = re.compile(r"#\s*<\s*_\s*(?:m\s*e\s*t|i\s*m\s*p|a\s*b\s*s\s*o|i\s*n\s
 _G_WORDS = re.compile(r"G(\d+\.?\d*)")
 _F_WORD = re.compile(r"F([+-]?\d*\.?\d*)")
 _S_WORD = re.compile(r"S([+-]?\d*\.?\d*)")
-
-_PROBE_CODE = re.compile(r"G\s*0*38\s*\.\s*[2-5]", re.I)
-_PROBE_G = (38.2, 38.3, 38.4, 38.5)
-_PROBE_FIRST, _PROBE_LAST = 5061, 5070
-_AXIS_WORDS = re.compile(r"([XYZABC])([+-]?\d*\.?\d*)")
-_AXIS_USER = re.compile(r"G0*(?:10|28|30|52|92|53)(?![\d.])")
-_G92_CHANGE = re.compile(r"G\s*(?:0*\s*[59]\s*2(?!\d)|[#\[])", re.I)
 
 _NUMBERED_REFUSED = [
     (5061, 5070, "probe result"),
@@ -137,7 +131,7 @@ def needs_interpreter(text: str) -> bool:
 
 
 def expand(text: str, source: str | None = None, *, parameters: dict | None = None,
-           max_lines: int = MAX_LINES, start: dict | None = None) -> Iterator[tuple[int, str]]:
+           max_lines: int = MAX_LINES, machine=None) -> Iterator[tuple[int, str]]:
     """Interpret the NGC language of ``text`` and yield its flat lines in execution order.
 
     Parameters
@@ -153,10 +147,11 @@ def expand(text: str, source: str | None = None, *, parameters: dict | None = No
     max_lines : int
         Budget of executed source lines (each pass of a loop counts its lines again); a program
         that spends it is refused (a loop that does not end).
-    start : dict, optional
-        ``{int: float}``: values at the start of machine parameters that stay readable only
-        while the program cannot change them (the G92 offsets ``#5210``-``#5219``, mm, from a
-        parameter file; 0 when not given).
+    machine : object, optional
+        The machine state as the lines yielded so far leave it: ``machine.parameter(n)`` gives
+        the value of a machine parameter (probe results, offsets, homes, the current position,
+        ...) or None when it does not know it (``trajgen.gcode.canon.lower_stream``, fed each
+        yielded line before the next is asked for). Without it those parameters are refused.
 
     Yields
     ------
@@ -176,7 +171,7 @@ def expand(text: str, source: str | None = None, *, parameters: dict | None = No
     >>> list(expand("#1=2\\no1 repeat [#1]\\nG1 X[#1*3]\\no1 endrepeat\\nM2"))
     [(3, 'G1X6.0'), (3, 'G1X6.0'), (5, 'M2')]
     """
-    return _Interpreter(text, source, parameters, max_lines, start).run()
+    return _Interpreter(text, source, parameters, max_lines, machine).run()
 
 
 def parse_ngc(source, **kw):
@@ -258,7 +253,7 @@ class _Interpreter:
     """One run of one program (the compiled lines are cached for loops and calls)."""
 
     def __init__(self, text: str, source: str | None, parameters: dict | None, max_lines: int,
-                 start: dict | None = None):
+                 machine=None):
         if text.startswith("\ufeff"):
             text = text[1:]
         if "\r" in text:
@@ -280,18 +275,9 @@ class _Interpreter:
         self.value_returned = 0.0
         self.code: list = [None] * self.n_lines
         self.args: dict[int, tuple] = {}
-        # modal state for the system parameters (tracked only when the program reads one or
-        # probes: the probe results follow from the G38.x lines, see _probe)
-        self.probing = _PROBE_CODE.search(text) is not None
-        self.track = self.probing or _TRACKED.search(text) is not None
-        self.probe_known: set[int] = set()
-        # the G92 offsets keep their values at the start while no G92 / G52 (nor a G word
-        # computed by an expression) can change them
-        self.g92_constant = _G92_CHANGE.search(text) is None
-        if self.g92_constant:
-            for n, v in (start or {}).items():
-                if 5210 <= n <= 5219:
-                    self.P[n] = float(v)
+        # modal state for the system parameters (tracked only when the program reads one)
+        self.track = _TRACKED.search(text) is not None
+        self.machine = machine  # see expand
         self.templates: dict[str, tuple] = {}   # line shape -> (items, cell)
         self.modal = {"units": 21.0, "dist": 90.0, "arc": 91.1, "feed_mode": 94.0,
                       "plane": 17.0, "motion": 80.0, "wcs": 54.0, "F": 0.0, "S": 0.0}
@@ -537,18 +523,11 @@ class _Interpreter:
     def number_reader(self, index, at: int):
         """Closure reading ``#index`` (an int, or a closure giving the index)."""
         P = self.P
-        if not callable(index) and _PROBE_FIRST <= index <= _PROBE_LAST and index not in self.given:
-            def read_probe():  # known or not after each probe (see _probe)
-                refused = self._refused(index)
-                if refused:
-                    raise Fail(at, refused)
-                return P[index]
-            return read_probe
         if not callable(index):
             refused = self._refused(index)
             if refused:
                 def refuse():
-                    raise Fail(at, refused)
+                    return self._machine_value(index, at, refused)
                 return refuse
             return lambda: P[index]
 
@@ -556,13 +535,20 @@ class _Interpreter:
             n = check_index(index(), at)
             refused = self._refused(n)
             if refused:
-                raise Fail(at, refused)
+                return self._machine_value(n, at, refused)
             return P[n]
         return read_indirect
 
+    def _machine_value(self, n: int, at: int, refused: str) -> float:
+        """``#n``, a parameter only the machine knows, from :attr:`machine` at this point of
+        the run; else the refusal ``refused``."""
+        value = None if self.machine is None else self.machine.parameter(n)
+        if value is None:
+            raise Fail(at, refused)
+        return value
+
     def _refused(self, n: int) -> str | None:
-        if n < 5061 or n in self.given or n in self.probe_known or (
-                self.g92_constant and 5210 <= n <= 5219):
+        if n < 5061 or n in self.given:
             return None
         for lo, hi, what in _NUMBERED_REFUSED:
             if lo <= n <= hi:
@@ -869,8 +855,8 @@ class _Interpreter:
                 modal["feed_mode"] = v
             elif v in (17.0, 18.0, 19.0):
                 modal["plane"] = v
-            elif v in (0.0, 1.0, 2.0, 3.0, 80.0) or 81.0 <= v <= 89.0 or v in _PROBE_G or \
-                    v == 33.0:
+            elif v in (0.0, 1.0, 2.0, 3.0, 80.0, 33.0, 38.2, 38.3, 38.4, 38.5) or \
+                    81.0 <= v <= 89.0:
                 modal["motion"] = v
             elif 54.0 <= v <= 59.3:
                 modal["wcs"] = v
@@ -881,32 +867,6 @@ class _Interpreter:
                     modal[key] = float(m.group(1))
                 except ValueError:
                     pass
-        if self.probing and modal["motion"] in _PROBE_G:
-            self._probe(s)
-
-    def _probe(self, s: str):
-        """The probe results of a G38.2-G38.5 line ``s`` (upper case, no blanks), as LinuxCNC's
-        standalone interpreter sets them offline (:meth:`trajgen.gcode.canon._Canon.probe`):
-        ``#5061``-``#5066`` the target in program coordinates, ``#5070`` 0 (rs274 reports no
-        trip). An axis whose target needs the current position (not on the line, or G91) is
-        left unknown (reading it is refused by name), as are U V W (#5067-#5069)."""
-        words = dict(_AXIS_WORDS.findall(s))
-        if not words or _AXIS_USER.search(s):
-            return
-        absolute = self.modal["dist"] == 90.0
-        for k, letter in enumerate("XYZABC"):
-            n = _PROBE_FIRST + k
-            if absolute and letter in words:
-                try:
-                    self.P[n] = float(words[letter])
-                except ValueError:
-                    self.probe_known.discard(n)
-                    continue
-                self.probe_known.add(n)
-            else:
-                self.probe_known.discard(n)
-        self.P[_PROBE_LAST] = 0.0
-        self.probe_known.add(_PROBE_LAST)
 
 
 def _words_runner(items):

@@ -43,7 +43,7 @@ from .setup import (
     ACTIVE_SYSTEM, G28_HOME, G30_HOME, G5X_BASE, G92_BASE, MachineSetup, Tool,
 )
 
-__all__ = ["lower", "Shifts", "CANON_G", "CANON_G_SETUP", "CANON_M_SETUP"]
+__all__ = ["lower", "lower_stream", "Shifts", "CANON_G", "CANON_G_SETUP", "CANON_M_SETUP"]
 
 AXES = "XYZABC"
 _ROTARY = (False, False, False, True, True, True)
@@ -105,6 +105,12 @@ def lower(lines: list[str], setup: MachineSetup, notes: dict) -> tuple[str, list
         A construct used wrongly, with LinuxCNC's message (its line and the column of its word).
     """
     return _Canon(setup, notes).run(lines)
+
+
+def lower_stream(setup: MachineSetup, notes: dict) -> "_Canon":
+    """A lowering fed line by line (``step(raw, n)``, then ``finish()``: what :func:`lower`
+    returns), whose machine parameters (``parameter(n)``) the NGC layer reads as it runs."""
+    return _Canon(setup, notes)
 
 
 def _number(v: float) -> str:
@@ -316,6 +322,7 @@ class _Canon:
         self.verbatim: str | bool = False  # see fast_line and verbatim_run
         self.moves = 0                # moves written by move()
         self.shifts: list[tuple] = []  # runs copied in a moved frame: see shift_run
+        self.probed: list[float] | None = None  # the last probe's target (program units)
 
     # ------------------------------------------------------------------ frames
     def machine(self, p) -> list[float]:
@@ -395,6 +402,7 @@ class _Canon:
 
     # ------------------------------------------------------------------ main loop
     def run(self, lines):
+        """Lower all ``lines``; returns what :func:`lower` returns."""
         text = "\n".join(lines) + "\n"
         if text.isascii():
             upper = text.upper()  # what verbatim_run reads (the offsets are those of text)
@@ -405,13 +413,7 @@ class _Canon:
         n = 0
         while n < len(lines):
             raw = lines[n]
-            self.line = n + 1
-            if self.ended:
-                self.emit(raw)
-                at += len(raw) + 1
-                n += 1
-                continue
-            if self.verbatim:
+            if self.verbatim and not self.ended:
                 count, at, lowered = self.verbatim_run(upper, at)
                 if count:
                     self.out.append(lowered)  # its count lines
@@ -420,25 +422,82 @@ class _Canon:
                     continue
             at += len(raw) + 1
             n += 1
-            if self.fast_line(raw):
-                continue
-            words = _words(raw, n)
-            if not words:
-                self.emit(raw)
-                continue
-            block = _Block(words, n)
-            unsupported = [c for c in block.codes() if c not in _MOTION | _PASS_G | set(
-                _AXIS_USERS) | _OTHER_G | set(_COMP) and c not in _WORK_SYSTEMS]
-            foreign = set(block.w) - set(_LETTERS)
-            if block.repeated or unsupported or foreign:
-                self.emit(raw)  # the vectorised passes report it in their words
-                self.verbatim = False
-                continue
-            self.block(block)
+            self.step(raw, n)
+        return self.finish()
+
+    def step(self, raw: str, n: int):
+        """Lower one line, ``raw``, line ``n`` (1-based) of the lines being lowered.
+
+        :meth:`run` calls it for the lines its runs do not take; :func:`lower_stream` for every
+        line, as the NGC layer yields them (which then may read the state a line leaves:
+        :meth:`parameter`).
+        """
+        self.line = n
+        if self.ended:
+            self.emit(raw)
+            return
+        if self.fast_line(raw):
+            return
+        words = _words(raw, n)
+        if not words:
+            self.emit(raw)
+            return
+        block = _Block(words, n)
+        unsupported = [c for c in block.codes() if c not in _MOTION | _PASS_G | set(
+            _AXIS_USERS) | _OTHER_G | set(_COMP) and c not in _WORK_SYSTEMS]
+        foreign = set(block.w) - set(_LETTERS)
+        if block.repeated or unsupported or foreign:
+            self.emit(raw)  # the vectorised passes report it in their words
+            self.verbatim = False
+            return
+        self.block(block)
+
+    def finish(self):
+        """The lowered text, the line of each of its lines and the shifts (see :func:`lower`)."""
         self.comp_flush()
         self.out.insert(0, "G90 G91.1")
         self.map.insert(0, 1)
         return "\n".join(self.out), self.map, Shifts.of(self.shifts, first=1)
+
+    def parameter(self, n: int) -> float | None:
+        """The value of machine parameter ``#n`` after the lines lowered so far, as LinuxCNC's
+        interpreter holds it (LinuxCNC documentation, "Parameters"; None: not one trajgen knows).
+
+        Lengths are in the program's units: offsets and home positions are in the machine's
+        units in LinuxCNC, taken here to be the program's (rs274's standalone machine is in
+        inch, a milling machine usually in the units of its programs). The current position
+        ``#5420``-``#5425`` is the tool tip in the current coordinate system; the probe results
+        ``#5061``-``#5066`` the last probe's target in the system it ran in, ``#5070`` 0
+        (:meth:`probe`); G92 ``#5210``-``#5216``, the coordinate system ``#5220``, work offsets
+        ``#5221``-``#5390`` (each system's X Y Z A B C and its rotation R), G28 / G30 homes
+        ``#5161``-``#5166`` / ``#5181``-``#5186`` (machine coordinates), the tool ``#5400``.
+        """
+        def units(values, k):
+            return values[k] if _ROTARY[k] else values[k] / self.scale
+
+        if 5420 <= n <= 5425:
+            return units(self.pos, n - 5420)
+        if 5061 <= n <= 5066:
+            return None if self.probed is None else self.probed[n - 5061]
+        if n == 5070:
+            return None if self.probed is None else 0.0
+        if n == 5210:
+            return 1.0 if any(self.g92) else 0.0
+        if 5211 <= n <= 5216:
+            return units(self.g92, n - 5211)
+        if n == 5220:
+            return float(self.system)
+        if 5221 <= n <= 5390:
+            system, slot = divmod(n - 5221, 20)
+            if slot < 6:
+                return units(self.g5x[system + 1], slot)
+            return self.rotation[system + 1] if slot == 9 else None
+        for base, code in ((5161, G.HOME), (5181, G.HOME_2)):
+            if base <= n <= base + 5:
+                return units(self.home[code], n - base)
+        if n == 5400:
+            return float(self.current_tool)
+        return None
 
     def verbatim_run(self, upper: str, at: int) -> tuple[int, int, str]:
         """Take the lines of ``upper`` (the program upper-cased) from offset ``at`` as a whole.
@@ -858,6 +917,7 @@ class _Canon:
             raise b.fail("Cannot probe with zero feed rate", code=self.motion)
         start = list(self.pos)
         self.note(PROBE_NOTE)
+        self.probed = [end[k] if _ROTARY[k] else end[k] / self.scale for k in range(6)]
         if end == start:  # G38.3 / G38.5 do not signal errors: no move
             if self.motion in (G.PROBE, G.PROBE_AWAY):
                 raise b.fail("Start point too close to probe point", code=self.motion)

@@ -52,7 +52,7 @@ import numpy as np
 
 from ..errors import GCodeError, InputFileError
 from .arcs import ArcBlock, arc_centres
-from .canon import CANON_G, CANON_G_SETUP, CANON_M_SETUP, POLAR_WORDS, lower
+from .canon import CANON_G, CANON_G_SETUP, CANON_M_SETUP, POLAR_WORDS, lower, lower_stream
 from .codes import (
     _G, G, Group, _G_GROUP, _G_OK, _IGNORED_LETTERS, _KNOWN_LETTER, _LETTER_INDEX, _LETTER_LUT,
     _M_GROUP_LUT, _UNKNOWN_LETTERS, _USED, SEQUENTIAL,
@@ -71,7 +71,7 @@ from .scan import (
     _END_RE, _FRAMING, _NONBLANK_RE, _NUMBERS_ONLY, _PROGRAM_NUMBER_RE, _SKELETON, _UPPER,
     _byte_classes, _drop_lines_starting, _first_bad_line, _strip_comments,
 )
-from .setup import G92_BASE, MachineSetup, read_tool_table, read_var_file
+from .setup import MachineSetup, read_tool_table, read_var_file
 
 __all__ = ["parse"]
 
@@ -178,11 +178,19 @@ def _setup(setup, var_file, tool_table) -> MachineSetup:
     return out
 
 
-def _language_expansion(text: str, display: str, setup: MachineSetup):
+# a numbered machine parameter read by a program (#5000-#5499: probe results, homes, offsets,
+# tool data, the current position): the program's lines are then lowered as they are expanded
+_MACHINE_PARAMETER = re.compile(r"#\s*5[0-4]\d\d(?!\d)")
+
+
+def _language_expansion(text: str, display: str, setup: MachineSetup, notes: dict):
     """Hook for the NGC language layer (parameters, expressions, O-word control flow).
 
-    Returns ``(lines, source line of each)`` when ``trajgen.ngc`` is present and the program
-    needs it, else None (the program is read as it is).
+    Returns ``(lines, source line of each, lowered)`` when ``trajgen.ngc`` is present and the
+    program needs it, else None (the program is read as it is). ``lowered`` is what
+    :func:`~trajgen.gcode.canon.lower` returns for the lines when they were lowered one by one
+    as the NGC layer yielded them, so that it could read the machine parameters they leave
+    (a program that names one), else None.
     """
     try:
         from .. import ngc
@@ -190,25 +198,44 @@ def _language_expansion(text: str, display: str, setup: MachineSetup):
         return None
     if not ngc.needs_interpreter(text):
         return None
-    start = {n: setup.param(n) for n in range(G92_BASE - 1, G92_BASE + 9)}
-    pairs = list(ngc.expand(text, display, start=start))
-    return [t for _, t in pairs], [int(n) for n, _ in pairs]
+    if _MACHINE_PARAMETER.search(text) is None:
+        pairs = list(ngc.expand(text, display))
+        return [t for _, t in pairs], [int(n) for n, _ in pairs], None
+    canon = lower_stream(setup, notes)
+    lines: list[str] = []
+    where: list[int] = []
+    try:
+        for n, line in ngc.expand(text, display, machine=canon):
+            lines.append(line)
+            where.append(int(n))
+            canon.step(line, len(lines))
+        lowered = canon.finish()
+    except GCodeError as err:
+        if err.file is not None:  # the NGC layer's, at its source line
+            raise
+        raise _remap(err, where, None, text.split("\n")) from None
+    return lines, where, lowered
 
 
 def _parse_text(text: str, display: str, setup: MachineSetup, setup_given: bool) -> dict:
     """The program dict of ``text``: vectorised passes, after the sequential ones it needs."""
     parser = _Parser(text, detect=_DETECT_SETUP if setup_given else _DETECT)
-    expanded = None if parser.plain() else _language_expansion(parser.text, display, setup)
+    notes: dict[str, None] = {}
+    expanded = None if parser.plain() else _language_expansion(parser.text, display, setup,
+                                                                notes)
+    lowered = None
     if expanded is None:
         try:
             return parser.parse()
         except _NeedsCanon:
             lines, source_line = parser.text.split("\n"), None
     else:
-        lines, source_line = expanded
+        lines, source_line, lowered = expanded
         source_raw = parser.text.split("\n")
         flat = _Parser("\n".join(lines), detect=parser.detect)
         try:  # expanded lines without sequential constructs: straight to the vectorised passes
+            if lowered is not None:
+                raise _NeedsCanon
             program = flat.parse()
         except _NeedsCanon:
             pass
@@ -219,11 +246,12 @@ def _parse_text(text: str, display: str, setup: MachineSetup, setup_given: bool)
             program["lines"] = len(source_raw)
             return program
     source_raw = parser.text.split("\n")
-    notes: dict[str, None] = {}
-    try:
-        lowered, lmap, shifts = lower(lines, setup, notes)
-    except GCodeError as err:
-        raise _remap(err, source_line, None, source_raw) from None
+    if lowered is None:
+        try:
+            lowered = lower(lines, setup, notes)
+        except GCodeError as err:
+            raise _remap(err, source_line, None, source_raw) from None
+    lowered, lmap, shifts = lowered
     lmap = np.asarray(lmap, dtype=np.int64)
     if source_line is not None:
         lmap = np.asarray(source_line, dtype=np.int64)[lmap - 1]
