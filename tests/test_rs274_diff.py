@@ -156,13 +156,24 @@ def _dedupe(moves):
     return out
 
 
-def assert_same(tmp_path, text, tools=None, params=None, start_at_origin=True):
+def assert_same(tmp_path, text, tools=None, params=None, start_at_origin=True, lead=0):
+    """rs274's moves and trajgen's agree; ``lead``: up to this many leading moves of either
+    may be left out (where the start conventions differ: rs274 starts at the origin, trajgen
+    at each axis's first absolute coordinate)."""
     ref = _dedupe(rs274(tmp_path, text, tools, params))
     ours, prog = trajgen_moves(tmp_path, text, tools, params)
     ours = _dedupe(ours)
     # trajgen drops zero-length moves; rs274 prints them
     ref = [m for i, m in enumerate(ref) if m[2] is not None or i == 0 or
            not np.allclose(m[1], ref[i - 1][1], atol=1e-7)]
+    for i in range(lead):
+        for j in range(lead):
+            if len(ref) - i == len(ours) - j and _close(ref[i:], ours[j:]):
+                ref, ours = ref[i:], ours[j:]
+                break
+        else:
+            continue
+        break
     assert len(ref) == len(ours), f"{len(ref)} LinuxCNC moves, {len(ours)} trajgen moves"
     for i, (a, b) in enumerate(zip(ref, ours)):
         d = np.abs(np.array(a[1]) - np.array(b[1]))
@@ -174,6 +185,13 @@ def assert_same(tmp_path, text, tools=None, params=None, start_at_origin=True):
             assert a[0] == b[0], f"move {i}: arc direction"
             assert np.allclose(a[2], b[2], atol=TOL_MM), f"move {i}: centre {a[2]} vs {b[2]}"
     return prog
+
+
+def _close(ref, ours) -> bool:
+    if not ref:
+        return not ours
+    ends = np.abs(np.array([m[1] for m in ref]) - np.array([m[1] for m in ours]))
+    return bool(np.all(ends[:, :3] <= TOL_MM) and np.all(ends[:, 3:] <= TOL_DEG))
 
 
 HEAD = "G21 G90 G17 G94\nG0 X0 Y0 Z0\n"
