@@ -544,6 +544,9 @@ class _Interpreter:
         the run; else the refusal ``refused``."""
         value = None if self.machine is None else self.machine.parameter(n)
         if value is None:
+            if self.machine is not None and 5061 <= n <= 5070:
+                refused = (f"parameter #{n} (probe result) is not known before a probe "
+                           "(G38.2-G38.5) has run (give it with parameters=)")
             raise Fail(at, refused)
         return value
 

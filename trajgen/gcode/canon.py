@@ -323,6 +323,7 @@ class _Canon:
         self.moves = 0                # moves written by move()
         self.shifts: list[tuple] = []  # runs copied in a moved frame: see shift_run
         self.probed: list[float] | None = None  # the last probe's target (program units)
+        self._out_frame: tuple | None = None  # (in the start frame, translation): to_out
 
     # ------------------------------------------------------------------ frames
     def machine(self, p) -> list[float]:
@@ -340,12 +341,15 @@ class _Canon:
 
     def to_out(self, p) -> list[float]:
         """Program point ``p`` in the frame of the program's start (see the module docstring)."""
-        off0, rot0, g920 = self.frame0
-        if self.in_start_frame():
+        frame = self._out_frame
+        if frame is None:  # the frame changed since the last call (see frame_changed)
+            frame = self._out_frame = (self.in_start_frame(), self.translation())
+        if frame[0]:
             return list(p)  # the frame of the start (the common case): nothing to transform
-        d = self.translation()
+        d = frame[1]
         if d is not None:  # no XY rotation: one addition an axis (what shift_run computes)
             return [v + e for v, e in zip(p, d)]
+        off0, rot0, g920 = self.frame0
         m = self.machine(p)
         x, y = _rot(m[0] - off0[0], m[1] - off0[1], -rot0)
         return [x - g920[0], y - g920[1]] + [m[k] - off0[k] - g920[k] for k in range(2, 6)]
@@ -367,7 +371,13 @@ class _Canon:
         """Apply ``change`` (a function) to the offsets keeping the machine position."""
         m = self.machine(self.pos)
         change()
+        self.frame_changed()
         self.pos = self.program(m)
+
+    def frame_changed(self):
+        """Forget the frame :meth:`to_out` keeps (called before every :meth:`block` line and
+        after every change of offsets: runs and fast lines change none)."""
+        self._out_frame = None
 
     # ------------------------------------------------------------------ output
     def value(self, k: int, v: float) -> str:
@@ -654,6 +664,7 @@ class _Canon:
     def block(self, b: _Block):
         verbatim, moves, motion = self.verbatim, self.moves, self.motion
         self.verbatim = False
+        self.frame_changed()
         self.block_body(b)
         if verbatim and self.moves == moves and self.motion == motion:
             # no move and no motion mode written (S, M, T, G17, G43, G92 lines): still valid
@@ -906,8 +917,8 @@ class _Canon:
         back from the target toward the start along X Y Z (not at all when only A B C move),
         where rs274 puts the position the next move starts from. Both moves end in an exact
         stop (G9). The probe results ``#5061``-``#5070`` ("in the coordinate system in which
-        the G38 took place", LinuxCNC's ``interp_parameter_def.hh``) are :mod:`trajgen.ngc`'s
-        to set.
+        the G38 took place", LinuxCNC's ``interp_parameter_def.hh``) are the target and 0, as
+        rs274 sets them (:meth:`parameter`).
         """
         if self.comp_side:
             raise b.fail("Cannot probe with cutter radius comp on", code=self.motion)
