@@ -255,3 +255,15 @@ def test_a_cold_process_loads_the_compiled_passes_only_for_a_long_program(monkey
     assert fastscan._COMPILED == []  # numba not even imported for it
     assert fastscan.read_words(data, program_bytes=fastscan.COLD_MIN_BYTES) is not None
     assert fastscan.clean_text(data) is not None  # loaded now: the short threshold holds
+
+
+def test_lowered_program_with_language_in_a_dropped_line_is_read_by_the_compiled_passes(
+        compiled, monkeypatch):
+    # the lowered text of canon keeps a '%' line with an 'o' in it (dropped as framing, flagged
+    # as language: not plain); the compiled cleaning's bytes are still the ones to read
+    text = "G21 G90 G0 X0 Y0 Z5\n% spindle on\nG92 X1\nG1 X2 Y1 F100\nX3\nM2\n"
+    fast = parse(text)
+    monkeypatch.setattr(fastscan, "MIN_BYTES", NEVER)
+    slow = parse(text)
+    np.testing.assert_array_equal(fast.end, slow.end)
+    assert fast.notes == slow.notes and len(fast) == 3

@@ -363,7 +363,9 @@ class _Parser:
     # ------------------------------------------------------------------ lexical stage
     def clean(self) -> bytes:
         """The program as bytes: upper case, no comments, no blanks; one line per source line."""
-        if self._clean is None and not self.plain():
+        if self._clean is None:
+            self.plain()  # the compiled cleaning keeps its bytes even where it finds language
+        if self._clean is None:
             self._clean = self._cleaned()
             self._newlines = self._clean.count(b"\n")
         return self._clean
