@@ -20,6 +20,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 
 from timing import best_of  # noqa: E402
 
+import trajgen  # noqa: E402
 from trajgen.ngc import expand, parse_ngc  # noqa: E402
 
 
@@ -98,6 +99,12 @@ def main(n_lines: int = 100_000) -> None:
           f"{len(program):,} moves; expansion alone {n_flat / t_expand:,.0f} lines/s)")
     print(f"gcodeparser flat : {n_flat / t_peer:12,.0f} lines/s  ({t_peer:.2f} s)")
     print(f"ratio            : {t_peer / t_ours:.2f}x  (target >= 1x)")
+    # a program that names a machine parameter is lowered as it is expanded (the parameter
+    # reads the machine state of the lines before it): trajgen.parse's path for it
+    machine_text = "#<start_x> = #5420\n" + text
+    t_machine = best_of(lambda: trajgen.parse(machine_text), 3)
+    print(f"naming #5420     : {n_flat / t_machine:12,.0f} lines/s  ({t_machine:.2f} s, "
+          f"trajgen.parse, lowered as expanded; {t_peer / t_machine:.2f}x gcodeparser)")
     print(f"peak memory: streaming expand {peak_stream / 2**20:.1f} MiB (the source text is "
           f"{len(text) / 2**20:.1f} MiB); parse_ngc {peak_parse / 2**20:.0f} MiB")
 

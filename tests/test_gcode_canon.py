@@ -166,3 +166,15 @@ def test_ngc_language_hook_expands_first_and_keeps_source_lines(monkeypatch):
     with pytest.raises(GCodeError) as info:
         parse("G21 G0 X0 Y0\no100 sub\n\n\n\n  G2 X10 I4 J0 F10\n")
     assert info.value.line == 6 and info.value.col == 3
+
+
+def test_a_program_naming_a_machine_parameter_reads_the_state_of_the_lines_before_it():
+    # lowered as expanded (canon.lower_stream): the loop leaves X at 4, so Y is 8; G92 X0 there
+    # makes the G92 X offset 4 (#5211, program units), so Z is 8; in inch the same numbers
+    for units, scale in (("G21", 1.0), ("G20", 25.4)):
+        body = (f"{units} G90 G0 X1 Y2 Z3\no1 repeat [3]\nG91 G1 X1 F100\no1 endrepeat\nG90\n"
+                "G1 Y[#5420 * 2]\nG92 X0\nG1 Z[#5211 + 4]\nG1 X[#5420 + 1]\nM2\n")
+        p = parse(body)
+        np.testing.assert_allclose(p.end[-3:, :3] / scale, [[4, 8, 3], [4, 8, 8], [5, 8, 8]],
+                                   atol=1e-12)
+        assert p.line[-3:].tolist() == [6, 8, 9]

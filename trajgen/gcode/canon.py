@@ -107,10 +107,40 @@ def lower(lines: list[str], setup: MachineSetup, notes: dict) -> tuple[str, list
     return _Canon(setup, notes).run(lines)
 
 
-def lower_stream(setup: MachineSetup, notes: dict) -> "_Canon":
-    """A lowering fed line by line (``step(raw, n)``, then ``finish()``: what :func:`lower`
-    returns), whose machine parameters (``parameter(n)``) the NGC layer reads as it runs."""
-    return _Canon(setup, notes)
+def lower_stream(setup: MachineSetup, notes: dict) -> "_Stream":
+    """A lowering fed the lines as the NGC layer yields them (``add(line)``, then ``finish()``:
+    what :func:`lower` returns), which reads the machine parameters (``parameter(n)``) the lines
+    so far leave."""
+    return _Stream(_Canon(setup, notes))
+
+
+class _Stream:
+    """Lines added are lowered when a machine parameter is read (then the state is that of the
+    lines so far) and at the end: in batches, with the runs of :meth:`_Canon.feed`, so a
+    program that reads one parameter keeps the speed of :func:`lower`."""
+
+    def __init__(self, canon: "_Canon"):
+        self.canon = canon
+        self.pending: list[str] = []
+        self.first = 1  # the program line of pending[0]
+
+    def add(self, line: str):
+        self.pending.append(line)
+
+    def flush(self):
+        if self.pending:
+            lines, self.pending = self.pending, []
+            self.canon.lower_lines(lines, self.first)
+            self.first += len(lines)
+
+    def parameter(self, n: int) -> float | None:
+        """:meth:`_Canon.parameter` after the lines added so far."""
+        self.flush()
+        return self.canon.parameter(n)
+
+    def finish(self):
+        self.flush()
+        return self.canon.finish()
 
 
 def _number(v: float) -> str:
@@ -413,6 +443,12 @@ class _Canon:
     # ------------------------------------------------------------------ main loop
     def run(self, lines):
         """Lower all ``lines``; returns what :func:`lower` returns."""
+        self.lower_lines(lines, 1)
+        return self.finish()
+
+    def lower_lines(self, lines, first: int):
+        """Lower ``lines``, the lines ``first``, ``first + 1``, ... (1-based) of the program, with
+        the runs where they apply (:meth:`verbatim_run`), else line by line (:meth:`step`)."""
         text = "\n".join(lines) + "\n"
         if text.isascii():
             upper = text.upper()  # what verbatim_run reads (the offsets are those of text)
@@ -427,20 +463,17 @@ class _Canon:
                 count, at, lowered = self.verbatim_run(upper, at)
                 if count:
                     self.out.append(lowered)  # its count lines
-                    self.map.extend(range(n + 1, n + count + 1))
+                    self.map.extend(range(first + n, first + n + count))
                     n += count
                     continue
             at += len(raw) + 1
             n += 1
-            self.step(raw, n)
-        return self.finish()
+            self.step(raw, first + n - 1)
 
     def step(self, raw: str, n: int):
         """Lower one line, ``raw``, line ``n`` (1-based) of the lines being lowered.
 
-        :meth:`run` calls it for the lines its runs do not take; :func:`lower_stream` for every
-        line, as the NGC layer yields them (which then may read the state a line leaves:
-        :meth:`parameter`).
+        :meth:`lower_lines` calls it for the lines its runs do not take.
         """
         self.line = n
         if self.ended:

@@ -188,9 +188,9 @@ def _language_expansion(text: str, display: str, setup: MachineSetup, notes: dic
 
     Returns ``(lines, source line of each, lowered)`` when ``trajgen.ngc`` is present and the
     program needs it, else None (the program is read as it is). ``lowered`` is what
-    :func:`~trajgen.gcode.canon.lower` returns for the lines when they were lowered one by one
-    as the NGC layer yielded them, so that it could read the machine parameters they leave
-    (a program that names one), else None.
+    :func:`~trajgen.gcode.canon.lower` returns for the lines when they were lowered as the NGC
+    layer yielded them (up to each read), so that it could read the machine parameters they
+    leave (a program that names one), else None.
     """
     try:
         from .. import ngc
@@ -208,7 +208,7 @@ def _language_expansion(text: str, display: str, setup: MachineSetup, notes: dic
         for n, line in ngc.expand(text, display, machine=canon):
             lines.append(line)
             where.append(int(n))
-            canon.step(line, len(lines))
+            canon.add(line)
         lowered = canon.finish()
     except GCodeError as err:
         if err.file is not None:  # the NGC layer's, at its source line
