@@ -201,8 +201,10 @@ _G: dict[int, tuple[int, str, str]] = {
     G.G54: (Group.COORDINATE_SYSTEM, "wcs", "G54 work offset"),
 }
 for _code in SEQUENTIAL:  # never reached: the vectorised pass hands these programs on
-    _G[_code] = (Group.MOTION if _code >= G.PECK_CHIP_BREAK or _code < G.SET_OFFSETS
-                 or G.PROBE <= _code <= G.PROBE_AWAY_NO_ERROR else Group.NON_MODAL, f"internal: {g_name(_code)} in the vectorised pass", "")
+    _motion = _code >= G.PECK_CHIP_BREAK or _code < G.SET_OFFSETS or \
+        G.PROBE <= _code <= G.PROBE_AWAY_NO_ERROR
+    _G[_code] = (Group.MOTION if _motion else Group.NON_MODAL,
+                 f"internal: {g_name(_code)} in the vectorised pass", "")
 
 _G_GROUP = np.full(1000, -1, dtype=np.int16)
 # 1 supported, 2 ignored with a note, 3 work offset, 0 refused
