@@ -154,9 +154,9 @@ def test_ngc_language_hook_expands_first_and_keeps_source_lines(monkeypatch):
     fake = types.ModuleType("trajgen.ngc")
     fake.needs_interpreter = lambda text: "o100" in text
     # a subroutine called twice: lines 3 and 4 of the source run twice, then line 7
-    fake.expand = lambda text, source: [(1, "G21 G0 X0 Y0 Z5"), (3, "G81 X1 Y1 Z-1 R1 F100"),
-                                        (4, "G80"), (3, "G81 X2 Y1 Z-1 R1"), (4, "G80"),
-                                        (7, "G1 X9 Y9 F100"), (8, "M2")]
+    fake.expand = lambda text, source: [
+        (1, "G21 G0 X0 Y0 Z5"), (3, "G81 X1 Y1 Z-1 R1 F100"), (4, "G80"),
+        (3, "G81 X2 Y1 Z-1 R1"), (4, "G80"), (7, "G1 X9 Y9 F100"), (8, "M2")]
     monkeypatch.setitem(sys.modules, "trajgen.ngc", fake)
     monkeypatch.setattr(trajgen, "ngc", fake, raising=False)
     p = parse("G21 G0 X0 Y0 Z5\no100 sub\n...\n...\no100 endsub\no100 call\nG1 X9 Y9\nM2\n")
@@ -166,3 +166,15 @@ def test_ngc_language_hook_expands_first_and_keeps_source_lines(monkeypatch):
     with pytest.raises(GCodeError) as info:
         parse("G21 G0 X0 Y0\no100 sub\n\n\n\n  G2 X10 I4 J0 F10\n")
     assert info.value.line == 6 and info.value.col == 3
+
+
+def test_a_program_naming_a_machine_parameter_reads_the_state_of_the_lines_before_it():
+    # lowered as expanded (canon.lower_stream): the loop leaves X at 4, so Y is 8; G92 X0 there
+    # makes the G92 X offset 4 (#5211, program units), so Z is 8; in inch the same numbers
+    for units, scale in (("G21", 1.0), ("G20", 25.4)):
+        body = (f"{units} G90 G0 X1 Y2 Z3\no1 repeat [3]\nG91 G1 X1 F100\no1 endrepeat\nG90\n"
+                "G1 Y[#5420 * 2]\nG92 X0\nG1 Z[#5211 + 4]\nG1 X[#5420 + 1]\nM2\n")
+        p = parse(body)
+        np.testing.assert_allclose(p.end[-3:, :3] / scale, [[4, 8, 3], [4, 8, 8], [5, 8, 8]],
+                                   atol=1e-12)
+        assert p.line[-3:].tolist() == [6, 8, 9]

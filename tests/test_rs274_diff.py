@@ -22,6 +22,7 @@ import pytest
 
 import trajgen
 from trajgen.gcode import CCW, CW, DWELL
+from trajgen.gcode.linuxcnc import run_rs274  # rs274 processes at once crash: one at a time
 
 pytestmark = pytest.mark.skipif(shutil.which("rs274") is None,
                                 reason="rs274 (LinuxCNC's interpreter, apt package "
@@ -49,7 +50,7 @@ def rs274(tmp_path, text, tools=None, params=None):
         var.write_text("".join(f"{k}\t{v / 25.4 if _linear(k) else v!r}\n"
                                for k, v in sorted(params.items())))
         cmd += ["-v", str(var)]
-    r = subprocess.run(cmd + ["-g", str(prog)], capture_output=True, text=True, timeout=60,
+    r = run_rs274(cmd + ["-g", str(prog)], capture_output=True, text=True, timeout=60,
                        cwd=tmp_path, stdin=subprocess.DEVNULL)
     assert r.returncode == 0, r.stdout[-500:] + r.stderr[-500:]
     scale, plane = 1.0, "XY"
@@ -68,7 +69,7 @@ def rs274(tmp_path, text, tools=None, params=None):
             g92 = [v[k] * (1 if k > 2 else scale) for k in range(6)]
         elif name == "SET_XY_ROTATION":
             rot = v[0]
-        elif name in ("STRAIGHT_TRAVERSE", "STRAIGHT_FEED", "ARC_FEED"):
+        elif name in ("STRAIGHT_TRAVERSE", "STRAIGHT_FEED", "ARC_FEED", "STRAIGHT_PROBE"):
             if frame is None:
                 frame = (list(g5x), rot, list(g92))
 
@@ -97,6 +98,15 @@ def rs274(tmp_path, text, tools=None, params=None):
                 end = [v[k] * (scale if k < 3 else 1.0) for k in range(6)]
                 moves.append((0 if name == "STRAIGHT_TRAVERSE" else 1,
                               start_frame(machine(end)), None))
+                if name == "STRAIGHT_PROBE" and len(moves) > 1:
+                    # rs274's standalone canon (saicanon.cc) then puts the tool 0.254 mm
+                    # (0.01 in) back toward the start along X Y Z: the next move starts there
+                    target, before = np.array(moves[-1][1]), np.array(moves[-2][1])
+                    d = before[:3] - target[:3]
+                    if np.linalg.norm(d) > 0:
+                        back = target.copy()
+                        back[:3] += 0.254 * d / np.linalg.norm(d)
+                        moves.append((1, back.tolist(), None))
     return moves
 
 
@@ -146,13 +156,24 @@ def _dedupe(moves):
     return out
 
 
-def assert_same(tmp_path, text, tools=None, params=None, start_at_origin=True):
+def assert_same(tmp_path, text, tools=None, params=None, start_at_origin=True, lead=0):
+    """rs274's moves and trajgen's agree; ``lead``: up to this many leading moves of either
+    may be left out (where the start conventions differ: rs274 starts at the origin, trajgen
+    at each axis's first absolute coordinate)."""
     ref = _dedupe(rs274(tmp_path, text, tools, params))
     ours, prog = trajgen_moves(tmp_path, text, tools, params)
     ours = _dedupe(ours)
     # trajgen drops zero-length moves; rs274 prints them
     ref = [m for i, m in enumerate(ref) if m[2] is not None or i == 0 or
            not np.allclose(m[1], ref[i - 1][1], atol=1e-7)]
+    for i in range(lead):
+        for j in range(lead):
+            if len(ref) - i == len(ours) - j and _close(ref[i:], ours[j:]):
+                ref, ours = ref[i:], ours[j:]
+                break
+        else:
+            continue
+        break
     assert len(ref) == len(ours), f"{len(ref)} LinuxCNC moves, {len(ours)} trajgen moves"
     for i, (a, b) in enumerate(zip(ref, ours)):
         d = np.abs(np.array(a[1]) - np.array(b[1]))
@@ -164,6 +185,13 @@ def assert_same(tmp_path, text, tools=None, params=None, start_at_origin=True):
             assert a[0] == b[0], f"move {i}: arc direction"
             assert np.allclose(a[2], b[2], atol=TOL_MM), f"move {i}: centre {a[2]} vs {b[2]}"
     return prog
+
+
+def _close(ref, ours) -> bool:
+    if not ref:
+        return not ours
+    ends = np.abs(np.array([m[1] for m in ref]) - np.array([m[1] for m in ours]))
+    return bool(np.all(ends[:, :3] <= TOL_MM) and np.all(ends[:, 3:] <= TOL_DEG))
 
 
 HEAD = "G21 G90 G17 G94\nG0 X0 Y0 Z0\n"
@@ -278,7 +306,7 @@ def test_cutter_compensation_in_inch_and_inverse_time(tmp_path):
 def test_cutter_compensation_refusals_match_linuxcnc(tmp_path, text, message):
     prog = tmp_path / "bad.ngc"
     prog.write_text("G21 G90 G0 X0 Y0 Z0\n" + text + "M2\n")
-    r = subprocess.run(["rs274", "-g", str(prog)], capture_output=True, text=True, timeout=60,
+    r = run_rs274(["rs274", "-g", str(prog)], capture_output=True, text=True, timeout=60,
                        cwd=tmp_path, stdin=subprocess.DEVNULL)
     assert message.lower() in (r.stdout + r.stderr).lower(), "LinuxCNC refuses it too"
     with pytest.raises(trajgen.GCodeError) as info:
@@ -306,17 +334,22 @@ def test_pauses_keep_the_program_going(tmp_path):
     ("M3 G86 X1 Z-1 R1 F1\n", "Dwell time P word missing with G86"),
     ("G86 X1 Z-1 R1 P1 F1\n", "Spindle not turning in G86"),
     ("G83 X1 Z-1 R1 F1\n", "Q word missing with G83"),
+    ("G38.2 Z-1\n", "Cannot probe with zero feed rate"),
+    ("G38.3 F1\n", "All axes missing with motion code"),
+    ("G0 Z1\nG38.2 Z1 F10\n", "Start point too close to probe point"),
+    ("G0 X0 Y0 Z0\nG41.1 D2 G1 X5 F100\nG38.2 Z-3\n",
+     "Cannot probe with cutter radius comp on"),
 ])
 def test_refusals_match_linuxcnc(tmp_path, text, message):
     prog = tmp_path / "bad.ngc"
     prog.write_text("G21 G90\n" + text + "M2\n")
-    r = subprocess.run(["rs274", "-g", str(prog)], capture_output=True, text=True, timeout=60,
+    r = run_rs274(["rs274", "-g", str(prog)], capture_output=True, text=True, timeout=60,
                        cwd=tmp_path, stdin=subprocess.DEVNULL)
     assert message.lower() in (r.stdout + r.stderr).lower(), "LinuxCNC refuses it too"
     with pytest.raises(trajgen.GCodeError) as info:
         trajgen.parse(prog)
     assert message.lower() in info.value.msg.lower()
-    assert info.value.line == 2
+    assert info.value.line == 1 + text.count("\n")  # the last line of text
 
 
 def test_linuxcnc_back_end_reads_what_the_native_front_end_reads(tmp_path):

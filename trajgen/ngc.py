@@ -28,8 +28,13 @@ What is interpreted, as LinuxCNC does it:
   ``#<_units_per_minute>``, ``#<_units_per_rev>``, ``#<_ijk_absolute_mode>``, ``#<_plane>``,
   ``#<_motion_mode>``, ``#<_coord_system>``, ``#<_feed>``, ``#<_rpm>``, ``#<_call_level>``,
   ``#<_value>``, ``#<_value_returned>``; ``#5399`` (the M66 result) reads 0 unless given;
-- parameters that depend on the machine or on things trajgen does not track here (probe
-  results ``#5061``-``#5070``, G28/G30 positions, G92 and work offsets ``#5161``-``#5390``, tool
+- machine parameters from the machine state the lines run so far leave, when the caller runs
+  the lines as they come (``machine=``; :func:`trajgen.gcode.parse` does for a program that
+  names one: ``trajgen.gcode.canon._Canon.parameter``): probe results ``#5061``-``#5070``,
+  G28/G30 positions, G92 and work offsets ``#5161``-``#5390``, the tool ``#5400``, the current
+  position ``#5420``-``#5425``;
+- parameters that depend on the machine or on things trajgen does not track here (without
+  ``machine=``: probe results, G28/G30 positions, G92 and work offsets ``#5161``-``#5390``, tool
   data ``#5400``-``#5413``, the current position ``#5420``-``#5428`` and ``#<_x>``..., HAL pins and
   INI values) are an error naming the parameter, unless the caller gives their values
   (``parameters=``).
@@ -126,7 +131,7 @@ def needs_interpreter(text: str) -> bool:
 
 
 def expand(text: str, source: str | None = None, *, parameters: dict | None = None,
-           max_lines: int = MAX_LINES) -> Iterator[tuple[int, str]]:
+           max_lines: int = MAX_LINES, machine=None) -> Iterator[tuple[int, str]]:
     """Interpret the NGC language of ``text`` and yield its flat lines in execution order.
 
     Parameters
@@ -142,6 +147,11 @@ def expand(text: str, source: str | None = None, *, parameters: dict | None = No
     max_lines : int
         Budget of executed source lines (each pass of a loop counts its lines again); a program
         that spends it is refused (a loop that does not end).
+    machine : object, optional
+        The machine state as the lines yielded so far leave it: ``machine.parameter(n)`` gives
+        the value of a machine parameter (probe results, offsets, homes, the current position,
+        ...) or None when it does not know it (``trajgen.gcode.canon.lower_stream``, fed each
+        yielded line before the next is asked for). Without it those parameters are refused.
 
     Yields
     ------
@@ -161,7 +171,7 @@ def expand(text: str, source: str | None = None, *, parameters: dict | None = No
     >>> list(expand("#1=2\\no1 repeat [#1]\\nG1 X[#1*3]\\no1 endrepeat\\nM2"))
     [(3, 'G1X6.0'), (3, 'G1X6.0'), (5, 'M2')]
     """
-    return _Interpreter(text, source, parameters, max_lines).run()
+    return _Interpreter(text, source, parameters, max_lines, machine).run()
 
 
 def parse_ngc(source, **kw):
@@ -242,7 +252,8 @@ class _Frame:
 class _Interpreter:
     """One run of one program (the compiled lines are cached for loops and calls)."""
 
-    def __init__(self, text: str, source: str | None, parameters: dict | None, max_lines: int):
+    def __init__(self, text: str, source: str | None, parameters: dict | None, max_lines: int,
+                 machine=None):
         if text.startswith("\ufeff"):
             text = text[1:]
         if "\r" in text:
@@ -266,6 +277,7 @@ class _Interpreter:
         self.args: dict[int, tuple] = {}
         # modal state for the system parameters (tracked only when the program reads one)
         self.track = _TRACKED.search(text) is not None
+        self.machine = machine  # see expand
         self.templates: dict[str, tuple] = {}   # line shape -> (items, cell)
         self.modal = {"units": 21.0, "dist": 90.0, "arc": 91.1, "feed_mode": 94.0,
                       "plane": 17.0, "motion": 80.0, "wcs": 54.0, "F": 0.0, "S": 0.0}
@@ -515,7 +527,7 @@ class _Interpreter:
             refused = self._refused(index)
             if refused:
                 def refuse():
-                    raise Fail(at, refused)
+                    return self._machine_value(index, at, refused)
                 return refuse
             return lambda: P[index]
 
@@ -523,9 +535,20 @@ class _Interpreter:
             n = check_index(index(), at)
             refused = self._refused(n)
             if refused:
-                raise Fail(at, refused)
+                return self._machine_value(n, at, refused)
             return P[n]
         return read_indirect
+
+    def _machine_value(self, n: int, at: int, refused: str) -> float:
+        """``#n``, a parameter only the machine knows, from :attr:`machine` at this point of
+        the run; else the refusal ``refused``."""
+        value = None if self.machine is None else self.machine.parameter(n)
+        if value is None:
+            if self.machine is not None and 5061 <= n <= 5070:
+                refused = (f"parameter #{n} (probe result) is not known before a probe "
+                           "(G38.2-G38.5) has run (give it with parameters=)")
+            raise Fail(at, refused)
+        return value
 
     def _refused(self, n: int) -> str | None:
         if n < 5061 or n in self.given:
@@ -835,7 +858,8 @@ class _Interpreter:
                 modal["feed_mode"] = v
             elif v in (17.0, 18.0, 19.0):
                 modal["plane"] = v
-            elif v in (0.0, 1.0, 2.0, 3.0, 80.0) or 81.0 <= v <= 89.0 or v in (33.0, 38.2):
+            elif v in (0.0, 1.0, 2.0, 3.0, 80.0, 33.0, 38.2, 38.3, 38.4, 38.5) or \
+                    81.0 <= v <= 89.0:
                 modal["motion"] = v
             elif 54.0 <= v <= 59.3:
                 modal["wcs"] = v

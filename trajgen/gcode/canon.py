@@ -4,16 +4,20 @@ Work offsets (G54-G59.3, G10 L2 / L20 with the XY rotation R), G92 / G92.1 / G92
 G52, machine-coordinate moves (G53), the returns G28 / G30 (and G28.1 / G30.1), tool length
 offsets (G43 / G43.1 / G43.2 / G49 with T, M6, M61 and G10 L1 / L10 / L11), the canned
 cycles G73, G74, G81-G89 (G80, G98 / G99, L repeats, incremental mode, every plane), polar
-coordinates (@ ^), splines (G5, G5.1, G5.2 / G5.3) and cutter radius compensation (G40-G42.1,
-:mod:`trajgen.gcode.cutter`) follow LinuxCNC's interpreter (``rs274ngc``:
+coordinates (@ ^), splines (G5, G5.1, G5.2 / G5.3), cutter radius compensation (G40-G42.1,
+:mod:`trajgen.gcode.cutter`) and straight probes (G38.2-G38.5, offline as LinuxCNC's standalone
+interpreter runs them: :meth:`_Canon.probe`) follow LinuxCNC's interpreter (``rs274ngc``:
 ``interp_convert.cc``, ``interp_cycles.cc``; LinuxCNC documentation "G Codes" and "Coordinate
-Systems"), checked against LinuxCNC 2.9's ``rs274`` (tests/test_rs274_diff.py).
+Systems"), checked against LinuxCNC 2.9's ``rs274`` (tests/test_rs274_diff.py,
+tests/test_rs274_probe.py).
 
 A program that uses any of them is *lowered* here to plain G-code: every move becomes an
 absolute ``G0``/``G1``/``G2``/``G3`` line in the program's units, every canned cycle its
 moves, and the offsets disappear into the coordinates. The vectorised passes of
 :mod:`trajgen.gcode.parser` then read the lowered lines (checks, feeds, arcs) exactly as they
-read any program; ``line_map`` keeps each lowered line's source line.
+read any program; ``line_map`` keeps each lowered line's source line. Runs of plain lines in a
+translated frame or in inch are copied as written and their words moved into the start frame
+by those passes (:class:`Shifts`), with the same arithmetic as here.
 
 The frame of the lowered coordinates (so of ``Program.start``/``end``): the tool tip in the work
 coordinate system in effect when the program starts (G54 unless the parameter file selects
@@ -39,7 +43,7 @@ from .setup import (
     ACTIVE_SYSTEM, G28_HOME, G30_HOME, G5X_BASE, G92_BASE, MachineSetup, Tool,
 )
 
-__all__ = ["lower", "CANON_G", "CANON_G_SETUP", "CANON_M_SETUP"]
+__all__ = ["lower", "lower_stream", "Shifts", "CANON_G", "CANON_G_SETUP", "CANON_M_SETUP"]
 
 AXES = "XYZABC"
 _ROTARY = (False, False, False, True, True, True)
@@ -52,9 +56,16 @@ _PLANE_NAME = {G.PLANE_XY: "XY", G.PLANE_XZ: "XZ", G.PLANE_YZ: "YZ"}
 _CYCLES = {G.PECK_CHIP_BREAK, G.TAP_LEFT, G.DRILL, G.DRILL_DWELL, G.PECK, G.TAP, G.BORE,
            G.BORE_SPINDLE_STOP, G.BACK_BORE, G.BORE_MANUAL, G.BORE_DWELL}
 _SPLINES = {G.CUBIC_SPLINE, G.QUADRATIC_SPLINE, G.NURBS, G.NURBS_END}
+_PROBES = {G.PROBE, G.PROBE_NO_ERROR, G.PROBE_AWAY, G.PROBE_AWAY_NO_ERROR}
+#: where LinuxCNC's standalone interpreter leaves the tool after a probe move: this far back
+#: from the probe point toward the start, mm (0.254 mm in mm programs, 0.01 in in inch ones)
+PROBE_BACKOFF_MM = 0.254
+PROBE_NOTE = ("G38.2-G38.5 probing offline, as LinuxCNC's standalone interpreter (rs274) runs "
+              "it: each probe move feeds to its target and is taken to trip there (#5061-#5069 "
+              "the target, #5070 0), then backs off 0.254 mm (0.01 in) toward its start")
 #: largest distance between a spline (G5, G5.1, G5.2) and the chords that replace it, mm
 SPLINE_TOL_MM = 1e-3
-_MOTION = {G.RAPID, G.LINE, G.ARC_CW, G.ARC_CCW, G.CYCLE_OFF} | _CYCLES | _SPLINES
+_MOTION = {G.RAPID, G.LINE, G.ARC_CW, G.ARC_CCW, G.CYCLE_OFF} | _CYCLES | _SPLINES | _PROBES
 _AXIS_USERS = {G.SET_OFFSETS: "G10", G.HOME: "G28", G.HOME_2: "G30", G.LOCAL_OFFSET: "G52",
                G.AXIS_OFFSET: "G92"}
 _PASS_G = {G.PLANE_XY, G.PLANE_XZ, G.PLANE_YZ, G.INCH, G.MM, G.INVERSE_TIME, G.UNITS_PER_MINUTE,
@@ -80,8 +91,13 @@ CANON_G_SETUP = (G.TOOL_LENGTH, G.G54)
 CANON_M_SETUP = (6, 61)
 
 
-def lower(lines: list[str], setup: MachineSetup, notes: dict) -> tuple[list[str], list[int]]:
-    """Lower the source ``lines`` to plain G-code; returns ``(lowered lines, source line of each)``.
+def lower(lines: list[str], setup: MachineSetup, notes: dict) -> tuple[str, list[int],
+                                                                      "Shifts | None"]:
+    """Lower the source ``lines`` to plain G-code.
+
+    Returns ``(lowered text, source line of each of its lines, shifts)``: ``shifts`` (None
+    when there are none) are the ranges of lowered lines copied from the source whose axis
+    words the vectorised passes still move into the start frame (:class:`Shifts`).
 
     Raises
     ------
@@ -89,6 +105,42 @@ def lower(lines: list[str], setup: MachineSetup, notes: dict) -> tuple[list[str]
         A construct used wrongly, with LinuxCNC's message (its line and the column of its word).
     """
     return _Canon(setup, notes).run(lines)
+
+
+def lower_stream(setup: MachineSetup, notes: dict) -> "_Stream":
+    """A lowering fed the lines as the NGC layer yields them (``add(line)``, then ``finish()``:
+    what :func:`lower` returns), which reads the machine parameters (``parameter(n)``) the lines
+    so far leave."""
+    return _Stream(_Canon(setup, notes))
+
+
+class _Stream:
+    """Lines added are lowered when a machine parameter is read (then the state is that of the
+    lines so far) and at the end: in batches, with the runs of :meth:`_Canon.feed`, so a
+    program that reads one parameter keeps the speed of :func:`lower`."""
+
+    def __init__(self, canon: "_Canon"):
+        self.canon = canon
+        self.pending: list[str] = []
+        self.first = 1  # the program line of pending[0]
+
+    def add(self, line: str):
+        self.pending.append(line)
+
+    def flush(self):
+        if self.pending:
+            lines, self.pending = self.pending, []
+            self.canon.lower_lines(lines, self.first)
+            self.first += len(lines)
+
+    def parameter(self, n: int) -> float | None:
+        """:meth:`_Canon.parameter` after the lines added so far."""
+        self.flush()
+        return self.canon.parameter(n)
+
+    def finish(self):
+        self.flush()
+        return self.canon.finish()
 
 
 def _number(v: float) -> str:
@@ -149,10 +201,6 @@ _COMMENT = re.compile(r"\([^()\n]*\)|;[^\n]*")
 _REPEATED = {a: re.compile(f"{a}[^\\n{a}]*+{a}") for a in "XYZABCFIJKR"}
 _RUN_NUMBER = re.compile(r"[ \t]*([+-]?(?:\d+\.?\d*|\.\d+))")
 _SPINDLE_WORD = re.compile(r"M[ \t]*0*([345])(?![\d.])")
-_AXIS_WORD_SPLIT: dict[str, re.Pattern] = {}  # the words of some axes in an upper run
-_LETTER_AXIS = np.zeros(128, dtype=np.intp)
-_LETTER_AXIS[[ord(a) for a in AXES]] = np.arange(6)
-_ROTARY_MASK = np.array(_ROTARY)
 _MOTION_WORD = re.compile(r"G[ \t]*0*([0-3])(?![\d.])")
 
 
@@ -161,6 +209,64 @@ def _rot(x: float, y: float, deg: float) -> tuple[float, float]:
         return x, y
     c, s = math.cos(math.radians(deg)), math.sin(math.radians(deg))
     return c * x - s * y, s * x + c * y
+
+
+class Shifts:
+    """Ranges of lowered lines copied from the source whose axis words are not yet in the
+    start frame: the vectorised passes move them (:meth:`apply`) instead of the interpreter
+    rewriting their text.
+
+    Lines ``start[i] <= line < stop[i]`` (0-based, of the lowered text) hold the axis words of
+    a frame without XY rotation that differs from the start's by the translation
+    ``offset[i]`` (mm / deg an axis) and the units ``scale[i]`` (25.4: inch). A word ``v`` of
+    axis ``k`` where ``moved[i, k]`` becomes ``(v * s + offset[i, k]) / s`` (``s`` the scale
+    for X Y Z, 1 for A B C): :meth:`_Canon.word`, :meth:`_Canon.to_out` and
+    :meth:`_Canon.value` in the same order of operations, so the same bits as the lowered text
+    that :meth:`_Canon.block` writes for the line (tests/test_gcode_interp_speed.py).
+    """
+
+    def __init__(self, start, stop, offset, scale, moved):
+        self.start, self.stop = start, stop
+        self.offset, self.scale, self.moved = offset, scale, moved
+
+    @classmethod
+    def of(cls, runs: list[tuple], first: int = 0) -> "Shifts | None":
+        """From ``(first lowered line, count, offset, scale, moved)`` tuples, the lines
+        counted from ``first``; None without runs."""
+        if not runs:
+            return None
+        start = np.array([r[0] for r in runs], dtype=np.int64) + first
+        stop = start + np.array([r[1] for r in runs], dtype=np.int64)
+        return cls(start, stop, np.array([r[2] for r in runs], dtype=np.float64),
+                   np.array([r[3] for r in runs], dtype=np.float64),
+                   np.array([r[4] for r in runs], dtype=bool))
+
+    def apply(self, first_line: int, n_lines: int, present: dict, values: dict) -> None:
+        """Move, in place, the axis words of lines ``first_line`` to ``first_line + n_lines``
+        (a chunk of the lowered text); ``present`` and ``values``: per axis letter, whether
+        each line of the chunk has the word and its value (program units, degrees)."""
+        i0 = int(np.searchsorted(self.stop, first_line, side="right"))
+        i1 = int(np.searchsorted(self.start, first_line + n_lines, side="left"))
+        if i0 >= i1:
+            return
+        run = np.full(n_lines, -1, dtype=np.intp)  # the range of each line of the chunk
+        for i in range(i0, i1):
+            run[max(self.start[i] - first_line, 0):self.stop[i] - first_line] = i
+        for k, letter in enumerate(AXES):
+            if letter not in present:
+                continue
+            at = np.flatnonzero(present[letter] & (run >= 0))
+            r = run[at]
+            keep = self.moved[r, k]
+            at, r = at[keep], r[keep]
+            if not at.size:
+                continue
+            v = values[letter]
+            if _ROTARY[k]:
+                v[at] = v[at] + self.offset[r, k]
+            else:
+                s = self.scale[r]
+                v[at] = (v[at] * s + self.offset[r, k]) / s
 
 
 class _Block:
@@ -245,6 +351,9 @@ class _Canon:
         self.prev_motion: int | None = None
         self.verbatim: str | bool = False  # see fast_line and verbatim_run
         self.moves = 0                # moves written by move()
+        self.shifts: list[tuple] = []  # runs copied in a moved frame: see shift_run
+        self.probed: list[float] | None = None  # the last probe's target (program units)
+        self._out_frame: tuple | None = None  # (in the start frame, translation): to_out
 
     # ------------------------------------------------------------------ frames
     def machine(self, p) -> list[float]:
@@ -262,12 +371,15 @@ class _Canon:
 
     def to_out(self, p) -> list[float]:
         """Program point ``p`` in the frame of the program's start (see the module docstring)."""
-        off0, rot0, g920 = self.frame0
-        if self.in_start_frame():
+        frame = self._out_frame
+        if frame is None:  # the frame changed since the last call (see frame_changed)
+            frame = self._out_frame = (self.in_start_frame(), self.translation())
+        if frame[0]:
             return list(p)  # the frame of the start (the common case): nothing to transform
-        d = self.translation()
+        d = frame[1]
         if d is not None:  # no XY rotation: one addition an axis (what shift_run computes)
             return [v + e for v, e in zip(p, d)]
+        off0, rot0, g920 = self.frame0
         m = self.machine(p)
         x, y = _rot(m[0] - off0[0], m[1] - off0[1], -rot0)
         return [x - g920[0], y - g920[1]] + [m[k] - off0[k] - g920[k] for k in range(2, 6)]
@@ -289,7 +401,13 @@ class _Canon:
         """Apply ``change`` (a function) to the offsets keeping the machine position."""
         m = self.machine(self.pos)
         change()
+        self.frame_changed()
         self.pos = self.program(m)
+
+    def frame_changed(self):
+        """Forget the frame :meth:`to_out` keeps (called before every :meth:`block` line and
+        after every change of offsets: runs and fast lines change none)."""
+        self._out_frame = None
 
     # ------------------------------------------------------------------ output
     def value(self, k: int, v: float) -> str:
@@ -324,6 +442,13 @@ class _Canon:
 
     # ------------------------------------------------------------------ main loop
     def run(self, lines):
+        """Lower all ``lines``; returns what :func:`lower` returns."""
+        self.lower_lines(lines, 1)
+        return self.finish()
+
+    def lower_lines(self, lines, first: int):
+        """Lower ``lines``, the lines ``first``, ``first + 1``, ... (1-based) of the program, with
+        the runs where they apply (:meth:`verbatim_run`), else line by line (:meth:`step`)."""
         text = "\n".join(lines) + "\n"
         if text.isascii():
             upper = text.upper()  # what verbatim_run reads (the offsets are those of text)
@@ -334,42 +459,90 @@ class _Canon:
         n = 0
         while n < len(lines):
             raw = lines[n]
-            self.line = n + 1
-            if self.ended:
-                self.emit(raw)
-                at += len(raw) + 1
-                n += 1
-                continue
-            if self.verbatim:
+            if self.verbatim and not self.ended:
                 count, at, lowered = self.verbatim_run(upper, at)
                 if count:
-                    self.out.extend(lowered)
-                    self.map.extend(range(n + 1, n + count + 1))
+                    self.out.append(lowered)  # its count lines
+                    self.map.extend(range(first + n, first + n + count))
                     n += count
                     continue
             at += len(raw) + 1
             n += 1
-            if self.fast_line(raw):
-                continue
-            words = _words(raw, n)
-            if not words:
-                self.emit(raw)
-                continue
-            block = _Block(words, n)
-            unsupported = [c for c in block.codes() if c not in _MOTION | _PASS_G | set(
-                _AXIS_USERS) | _OTHER_G | set(_COMP) and c not in _WORK_SYSTEMS]
-            foreign = set(block.w) - set(_LETTERS)
-            if block.repeated or unsupported or foreign:
-                self.emit(raw)  # the vectorised passes report it in their words
-                self.verbatim = False
-                continue
-            self.block(block)
+            self.step(raw, first + n - 1)
+
+    def step(self, raw: str, n: int):
+        """Lower one line, ``raw``, line ``n`` (1-based) of the lines being lowered.
+
+        :meth:`lower_lines` calls it for the lines its runs do not take.
+        """
+        self.line = n
+        if self.ended:
+            self.emit(raw)
+            return
+        if self.fast_line(raw):
+            return
+        words = _words(raw, n)
+        if not words:
+            self.emit(raw)
+            return
+        block = _Block(words, n)
+        unsupported = [c for c in block.codes() if c not in _MOTION | _PASS_G | set(
+            _AXIS_USERS) | _OTHER_G | set(_COMP) and c not in _WORK_SYSTEMS]
+        foreign = set(block.w) - set(_LETTERS)
+        if block.repeated or unsupported or foreign:
+            self.emit(raw)  # the vectorised passes report it in their words
+            self.verbatim = False
+            return
+        self.block(block)
+
+    def finish(self):
+        """The lowered text, the line of each of its lines and the shifts (see :func:`lower`)."""
         self.comp_flush()
         self.out.insert(0, "G90 G91.1")
         self.map.insert(0, 1)
-        return self.out, self.map
+        return "\n".join(self.out), self.map, Shifts.of(self.shifts, first=1)
 
-    def verbatim_run(self, upper: str, at: int) -> tuple[int, int, list[str]]:
+    def parameter(self, n: int) -> float | None:
+        """The value of machine parameter ``#n`` after the lines lowered so far, as LinuxCNC's
+        interpreter holds it (LinuxCNC documentation, "Parameters"; None: not one trajgen knows).
+
+        Lengths are in the program's units: offsets and home positions are in the machine's
+        units in LinuxCNC, taken here to be the program's (rs274's standalone machine is in
+        inch, a milling machine usually in the units of its programs). The current position
+        ``#5420``-``#5425`` is the tool tip in the current coordinate system; the probe results
+        ``#5061``-``#5066`` the last probe's target in the system it ran in, ``#5070`` 0
+        (:meth:`probe`); G92 ``#5210``-``#5216``, the coordinate system ``#5220``, work offsets
+        ``#5221``-``#5390`` (each system's X Y Z A B C and its rotation R), G28 / G30 homes
+        ``#5161``-``#5166`` / ``#5181``-``#5186`` (machine coordinates), the tool ``#5400``.
+        """
+        def units(values, k):
+            return values[k] if _ROTARY[k] else values[k] / self.scale
+
+        if 5420 <= n <= 5425:
+            return units(self.pos, n - 5420)
+        if 5061 <= n <= 5066:
+            return None if self.probed is None else self.probed[n - 5061]
+        if n == 5070:
+            return None if self.probed is None else 0.0
+        if n == 5210:
+            return 1.0 if any(self.g92) else 0.0
+        if 5211 <= n <= 5216:
+            return units(self.g92, n - 5211)
+        if n == 5220:
+            return float(self.system)
+        if 5221 <= n <= 5390:
+            system, slot = divmod(n - 5221, 20)
+            if slot < 6:
+                return units(self.g5x[system + 1], slot)
+            return self.rotation[system + 1] if slot == 9 else None
+        for base, code in ((5161, G.HOME), (5181, G.HOME_2)):
+            if base <= n <= base + 5:
+                return units(self.home[code], n - base)
+        if n == 5400:
+            return float(self.current_tool)
+        return None
+
+    def verbatim_run(self, upper: str, at: int) -> tuple[int, int, str]:
         """Take the lines of ``upper`` (the program upper-cased) from offset ``at`` as a whole.
 
         While :attr:`verbatim` holds (see :meth:`fast_line`), a run of lines of
@@ -377,16 +550,17 @@ class _Canon:
         and comment-only lines; with incremental arc centres, G2 / G3 lines of the plane's
         centre words or R followed by a line with a G code; a comment is dropped, as
         :meth:`block` drops it and the vectorised passes ignore it) is lowered at once: copied
-        as it is (``"copy"``: the frame of the start or one that differs from it by no
-        translation, mm) or with each axis word moved into the start frame by the same
-        arithmetic as :meth:`to_out` (``"shift"``: frames without XY rotation; a translation
-        leaves centre offsets and radii as written, as :meth:`arc` writes them). Only the state
-        after its last line is read, by ``rfind`` and regular expressions over the run. Returns
-        ``(number of lines, offset after, lowered lines)``.
+        as it is, in the frame of the start or one that differs from it by no translation, mm
+        (``"copy"``), or in any frame without XY rotation (``"shift"``) with its range recorded
+        for the vectorised passes to move its axis words into the start frame by the same
+        arithmetic as :meth:`to_out` (:meth:`shift_run`; a translation leaves centre offsets
+        and radii as written, as :meth:`arc` writes them). Only the state after its last line is
+        read, by ``rfind`` and regular expressions over the run. Returns ``(number of lines,
+        offset after, the lowered lines as one text without the last newline)``.
         """
         match = _VERBATIM_RUN[None if self.arc_absolute else self.plane].match(upper, at)
         if match is None:
-            return 0, at, []
+            return 0, at, ""
         run = match.group()
         end = match.end()
         if "(" in run or ";" in run:
@@ -400,12 +574,11 @@ class _Canon:
                 end = upper.index("\n", end) + 1
         count = run.count("\n")
         if not count:
-            return 0, at, []
+            return 0, at, ""
         # a run follows a move of fast_line (after which comp_exit is False and cycle_il None)
         if self.verbatim == "shift":
-            run_out = self.shift_run(run)
+            self.shift_run(run, count)
         else:
-            run_out = run
             self.copy_last(run, AXES)
         i = run.rfind("F")
         if i >= 0:
@@ -417,44 +590,28 @@ class _Canon:
             self.spindle = {"3": 1, "4": -1, "5": 0}[spindle[-1]]
         if self.motion not in (G.RAPID, G.LINE):
             self.verbatim = False  # after an arc: a line without G code is an arc (block())
-        return count, end, run_out.split("\n")[:-1]
+        return count, end, run[:-1]
 
-    def shift_run(self, run: str) -> str:
-        """``run`` (upper case) with its axis words in the start frame; updates the position.
+    def shift_run(self, run: str, count: int):
+        """Record that the ``count`` lines of ``run`` (upper case), copied as they are, have
+        their axis words in the current frame and units; updates the position.
 
-        :meth:`word`, :meth:`to_out` and :meth:`value` over all the words at once, in the same
-        order of operations (so to the same bits), for frames without XY rotation. Only the
-        words of the axes the frame moves (or scales: inch) are read and rewritten; the others
-        keep their text (``v + 0.0`` is ``v``).
+        The vectorised passes move those words into the start frame (:class:`Shifts`) by the
+        arithmetic of :meth:`word`, :meth:`to_out` and :meth:`value`, in the same order of
+        operations (so to the same bits as the lines :meth:`block` lowers), for frames without
+        XY rotation. Axes the frame neither moves nor scales (inch) are not touched.
         """
         scale = [1.0 if _ROTARY[k] else self.scale for k in range(6)]
         d = [0.0] * 6 if self.in_start_frame() else self.translation()
-        moved = "".join(a for k, a in enumerate(AXES) if d[k] != 0.0 or scale[k] != 1.0)
-        self.copy_last(run, [a for a in AXES if a not in moved])
-        if not moved:
-            return run
-        if moved not in _AXIS_WORD_SPLIT:
-            _AXIS_WORD_SPLIT[moved] = re.compile(
-                rf"([{moved}])[ \t]*+([+-]?+(?:\d++\.?+\d*+|\.\d++))")
-        parts = _AXIS_WORD_SPLIT[moved].split(run)  # text, letter, number, text, ...
-        letters = "".join(parts[1::3])
-        if not letters:
-            return run
-        k = _LETTER_AXIS[np.frombuffer(letters.encode(), dtype=np.uint8)]
-        scale_k = np.array(scale)[k]
-        p = np.array(parts[2::3], dtype=np.float64) * scale_k
-        out = p + np.array(d)[k]
-        texts = list(map(repr, (out / scale_k).tolist()))
-        joined = " ".join(texts)
-        if "e" in joined or "n" in joined:  # _number's exceptions, rare
-            texts = [_number(float(t)) for t in texts]
-        parts[2::3] = texts
+        moved = [d[k] != 0.0 or scale[k] != 1.0 for k in range(6)]
+        if any(moved):
+            self.shifts.append((len(self.map), count, d, self.scale, moved))
         for axis, letter in enumerate(AXES):
-            i = letters.rfind(letter)  # the last word of each axis
+            i = run.rfind(letter)  # the last word of each axis
             if i >= 0:
-                self.pos[axis] = float(p[i])
-                self.last_out[axis] = float(out[i])
-        return "".join(parts)
+                p = float(_RUN_NUMBER.match(run, i + 1)[1]) * scale[axis]
+                self.pos[axis] = p
+                self.last_out[axis] = p + d[axis] if moved[axis] else p
 
     def copy_last(self, run: str, letters):
         """The position after ``run`` (upper case) on the axes of ``letters``, whose words the
@@ -540,6 +697,7 @@ class _Canon:
     def block(self, b: _Block):
         verbatim, moves, motion = self.verbatim, self.moves, self.motion
         self.verbatim = False
+        self.frame_changed()
         self.block_body(b)
         if verbatim and self.moves == moves and self.motion == motion:
             # no move and no motion mode written (S, M, T, G17, G43, G92 lines): still valid
@@ -637,6 +795,8 @@ class _Canon:
                 self.nurbs_end(b)
         users = [c for c in codes if c in _AXIS_USERS]
         has_axes = any(a in w for a in AXES + POLAR_WORDS)
+        if motion_codes and motion_codes[0] in _PROBES and not has_axes:
+            raise b.fail("All axes missing with motion code", code=motion_codes[0])
         if users and motion_codes and motion_codes[0] != G.CYCLE_OFF and has_axes:
             raise b.fail("Cannot use two G codes that both use axis values", code=users[0])
         self.check_words(b, codes, users)
@@ -771,11 +931,48 @@ class _Canon:
                              code=code)
             self.spline(b, end)
             return
+        if code in _PROBES:
+            self.probe(b, end, given)
+            return
         self.comp_exit = False
         if self.comp_side:
             self.comp_move(b, code, end, None, self.take_prefix())
             return
         self.move(code, end, self.take_prefix(), given)
+
+    def probe(self, b: _Block, end, given):
+        """G38.2-G38.5 as LinuxCNC's standalone interpreter runs them (``rs274``; LinuxCNC
+        documentation, "G38.x Straight Probe"; ``interp_convert.cc`` ``convert_probe`` and the
+        standalone canon ``saicanon.cc`` ``STRAIGHT_PROBE``).
+
+        Offline no probe input exists: the probe move is a straight feed to the target at the
+        current feed, taken to trip there, and the tool then stands :data:`PROBE_BACKOFF_MM`
+        back from the target toward the start along X Y Z (not at all when only A B C move),
+        where rs274 puts the position the next move starts from. Both moves end in an exact
+        stop (G9). The probe results ``#5061``-``#5070`` ("in the coordinate system in which
+        the G38 took place", LinuxCNC's ``interp_parameter_def.hh``) are the target and 0, as
+        rs274 sets them (:meth:`parameter`).
+        """
+        if self.comp_side:
+            raise b.fail("Cannot probe with cutter radius comp on", code=self.motion)
+        if self.inverse_time:
+            raise b.fail("Cannot probe in inverse time feed mode", code=self.motion)
+        if self.feed == 0.0:
+            raise b.fail("Cannot probe with zero feed rate", code=self.motion)
+        start = list(self.pos)
+        self.note(PROBE_NOTE)
+        self.probed = [end[k] if _ROTARY[k] else end[k] / self.scale for k in range(6)]
+        if end == start:  # G38.3 / G38.5 do not signal errors: no move
+            if self.motion in (G.PROBE, G.PROBE_AWAY):
+                raise b.fail("Start point too close to probe point", code=self.motion)
+            return
+        self.comp_exit = False
+        self.move(G.LINE, end, self.take_prefix() + "G9", given)
+        d = [start[k] - end[k] for k in range(3)]
+        distance = math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+        if distance != 0.0:
+            back = [end[k] + PROBE_BACKOFF_MM * d[k] / distance for k in range(3)] + end[3:]
+            self.move(G.LINE, back, "G9")
 
     def arc(self, b: _Block, end, given):
         w = b.w

@@ -24,9 +24,10 @@ import tempfile
 import numpy as np
 
 from ..errors import GCodeError, InputFileError
+from .canon import PROBE_BACKOFF_MM
 from .program import CCW, CW, DWELL, FEED_PER_MINUTE, LINE, RAPID, Program
 
-__all__ = ["parse_linuxcnc", "available"]
+__all__ = ["parse_linuxcnc", "available", "run_rs274"]
 
 _CALL = re.compile(r"^\s*\d+ N[.0-9]+\s+([A-Z_0-9]+)\((.*)\)\s*$", re.M)
 _NUM = re.compile(r"-?\d+(?:\.\d+)?(?:e[-+]?\d+)?")
@@ -36,6 +37,24 @@ _PLANES = {"XY": (0, 1, 2, 0), "XZ": (2, 0, 1, 1), "YZ": (1, 2, 0, 2)}  # first,
 def available(executable: str = "rs274") -> bool:
     """Whether LinuxCNC's standalone interpreter is installed."""
     return shutil.which(executable) is not None
+
+
+def run_rs274(cmd: list[str], **kw) -> subprocess.CompletedProcess:
+    """``subprocess.run(cmd, **kw)`` for an ``rs274`` command line, one at a time per machine.
+
+    Standalone rs274 processes that run at once share memory and some die of SIGBUS (return
+    code -7; seen with LinuxCNC 2.9's ``linuxcnc-uspace``): an exclusive lock on a file in the
+    temporary directory serialises them (other processes, pytest-xdist workers, batch workers).
+    """
+    import fcntl
+
+    lock = os.path.join(tempfile.gettempdir(), "trajgen-rs274.lock")
+    with open(lock, "a") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            return subprocess.run(cmd, **kw)
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
 
 
 def parse_linuxcnc(path, *, text: str, display: str, digest: str, var_file=None, tool_table=None,
@@ -66,7 +85,7 @@ def parse_linuxcnc(path, *, text: str, display: str, digest: str, var_file=None,
             shutil.copyfile(var_file, copy)
             cmd += ["-v", copy]
         try:
-            run = subprocess.run(cmd + ["-g", os.path.abspath(path)], capture_output=True,
+            run = run_rs274(cmd + ["-g", os.path.abspath(path)], capture_output=True,
                                  text=True, timeout=timeout, cwd=work, stdin=subprocess.DEVNULL)
         except subprocess.TimeoutExpired:
             raise InputFileError(str(display), f"{executable} did not finish in {timeout:g} s") \
@@ -144,7 +163,7 @@ def _read_calls(out: str) -> dict:
         elif name == "SET_MOTION_CONTROL_MODE":
             exact = "EXACT" in args
             tol = v[0] * scale if "CONTINUOUS" in args and v and v[0] > 0 else np.nan
-        elif name in ("STRAIGHT_TRAVERSE", "STRAIGHT_FEED", "ARC_FEED"):
+        elif name in ("STRAIGHT_TRAVERSE", "STRAIGHT_FEED", "ARC_FEED", "STRAIGHT_PROBE"):
             if frame is None:
                 frame = (list(g5x), rot, list(g92))
             if name == "ARC_FEED":
@@ -169,7 +188,16 @@ def _read_calls(out: str) -> dict:
                 else:
                     linear = any(abs(end[k] - pos[k]) > 0 for k in range(3))
                     f = feed * scale / 60.0 if linear else math.radians(feed) / 60.0
+                    before = list(pos)
                     add(LINE, end, f)
+                    if name == "STRAIGHT_PROBE":  # and rs274's back-off (canon._Canon.probe)
+                        rows["exact_stop"][-1] = True
+                        d = [before[k] - end[k] for k in range(3)]
+                        distance = math.sqrt(sum(x * x for x in d))
+                        if distance > 0:
+                            add(LINE, [end[k] + PROBE_BACKOFF_MM * d[k] / distance
+                                       for k in range(3)] + end[3:], f)
+                            rows["exact_stop"][-1] = True
         elif name == "DWELL":
             add(DWELL, list(pos), duration=v[0])
         elif name in ("PROGRAM_STOP", "OPTIONAL_PROGRAM_STOP", "PALLET_SHUTTLE"):

@@ -34,8 +34,9 @@ Conventions chosen where RS274 dialects differ (each is stated in the Program's 
   (cycle start); the move before each is an exact stop and the pause is recorded in
   ``Program.pause``. User M codes M100-M199 are ignored with a note;
 - G40, G49, G80, G43 (tool lengths 0 without a tool table), G54, G17-G19, G96/G97 and G98/G99
-  are accepted; a G code still unsupported (cutter radius compensation G41 / G42, G33, G38.x,
-  G76, G7 / G8, ...) is refused with its name;
+  are accepted; a G code still unsupported (G33, G76, G7 / G8, ...) is refused with its name;
+- G38.2-G38.5 probes run as LinuxCNC's standalone interpreter runs them offline: a feed to the
+  target, taken to trip there, then 0.254 mm (0.01 in) back toward the start (noted);
 - a feed set in one unit mode keeps its physical value when the units change; switching from G93
   to G94 clears the feed, so the next feed move needs an F.
 """
@@ -51,7 +52,7 @@ import numpy as np
 
 from ..errors import GCodeError, InputFileError
 from .arcs import ArcBlock, arc_centres
-from .canon import CANON_G, CANON_G_SETUP, CANON_M_SETUP, POLAR_WORDS, lower
+from .canon import CANON_G, CANON_G_SETUP, CANON_M_SETUP, POLAR_WORDS, lower, lower_stream
 from .codes import (
     _G, G, Group, _G_GROUP, _G_OK, _IGNORED_LETTERS, _KNOWN_LETTER, _LETTER_INDEX, _LETTER_LUT,
     _M_GROUP_LUT, _UNKNOWN_LETTERS, _USED, SEQUENTIAL,
@@ -177,11 +178,19 @@ def _setup(setup, var_file, tool_table) -> MachineSetup:
     return out
 
 
-def _language_expansion(text: str, display: str):
+# a numbered machine parameter read by a program (#5000-#5499: probe results, homes, offsets,
+# tool data, the current position): the program's lines are then lowered as they are expanded
+_MACHINE_PARAMETER = re.compile(r"#\s*5[0-4]\d\d(?!\d)")
+
+
+def _language_expansion(text: str, display: str, setup: MachineSetup, notes: dict):
     """Hook for the NGC language layer (parameters, expressions, O-word control flow).
 
-    Returns ``(lines, source line of each)`` when ``trajgen.ngc`` is present and the program
-    needs it, else None (the program is read as it is).
+    Returns ``(lines, source line of each, lowered)`` when ``trajgen.ngc`` is present and the
+    program needs it, else None (the program is read as it is). ``lowered`` is what
+    :func:`~trajgen.gcode.canon.lower` returns for the lines when they were lowered as the NGC
+    layer yielded them (up to each read), so that it could read the machine parameters they
+    leave (a program that names one), else None.
     """
     try:
         from .. import ngc
@@ -189,24 +198,44 @@ def _language_expansion(text: str, display: str):
         return None
     if not ngc.needs_interpreter(text):
         return None
-    pairs = list(ngc.expand(text, display))
-    return [t for _, t in pairs], [int(n) for n, _ in pairs]
+    if _MACHINE_PARAMETER.search(text) is None:
+        pairs = list(ngc.expand(text, display))
+        return [t for _, t in pairs], [int(n) for n, _ in pairs], None
+    canon = lower_stream(setup, notes)
+    lines: list[str] = []
+    where: list[int] = []
+    try:
+        for n, line in ngc.expand(text, display, machine=canon):
+            lines.append(line)
+            where.append(int(n))
+            canon.add(line)
+        lowered = canon.finish()
+    except GCodeError as err:
+        if err.file is not None:  # the NGC layer's, at its source line
+            raise
+        raise _remap(err, where, None, text.split("\n")) from None
+    return lines, where, lowered
 
 
 def _parse_text(text: str, display: str, setup: MachineSetup, setup_given: bool) -> dict:
     """The program dict of ``text``: vectorised passes, after the sequential ones it needs."""
     parser = _Parser(text, detect=_DETECT_SETUP if setup_given else _DETECT)
-    expanded = None if parser.plain() else _language_expansion(parser.text, display)
+    notes: dict[str, None] = {}
+    expanded = None if parser.plain() else _language_expansion(parser.text, display, setup,
+                                                                notes)
+    lowered = None
     if expanded is None:
         try:
             return parser.parse()
         except _NeedsCanon:
             lines, source_line = parser.text.split("\n"), None
     else:
-        lines, source_line = expanded
+        lines, source_line, lowered = expanded
         source_raw = parser.text.split("\n")
         flat = _Parser("\n".join(lines), detect=parser.detect)
         try:  # expanded lines without sequential constructs: straight to the vectorised passes
+            if lowered is not None:
+                raise _NeedsCanon
             program = flat.parse()
         except _NeedsCanon:
             pass
@@ -217,19 +246,20 @@ def _parse_text(text: str, display: str, setup: MachineSetup, setup_given: bool)
             program["lines"] = len(source_raw)
             return program
     source_raw = parser.text.split("\n")
-    notes: dict[str, None] = {}
-    try:
-        lowered, lmap = lower(lines, setup, notes)
-    except GCodeError as err:
-        raise _remap(err, source_line, None, source_raw) from None
+    if lowered is None:
+        try:
+            lowered = lower(lines, setup, notes)
+        except GCodeError as err:
+            raise _remap(err, source_line, None, source_raw) from None
+    lowered, lmap, shifts = lowered
     lmap = np.asarray(lmap, dtype=np.int64)
     if source_line is not None:
         lmap = np.asarray(source_line, dtype=np.int64)[lmap - 1]
-    low = _Parser("\n".join(lowered))
+    low = _Parser(lowered, shifts=shifts)
     try:
         program = low.parse()
     except GCodeError as err:
-        raise _remap(err, lmap, lowered, source_raw) from None
+        raise _remap(err, lmap, low.raw_lines, source_raw) from None
     program["line"] = lmap[program["line"] - 1].astype(np.int32)
     program["notes"] = tuple(sorted(set(program["notes"]) | set(notes)))
     program["lines"] = len(source_raw)
@@ -307,8 +337,9 @@ class _Moves:
 class _Parser:
     """Whole-file passes; see the module docstring."""
 
-    def __init__(self, text: str, detect=None):
+    def __init__(self, text: str, detect=None, shifts=None):
         self.detect = detect  # (G x10, M) lookup tables of the codes that need canon, or None
+        self.shifts = shifts  # canon.Shifts of lowered text: axis words still to move, or None
         if text.startswith("\ufeff"):
             text = text[1:]
         if "\r" in text:
@@ -332,7 +363,9 @@ class _Parser:
     # ------------------------------------------------------------------ lexical stage
     def clean(self) -> bytes:
         """The program as bytes: upper case, no comments, no blanks; one line per source line."""
-        if self._clean is None and not self.plain():
+        if self._clean is None:
+            self.plain()  # the compiled cleaning keeps its bytes even where it finds language
+        if self._clean is None:
             self._clean = self._cleaned()
             self._newlines = self._clean.count(b"\n")
         return self._clean
@@ -430,7 +463,8 @@ class _Parser:
 
     def _earliest(self, line0: int, make_error) -> GCodeError:
         """The error at ``line0``, unless the lines before it hold an earlier one."""
-        prefix = _Parser("\n".join(self.raw_lines[:line0]), detect=self.detect)
+        prefix = _Parser("\n".join(self.raw_lines[:line0]), detect=self.detect,
+                         shifts=self.shifts)
         try:
             prefix.parse()
         except GCodeError as err:
@@ -503,6 +537,9 @@ class _Parser:
         else:
             P, V, first = self._spread(lidx, single, wline, values, n_lines)
         absent_p = P["G"]  # G and M are never single letters: they hold the shared absent arrays
+        if self.shifts is not None:
+            self.shifts.apply(self.offset, n_lines, {a: P[a] for a in AXES if P[a] is not absent_p},
+                              V)
         if first >= 0:
             seg = lidx[single & (wline == first)]
             counts = np.bincount(seg, minlength=len(_USED))
