@@ -33,7 +33,6 @@ import math
 import re
 
 import numpy as np
-from scipy.interpolate import BSpline
 
 from ..errors import GCodeError
 from .codes import SEQUENTIAL, G, g_name
@@ -1398,6 +1397,8 @@ class _Canon:
             ctrl = np.array([[s[0], s[1]], [s[0] + i, s[1] + j], [end[0], end[1]]])
         degree = len(ctrl) - 1
         knots = np.r_[np.zeros(degree + 1), np.ones(degree + 1)]
+        from scipy.interpolate import BSpline   # here: 0.4 s of every CLI start otherwise
+
         self.emit_curve(BSpline(knots, ctrl, degree), None, end, b)
 
     def nurbs_end(self, b: _Block):
@@ -1411,6 +1412,8 @@ class _Canon:
                          f"(has {n})", code=G.NURBS_END)
         k = order - 1
         knots = np.r_[np.zeros(k), np.linspace(0.0, 1.0, n - k + 1), np.ones(k)]
+        from scipy.interpolate import BSpline
+
         num = BSpline(knots, pts[:, :2] * pts[:, 2:], k)
         den = BSpline(knots, pts[:, 2], k)
         self.pos = list(self.nurbs_start)
