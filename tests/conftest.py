@@ -91,6 +91,20 @@ SLOW_CASES = frozenset({
     "tests/test_retime.py::test_jerk_optimal_is_between_toppra_and_sato[pmm_rtcp_sweep]",
     # pinocchio's inverse row by row, twice (CLI and API): 14 s of a 3.6 s program
     "tests/test_gaps.py::test_end_to_end_convert_on_every_kinematics[xyc_urdf.toml]",
+    # over 7 s each on this 2-core machine (whole shipped toolpaths through the CLI): CI runs
+    # them, the fast lane (-m "not slow") stays under 2 minutes with the rest
+    "tests/test_corpus.py::test_cli_check_over_the_corpus_never_prints_a_traceback",
+    "tests/test_defaults.py::test_default_convert_is_jerk_limited_compensated_and_keeps_every_limit",
+    "tests/test_batch.py::test_an_interrupted_batch_resumes_without_redoing_or_half_files",
+    "tests/test_cli_ux.py::test_max_samples_counts_what_the_file_would_have",
+    "tests/test_examples.py::test_example_runs[01_convert_defaults]",
+    "tests/test_kinematics_robot.py::test_a_five_axis_program_converts_on_the_ur5",
+    "tests/test_cli_ux.py::test_convert_to_a_file_name_writes_that_file",
+    "tests/test_gaps_compensation.py::test_learn_twin_and_start_options",
+    "tests/test_learning_fir.py::test_five_runs_on_jerk_fir_never_raise_the_error",
+    "tests/test_report.py::test_simulate_command_on_a_compensated_file_compares_too",
+    "tests/test_kinematics.py::test_urdf_agrees_with_closed_forms",
+    "tests/test_programs.py::test_cli_check_with_the_default_compensation_never_prints_a_traceback",
     "tests/test_prewarp.py::test_the_optimal_measure_is_the_simulated_contour_error"
     "[sato_xyc-sato_xc_circle]",
 })
