@@ -124,10 +124,9 @@ def test_optimal_improves_on_its_inverse_start_within_the_limits(xc):
     """On the X-C circle (twin = compensator, friction known to both) the optimal command keeps
     every limit and lands closer than the inverse it starts from (on jerk-optimal's law max 0.69
     against 5.45 um, RMS 0.046 against 0.260 um when this was written; on the default jerk-fir
-    law of the blended circle max 0.66 against 1.97 um, and 0.67 against 1.37 um since
-    jerk-fir slows a feed-held point too: the Coulomb glitch at X's reversal is mostly gone),
-    and C, which has backlash and a worm, keeps the direction of every step the inverse
-    takes."""
+    law of the blended circle max 0.66 against 1.97 um: the Coulomb glitch at X's reversal is
+    mostly gone), and C, which has backlash and a worm, keeps the direction of every step the
+    inverse takes."""
     machine, program, headroom = xc
     runs, commands = {}, {}
     for strategy in ("inverse", "optimal"):
@@ -137,7 +136,7 @@ def test_optimal_improves_on_its_inverse_start_within_the_limits(xc):
         runs[strategy] = trajgen.simulate(result, machine, program, plots=False).metrics
         commands[strategy] = result.trajectory.values[:, machine.axis_names.index("C")]
     inv, opt = runs["inverse"], runs["optimal"]
-    assert opt["contour_error_max_um"] < 0.55 * inv["contour_error_max_um"], (opt, inv)
+    assert opt["contour_error_max_um"] < 0.4 * inv["contour_error_max_um"], (opt, inv)
     assert opt["contour_error_max_um"] < 0.75, opt           # um: the README's figure
     assert opt["contour_error_rms_um"] < 0.35 * inv["contour_error_rms_um"], (opt, inv)
     from compensation.twin import step_signs
