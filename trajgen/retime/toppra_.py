@@ -71,16 +71,13 @@ def toppra_velocity(grid: AxisGrid, v: np.ndarray, a: np.ndarray,
     """Path velocity s_dot at the grid points, from rest to rest.
 
     Axes with an infinite limit are not constrained; ``scale_points`` (N,) >= 1 tightens the
-    limits at single grid points (velocity and acceleration limits divided by its square, the
-    speed bound ``grid.sdot_max`` by it: a point held at the feed or at the jerk bound of its
-    curvature is slowed too, its jerk falling as the cube)."""
+    limits at single grid points (velocity and acceleration limits divided by its square)."""
     L = float(grid.s[-1] - grid.s[0])
     k = 1.0 if scale_points is None else np.asarray(scale_points)[:, None] ** 2
     q1, q2 = grid.q1 * k, grid.q2 * k
     with np.errstate(divide="ignore"):
         xmax = np.min((v[None, :] / np.abs(q1)) ** 2, axis=1, initial=np.inf)
-    bound = grid.sdot_max if scale_points is None else grid.sdot_max / np.asarray(scale_points)
-    xmax = np.minimum(xmax, bound ** 2)
+    xmax = np.minimum(xmax, grid.sdot_max ** 2)
     # axes that do not move on this span, or are not limited, bound nothing
     moving = np.flatnonzero(((np.abs(q1) + np.abs(q2)).max(axis=0) > 0) & np.isfinite(a))
     # grid points closer than rounding collapse to one; the velocity of a dropped point is
