@@ -94,7 +94,13 @@ def fir_span(ctx: Context, span: Span, axes: np.ndarray, jerk_bound: bool = Fals
         worst = check_limits(values, T, ctx.v, ctx.a, ctx.j, axes=axes, margin=1.0)
         if worst is None:
             break
-        # lower the limits of step 1 around every sample that exceeds one
+        # lower the limits of step 1 around every sample that exceeds one. A sample held at
+        # the feed (or at the jerk bound of its curvature) is not slowed by this: such a span
+        # runs its 30 rounds unchanged and is then slowed whole. Measured 2026-12-15: dividing
+        # the speed bound by the factor too cut Heatsink_Bottom.tap from 23.9 to 11.2 s, but it
+        # changed the default's laws (X-C circle 27.46 -> 29.74 s once its jerk headroom is
+        # reserved, the PMM rabbit's contour cut 91.9 -> 86.8 %): reverted, to be redone with
+        # the compensation figures re-measured
         if local_factor:   # each stretch by its own excess (cube root: jerk ~ speed^3)
             bad, ratio = _bad_samples(values, T, ctx, axes, ratios=True)
             where = s_k[np.clip(bad, 0, s_k.size - 1)]
