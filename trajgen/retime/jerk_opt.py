@@ -38,17 +38,19 @@ from dataclasses import replace
 
 import numpy as np
 
-from .core import (Context, SpanLaw, check_duration, check_limits, on_grid, run_method,
-                   sample_law, slowed_within)
+from ..errors import LimitError
+from .core import (Context, SpanLaw, check_limits, on_grid, run_method, sample_law,
+                   slowed_within)
 from .geometry import AxisGrid, axis_grid, grid_for, resolve_features
-from .sato import moving_average_law
 from .spans import Span
-from .toppra_ import toppra_velocity, velocity_law
 
 __all__ = ["retime_jerk_optimal"]
 
 _ROUNDS = 6
 _TIGHT = 0.985        # solve a hair inside the limits: the check allows 1 % over
+_OVERLAP = 1 / 3      # of a window, solved again by the next one
+_TOL = (1e-7, 1e-5, 5)  # IPOPT's tol, acceptable_tol, acceptable_iter
+_FIR_GRID_DT = 0.002  # the start point's grid step (jerk-fir's default), s of motion
 
 
 def retime_jerk_optimal(path, machine, period: float, **options):
@@ -59,6 +61,7 @@ def retime_jerk_optimal(path, machine, period: float, **options):
 def _solve_span(ctx: Context, span: Span) -> SpanLaw:
     dt = ctx.options.get("grid_dt", 0.02)
     window = int(ctx.options.get("window", 200))
+    fir = _fir_law(ctx, span)
     s = grid_for(ctx.path, span, ctx.machine, dt=dt, drop_stubs=True)
     s = resolve_features(ctx.path, span, ctx.sampler, s, ctx.v, ctx.a, ctx.j)
     scale = np.ones((3, ctx.v.size))   # per quantity (v, a, j) and axis: limits tightened
@@ -70,11 +73,15 @@ def _solve_span(ctx: Context, span: Span) -> SpanLaw:
         local = None
         if law is not None and added is not None and s.size - 1 > window:
             local = _solve_locally(ctx, grid, mids, scale, law, added, window)
-        law = local if local is not None else _solve_grid(ctx, grid, mids, scale)
+        law = local if local is not None else _solve_grid(ctx, grid, mids, scale, fir)
+        if law is None:
+            return _fallback(ctx, span, fir, "IPOPT did not converge on a window")
         t, s_k, axes = sample_law(on_grid(law, ctx.period), ctx)
         worst = check_limits(axes, ctx.period, ctx.v, ctx.a, ctx.j)
         if worst is None:
             ctx.info["grid_points"] = ctx.info.get("grid_points", 0) + s.size
+            if law.duration > fir.duration:
+                return _fallback(ctx, span, fir, None)
             return law
         if rounds < _ROUNDS and s.size < 200_000:
             refined = _refine(s, s_k, axes, ctx)
@@ -85,9 +92,27 @@ def _solve_span(ctx: Context, span: Span) -> SpanLaw:
             # it exceeds, and solve the whole span again
             scale[worst[3] - 1, worst[1]] /= worst[0] * 1.005
             added = None
-    # refinement and tightening could not: the same law slowed uniformly until it keeps them
+    # refinement and tightening could not: the same law slowed uniformly until it keeps them,
+    # or the start point where that is shorter
     ctx.info["grid_points"] = ctx.info.get("grid_points", 0) + s.size
-    return slowed_within(ctx, law, worst, line=ctx.path.line[span.first])
+    try:
+        slowed = slowed_within(ctx, law, worst, line=ctx.path.line[span.first])
+    except LimitError:
+        slowed = None
+    if slowed is None or slowed.duration > fir.duration:
+        return _fallback(ctx, span, fir, "its law stays over a limit after refinement")
+    return slowed
+
+
+def _fallback(ctx: Context, span: Span, fir: SpanLaw, why: str | None) -> SpanLaw:
+    """The span's jerk-fir law instead of the NLP's (``why`` it failed, or None: the NLP's
+    law is slower), counted in the info and, on a failure, a warning naming the line."""
+    ctx.info["fir_spans"] = ctx.info.get("fir_spans", 0) + 1
+    if why is not None:
+        ctx.info.setdefault("warnings", []).append(
+            f"line {ctx.path.line[span.first]}: jerk-optimal: {why}; the span's jerk-fir law "
+            f"is used (every limit kept, a longer cycle)")
+    return fir
 
 
 def _solve_locally(ctx, grid, mids, scale, law, added, window):
@@ -100,7 +125,7 @@ def _solve_locally(ctx, grid, mids, scale, law, added, window):
     # clusters of refined intervals closer than a third of a window go into one window
     gaps = np.flatnonzero(np.diff(at) > window // 3)
     bounds = np.split(at, gaps + 1)
-    keep = max(window * 2 // 3, 1)
+    keep = _kept(window)
     start_time = time.perf_counter()
     try:
         for cluster in bounds:
@@ -132,6 +157,11 @@ def _solve_locally(ctx, grid, mids, scale, law, added, window):
         ctx.info["solver_time_s"] = ctx.info.get("solver_time_s", 0.0) + \
             time.perf_counter() - start_time
     return _law_from_state(grid.s, sd, sdd, u, h)
+
+
+def _kept(window: int) -> int:
+    """Intervals of a window kept before the next one starts."""
+    return max(window - int(round(window * _OVERLAP)), 1)
 
 
 def _state_on_grid(law: SpanLaw, s: np.ndarray):
@@ -191,33 +221,26 @@ def _padded(s: np.ndarray, window: int) -> np.ndarray:
     return s
 
 
-def _warm_start(ctx: Context, grid: AxisGrid, mids: AxisGrid, scale):
-    """Jerk-limited start point: TOPP-RA under the speed each axis's jerk allows where the
-    path's third derivative alone asks for it (``|q'''| sd^3 <= j``), then a moving average
-    over 2 a / j. Without that bound the start point runs a rotary axis through a blend at a
-    speed its jerk cannot reach: the windows after it start infeasible."""
-    j_lim = ctx.j * scale[2] * _TIGHT
-    q3 = np.maximum(np.abs(grid.q3), np.abs(grid.left[2]) if grid.left is not None else 0.0)
-    q3[:-1] = np.maximum(q3[:-1], np.abs(mids.q3))
-    q3[1:] = np.maximum(q3[1:], np.abs(mids.q3))
-    with np.errstate(divide="ignore"):
-        jerk_speed = np.min(np.cbrt(j_lim[None, :] / q3), axis=1, initial=np.inf)
-    capped = replace(grid, sdot_max=np.minimum(grid.sdot_max, jerk_speed))
-    sd = toppra_velocity(capped, ctx.v * scale[0] * _TIGHT, ctx.a * scale[1] * _TIGHT)
-    law = velocity_law(grid.s, sd)
-    check_duration(law.duration, ctx)
-    moving = np.flatnonzero(np.abs(grid.q1).max(axis=0) > 0)
-    tau = float(np.max(2 * ctx.a[moving] / ctx.j[moving])) if moving.size else ctx.period
-    smooth = moving_average_law(law, ctx.period, tau)
-    # the smoothed law's time, velocity and acceleration at the grid points
-    return _state_on_grid(smooth, grid.s), smooth
+def _fir_law(ctx: Context, span: Span) -> SpanLaw:
+    """The span's ``jerk-fir`` law (TOPP-RA, a moving average, local slowing; every axis's v,
+    a and j kept at the servo period): the start point of the NLP and the law used where the
+    NLP cannot do better (IPOPT fails, or its law is slower or over a limit)."""
+    from .jerk_fir import _solve_span as fir_solve
+
+    local = replace(ctx, options={"grid_dt": _FIR_GRID_DT}, info={"warnings": []})
+    law = fir_solve(local, span)
+    ctx.info.setdefault("warnings", []).extend(local.info["warnings"])
+    return law
 
 
-def _solve_grid(ctx: Context, grid: AxisGrid, mids: AxisGrid, scale) -> SpanLaw:
-    (sd0, sdd0, u0, h0), warm = _warm_start(ctx, grid, mids, scale)
+def _solve_grid(ctx: Context, grid: AxisGrid, mids: AxisGrid, scale,
+                first: SpanLaw) -> SpanLaw | None:
+    """The NLP over the whole span in windows from the start point ``first``; None when IPOPT
+    fails on a window."""
+    sd0, sdd0, u0, h0 = _state_on_grid(first, grid.s)
     n = grid.s.size - 1
     window = int(ctx.options.get("window", 200))
-    keep = max(window * 2 // 3, 1)
+    keep = _kept(window)
     sd, sdd, u, h = sd0.copy(), sdd0.copy(), u0.copy(), h0.copy()
     start = 0
     solver_time = 0.0
@@ -233,11 +256,9 @@ def _solve_grid(ctx: Context, grid: AxisGrid, mids: AxisGrid, scale) -> SpanLaw:
         if sol is None and not last:  # the start point's state out of reach: stop there
             sol = _nlp(ctx, grid, mids, scale, start, stop, (sd[start], sdd[start]), None, guess)
         solver_time += time.perf_counter() - t0
-        if sol is None:  # IPOPT failed on a window: the jerk-limited start point for the span
-            ctx.info.setdefault("warnings", []).append(
-                "IPOPT did not converge on a span; its jerk-limited TOPP-RA start point is used")
+        if sol is None:
             ctx.info["solver_time_s"] = ctx.info.get("solver_time_s", 0.0) + solver_time
-            return warm
+            return None
         upto = stop if last else start + keep
         k = upto - start
         sd[start:upto + 1] = sol[0][:k + 1]
@@ -377,8 +398,8 @@ def _solver(n: int, m: int, max_iter: int):
             -1.0, 1.0)
     nlp = {"x": ca.vertcat(x, y, z, w), "p": p, "f": ca.sum1(w), "g": ca.vertcat(*g)}
     opts = {"ipopt.print_level": 0, "print_time": 0, "ipopt.sb": "yes",
-            "ipopt.max_iter": max_iter, "ipopt.tol": 1e-7,
-            "ipopt.acceptable_tol": 1e-5, "ipopt.acceptable_iter": 5,
+            "ipopt.max_iter": max_iter, "ipopt.tol": _TOL[0],
+            "ipopt.acceptable_tol": _TOL[1], "ipopt.acceptable_iter": _TOL[2],
             # the start point is feasible and close: begin with a small barrier there (measured
             # on CAM polylines: about 30 % fewer iterations than adaptive mu from scratch)
             "ipopt.mu_strategy": "monotone", "ipopt.mu_init": 1e-3,
