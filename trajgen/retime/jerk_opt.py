@@ -61,7 +61,7 @@ def retime_jerk_optimal(path, machine, period: float, **options):
 def _solve_span(ctx: Context, span: Span) -> SpanLaw:
     dt = ctx.options.get("grid_dt", 0.02)
     window = int(ctx.options.get("window", 200))
-    fir = _fir_law(ctx, span)
+    fir, fir_warnings = _fir_law(ctx, span)
     s = grid_for(ctx.path, span, ctx.machine, dt=dt, drop_stubs=True)
     s = resolve_features(ctx.path, span, ctx.sampler, s, ctx.v, ctx.a, ctx.j)
     scale = np.ones((3, ctx.v.size))   # per quantity (v, a, j) and axis: limits tightened
@@ -75,13 +75,13 @@ def _solve_span(ctx: Context, span: Span) -> SpanLaw:
             local = _solve_locally(ctx, grid, mids, scale, law, added, window)
         law = local if local is not None else _solve_grid(ctx, grid, mids, scale, fir)
         if law is None:
-            return _fallback(ctx, span, fir, "IPOPT did not converge on a window")
+            return _fallback(ctx, span, (fir, fir_warnings), "IPOPT did not converge on a window")
         t, s_k, axes = sample_law(on_grid(law, ctx.period), ctx)
         worst = check_limits(axes, ctx.period, ctx.v, ctx.a, ctx.j)
         if worst is None:
             ctx.info["grid_points"] = ctx.info.get("grid_points", 0) + s.size
-            if law.duration > fir.duration:
-                return _fallback(ctx, span, fir, None)
+            if law.duration > fir.duration:   # the NLP's local optimum is the slower one
+                return _fallback(ctx, span, (fir, fir_warnings), None)
             return law
         if rounds < _ROUNDS and s.size < 200_000:
             refined = _refine(s, s_k, axes, ctx)
@@ -100,14 +100,18 @@ def _solve_span(ctx: Context, span: Span) -> SpanLaw:
     except LimitError:
         slowed = None
     if slowed is None or slowed.duration > fir.duration:
-        return _fallback(ctx, span, fir, "its law stays over a limit after refinement")
+        return _fallback(ctx, span, (fir, fir_warnings),
+                         "its law stays over a limit after refinement")
     return slowed
 
 
-def _fallback(ctx: Context, span: Span, fir: SpanLaw, why: str | None) -> SpanLaw:
-    """The span's jerk-fir law instead of the NLP's (``why`` it failed, or None: the NLP's
-    law is slower), counted in the info and, on a failure, a warning naming the line."""
+def _fallback(ctx: Context, span: Span, fir: tuple, why: str | None) -> SpanLaw:
+    """The span's jerk-fir law ``fir`` (law, its warnings) instead of the NLP's (``why`` the
+    NLP failed, or None: its law is slower), counted in the info (``fir_spans``) and, on a
+    failure, a warning naming the line."""
+    fir, warnings = fir
     ctx.info["fir_spans"] = ctx.info.get("fir_spans", 0) + 1
+    ctx.info.setdefault("warnings", []).extend(warnings)
     if why is not None:
         ctx.info.setdefault("warnings", []).append(
             f"line {ctx.path.line[span.first]}: jerk-optimal: {why}; the span's jerk-fir law "
@@ -221,16 +225,15 @@ def _padded(s: np.ndarray, window: int) -> np.ndarray:
     return s
 
 
-def _fir_law(ctx: Context, span: Span) -> SpanLaw:
+def _fir_law(ctx: Context, span: Span) -> tuple[SpanLaw, list]:
     """The span's ``jerk-fir`` law (TOPP-RA, a moving average, local slowing; every axis's v,
-    a and j kept at the servo period): the start point of the NLP and the law used where the
-    NLP cannot do better (IPOPT fails, or its law is slower or over a limit)."""
+    a and j kept at the servo period) and its warnings: the start point of the NLP and the law
+    used where the NLP cannot do better (IPOPT fails, or its law is slower or over a limit)."""
     from .jerk_fir import _solve_span as fir_solve
 
-    local = replace(ctx, options={"grid_dt": _FIR_GRID_DT}, info={"warnings": []})
-    law = fir_solve(local, span)
-    ctx.info.setdefault("warnings", []).extend(local.info["warnings"])
-    return law
+    local = replace(ctx, options={"grid_dt": _FIR_GRID_DT}, info={"warnings": []},
+                    method="jerk-fir")
+    return fir_solve(local, span), local.info["warnings"]
 
 
 def _solve_grid(ctx: Context, grid: AxisGrid, mids: AxisGrid, scale,
