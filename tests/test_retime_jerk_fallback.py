@@ -35,8 +35,8 @@ def converted(method: str, **options):
 
 
 def test_a_window_ipopt_cannot_solve_gives_the_jerk_fir_law(tmp_path):
-    # one IPOPT iteration per window converges nowhere: every feed span takes its jerk-fir law,
-    # says so with its line, and keeps every limit
+    # one IPOPT iteration per window converges nowhere: every feed span (and every stretch
+    # of a long one) takes its jerk-fir law, says so with its line, and keeps every limit
     r = converted("jerk-optimal", max_iter=1)
     info = r.time_law.info
     assert info["fir_spans"] >= 1
@@ -54,6 +54,10 @@ def test_never_slower_than_jerk_fir_nor_faster_than_toppra(tmp_path):
     assert t_toppra <= t_opt * 1.0001          # TOPP-RA's v/a-only time is a lower bound
     assert t_opt <= t_fir + 1e-9               # the start point is never given away
     assert t_opt < t_fir * 0.995, (t_opt, t_fir)   # and the NLP does better here
+    # the span is long: the NLP solved only the stretches where jerk-fir loses time, the law
+    # joined to jerk-fir's at their ends (a joint off by a hair would show as jerk below)
+    share = converted("jerk-optimal").time_law.info["nlp_share"]
+    assert 0 < max(share) < 1, share
     oracles.assert_within_limits(converted("jerk-optimal").write(tmp_path / "opt.csv"),
                                  MACHINE)
 

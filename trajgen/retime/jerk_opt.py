@@ -43,6 +43,7 @@ from .core import (Context, SpanLaw, check_limits, on_grid, run_method, sample_l
                    slowed_within)
 from .geometry import AxisGrid, axis_grid, grid_for, resolve_features
 from .spans import Span
+from .toppra_ import toppra_velocity, velocity_law
 
 __all__ = ["retime_jerk_optimal"]
 
@@ -50,6 +51,7 @@ _ROUNDS = 6
 _TIGHT = 0.985        # solve a hair inside the limits: the check allows 1 % over
 _OVERLAP = 1 / 3      # of a window, solved again by the next one
 _TOL = (1e-7, 1e-5, 5)  # IPOPT's tol, acceptable_tol, acceptable_iter
+_PAYS = 0.02          # where jerk-fir is within 2 % of TOPP-RA's v/a-only time, it is kept
 _FIR_GRID_DT = 0.002  # the start point's grid step (jerk-fir's default), s of motion
 
 
@@ -66,23 +68,30 @@ def _solve_span(ctx: Context, span: Span) -> SpanLaw:
     s = resolve_features(ctx.path, span, ctx.sampler, s, ctx.v, ctx.a, ctx.j)
     scale = np.ones((3, ctx.v.size))   # per quantity (v, a, j) and axis: limits tightened
     law, added = None, None
+    splice = True       # first the NLP only where it pays (jerk-fir elsewhere), then all of it
     for rounds in range(_ROUNDS + 3):
         s = _padded(s, window)
         grid = _with_left(axis_grid(ctx.path, span, ctx.sampler, s), ctx, span)
         mids = axis_grid(ctx.path, span, ctx.sampler, 0.5 * (s[:-1] + s[1:]))
-        local = None
-        if law is not None and added is not None and s.size - 1 > window:
-            local = _solve_locally(ctx, grid, mids, scale, law, added, window)
-        law = local if local is not None else _solve_grid(ctx, grid, mids, scale, fir)
+        new = _solve_where_it_pays(ctx, grid, mids, scale, fir) if splice else None
+        splice = new is not None
+        if new is None and law is not None and added is not None and s.size - 1 > window:
+            new = _solve_locally(ctx, grid, mids, scale, law, added, window)
+        law = new if new is not None else _solve_grid(ctx, grid, mids, scale, fir)
         if law is None:
             return _fallback(ctx, span, (fir, fir_warnings), "IPOPT did not converge on a window")
         t, s_k, axes = sample_law(on_grid(law, ctx.period), ctx)
         worst = check_limits(axes, ctx.period, ctx.v, ctx.a, ctx.j)
         if worst is None:
             ctx.info["grid_points"] = ctx.info.get("grid_points", 0) + s.size
-            if law.duration > fir.duration:   # the NLP's local optimum is the slower one
+            if law is fir or law.duration >= fir.duration:  # the NLP does not do better
                 return _fallback(ctx, span, (fir, fir_warnings), None)
+            if splice:                 # stretches of the law are jerk-fir's: so its warnings
+                ctx.info.setdefault("warnings", []).extend(fir_warnings)
             return law
+        if splice:         # the whole span by the NLP from now on, on the same grid
+            splice, added = False, None
+            continue
         if rounds < _ROUNDS and s.size < 200_000:
             refined = _refine(s, s_k, axes, ctx)
             added = np.setdiff1d(refined, s)
@@ -117,6 +126,144 @@ def _fallback(ctx: Context, span: Span, fir: tuple, why: str | None) -> SpanLaw:
             f"line {ctx.path.line[span.first]}: jerk-optimal: {why}; the span's jerk-fir law "
             f"is used (every limit kept, a longer cycle)")
     return fir
+
+
+def _solve_where_it_pays(ctx: Context, grid: AxisGrid, mids: AxisGrid, scale,
+                         fir: SpanLaw) -> SpanLaw | None:
+    """The NLP only on the stretches of a long span where the jerk-fir law ``fir`` loses more
+    than ``_PAYS`` of TOPP-RA's v/a-only time (a lower bound of every jerk-limited law), from
+    and to the state ``fir`` has there, exactly; ``fir`` itself elsewhere. None when the
+    stretches cover most of the span (the whole span is solved then) or the span is short."""
+    n = grid.s.size - 1
+    window = int(ctx.options.get("window", 200))
+    if n <= 3 * window:
+        return None
+    sd0, sdd0, u0, h0 = _state_on_grid(fir, grid.s)
+    bound = np.diff(velocity_law(grid.s, toppra_velocity(grid, ctx.v, ctx.a)).knots)
+    # the time fir loses over about a third of a window around each interval
+    width = max(window // 3, 1)
+    kernel = np.ones(width)
+    lost = np.convolve(h0 - bound, kernel, mode="same")
+    pays = np.flatnonzero(lost > _PAYS * np.convolve(bound, kernel, mode="same"))
+    if pays.size == 0:
+        return fir
+    margin = window // 6
+    gaps = np.flatnonzero(np.diff(pays) > 2 * margin + width)
+    stretches = []
+    for cluster in np.split(pays, gaps + 1):
+        lo = max(int(cluster[0]) - margin, 0)
+        hi = min(int(cluster[-1]) + 1 + margin, n)
+        if hi - lo < window:                     # one window (one solver for all of them)
+            lo = int(np.clip((lo + hi) // 2 - window // 2, 0, n - window))
+            hi = lo + window
+        if stretches and lo <= stretches[-1][1] + margin:
+            stretches[-1] = (stretches[-1][0], max(hi, stretches[-1][1]))
+        else:
+            stretches.append((lo, hi))
+    if sum(hi - lo for lo, hi in stretches) > 0.7 * n:
+        return None
+    keep = _kept(window)
+    pieces, at_time = [], 0.0
+    start_time = time.perf_counter()
+    try:
+        for lo, hi in stretches:
+            t_lo = _time_at(fir, grid.s[lo]) if lo > 0 else 0.0
+            t_hi = _time_at(fir, grid.s[hi]) if hi < n else fir.duration
+            _, v_lo, a_lo = fir.evaluate(np.array([t_lo]))
+            _, v_hi, a_hi = fir.evaluate(np.array([t_hi]))
+            state = _chain(ctx, grid, mids, scale, (sd0, sdd0, u0, h0), lo, hi, window, keep,
+                           (float(v_lo[0]), float(a_lo[0])) if lo > 0 else (0.0, 0.0),
+                           (float(v_hi[0]), float(a_hi[0])) if hi < n else None)
+            if state is None:                    # this stretch keeps its jerk-fir law
+                seg = ctx.path.segment_of(np.array([grid.s[lo]]))[0]
+                ctx.info["fir_stretches"] = ctx.info.get("fir_stretches", 0) + 1
+                ctx.info.setdefault("warnings", []).append(
+                    f"line {ctx.path.line[seg]}: jerk-optimal: IPOPT did not converge on a "
+                    f"window; the jerk-fir law is used on that stretch (every limit kept, a "
+                    f"longer cycle)")
+                continue
+            pieces.append(_cut(fir, at_time, t_lo))
+            pieces.append(_law_from_state(grid.s[lo:hi + 1], *state))
+            at_time = t_hi
+    finally:
+        ctx.info["solver_time_s"] = ctx.info.get("solver_time_s", 0.0) + \
+            time.perf_counter() - start_time
+    pieces.append(_cut(fir, at_time, fir.duration))
+    ctx.info["nlp_share"] = ctx.info.get("nlp_share", []) + [
+        sum(hi - lo for lo, hi in stretches) / n]
+    return _joined(pieces)
+
+
+def _chain(ctx, grid, mids, scale, guess, lo, hi, window, keep, start, end):
+    """The NLP on intervals lo .. hi-1 in windows of ``window`` intervals, from the state
+    ``start`` (sd, sdd) to exactly ``end`` (None: at rest); the state arrays (sd, sdd, u, h)
+    over lo .. hi, or None when a window fails."""
+    sd0, sdd0, u0, h0 = guess
+    sd, sdd = sd0[lo:hi + 1].copy(), sdd0[lo:hi + 1].copy()
+    u, h = u0[lo:hi].copy(), h0[lo:hi].copy()
+    sd[0], sdd[0] = start
+    a = lo
+    while True:
+        final = a + window >= hi
+        if final:
+            a = hi - window
+        b = a + window
+        i = a - lo
+        sol = _nlp(ctx, grid, mids, scale, a, b, (sd[i], sdd[i]),
+                   end if final else (sd0[b], sdd0[b]),
+                   (sd0[a:b + 1], sdd0[a:b + 1], u0[a:b], h0[a:b]),
+                   exact_end=final and end is not None)
+        if sol is None:
+            return None
+        upto = window if final else keep
+        sd[i:i + upto + 1], sdd[i:i + upto + 1] = sol[0][:upto + 1], sol[1][:upto + 1]
+        u[i:i + upto], h[i:i + upto] = sol[2][:upto], sol[3][:upto]
+        if final:
+            return sd, sdd, u, h
+        a += keep
+
+
+def _time_at(law: SpanLaw, s: float) -> float:
+    """The time at which ``law`` reaches the path position ``s`` (bisection in its piece)."""
+    s_k, _, _ = law.evaluate(law.knots)
+    i = int(np.clip(np.searchsorted(s_k, s, side="right") - 1, 0, law.coeffs.shape[0] - 1))
+    c = law.coeffs[i]
+    lo, hi = 0.0, float(law.knots[i + 1] - law.knots[i])
+    for _ in range(64):
+        mid = 0.5 * (lo + hi)
+        if c[0] + mid * (c[1] + mid * (c[2] + mid * c[3])) < s:
+            lo = mid
+        else:
+            hi = mid
+    return float(law.knots[i]) + 0.5 * (lo + hi)
+
+
+def _cut(law: SpanLaw, t0: float, t1: float) -> SpanLaw:
+    """``law`` between the times ``t0`` and ``t1``, its local time from 0 at ``t0``."""
+    K, C = law.knots, law.coeffs
+    if t1 <= t0:
+        return SpanLaw(np.array([0.0]), np.zeros((0, 4)))
+    i0 = int(np.clip(np.searchsorted(K, t0, side="right") - 1, 0, C.shape[0] - 1))
+    i1 = int(np.clip(np.searchsorted(K, t1, side="left") - 1, i0, C.shape[0] - 1))
+    knots = np.concatenate(([t0], K[i0 + 1:i1 + 1], [t1])) - t0
+    coeffs = C[i0:i1 + 1].copy()
+    tau = t0 - K[i0]                        # the first piece re-expanded about t0
+    c0, c1, c2, c3 = coeffs[0]
+    coeffs[0] = (c0 + tau * (c1 + tau * (c2 + tau * c3)), c1 + tau * (2 * c2 + 3 * tau * c3),
+                 c2 + 3 * tau * c3, c3)
+    return SpanLaw(knots, coeffs)
+
+
+def _joined(pieces) -> SpanLaw:
+    """Span laws one after the other in time."""
+    knots, coeffs, clock = [np.array([0.0])], [], 0.0
+    for p in pieces:
+        if p.coeffs.shape[0] == 0:
+            continue
+        knots.append(clock + p.knots[1:])
+        coeffs.append(p.coeffs)
+        clock += p.duration
+    return SpanLaw(np.concatenate(knots), np.vstack(coeffs))
 
 
 def _solve_locally(ctx, grid, mids, scale, law, added, window):
