@@ -29,7 +29,19 @@ starts from the state the previous one reached and ends no faster than the start
 when that cannot be reached), and only its first two thirds are kept, so the cost grows
 linearly with the program and the problem in memory stays the same size. The result is sampled at the servo period and checked; grid
 intervals near a sample over a limit by more than 1 % are split and the span solved again.
-"""
+
+Where it pays, and a law that never fails: every span also gets its ``jerk-fir`` law
+(:mod:`trajgen.retime.jerk_fir`: TOPP-RA, a moving average and local slowing, every limit kept
+at the servo period). On a span longer than three windows the NLP is solved only on the
+stretches where that law loses more than 2 % of TOPP-RA's velocity/acceleration-only time (a
+lower bound of every jerk-limited law; summed over a third of a window around each interval),
+each from and to the state the jerk-fir law has at its ends, exactly, and joined to it in time
+(the Heatsink_Bottom program: 185 IPOPT windows instead of 843, cycle +0.14 %); where the
+stretches cover most of the span, all of it is solved. The jerk-fir law is the span's answer
+wherever the NLP cannot do better: IPOPT does not converge on a window (a warning names the
+line; on a stretch, that stretch keeps it), the law stays over a limit after refinement, or
+the NLP's local optimum is not faster. ``info["fir_spans"]`` counts those spans,
+``info["nlp_share"]`` the share of each long span the NLP solved."""
 
 from __future__ import annotations
 
@@ -39,9 +51,10 @@ from dataclasses import replace
 import numpy as np
 
 from ..errors import LimitError
-from .core import (Context, SpanLaw, check_limits, on_grid, run_method, sample_law,
-                   slowed_within)
+from .core import (Context, SpanLaw, check_duration, check_limits, on_grid, run_method,
+                   sample_law, slowed_within)
 from .geometry import AxisGrid, axis_grid, grid_for, resolve_features
+from .sato import moving_average_law
 from .spans import Span
 from .toppra_ import toppra_velocity, velocity_law
 
@@ -77,7 +90,7 @@ def _solve_span(ctx: Context, span: Span) -> SpanLaw:
         splice = new is not None
         if new is None and law is not None and added is not None and s.size - 1 > window:
             new = _solve_locally(ctx, grid, mids, scale, law, added, window)
-        law = new if new is not None else _solve_grid(ctx, grid, mids, scale, fir)
+        law = new if new is not None else _solve_grid(ctx, grid, mids, scale)
         if law is None:
             return _fallback(ctx, span, (fir, fir_warnings), "IPOPT did not converge on a window")
         t, s_k, axes = sample_law(on_grid(law, ctx.period), ctx)
@@ -374,8 +387,9 @@ def _padded(s: np.ndarray, window: int) -> np.ndarray:
 
 def _fir_law(ctx: Context, span: Span) -> tuple[SpanLaw, list]:
     """The span's ``jerk-fir`` law (TOPP-RA, a moving average, local slowing; every axis's v,
-    a and j kept at the servo period) and its warnings: the start point of the NLP and the law
-    used where the NLP cannot do better (IPOPT fails, or its law is slower or over a limit)."""
+    a and j kept at the servo period) and its warnings: the law of the stretches where the NLP
+    does not pay, and of the span where the NLP cannot do better (IPOPT fails, or its law is
+    slower or over a limit)."""
     from .jerk_fir import _solve_span as fir_solve
 
     local = replace(ctx, options={"grid_dt": _FIR_GRID_DT}, info={"warnings": []},
@@ -383,11 +397,34 @@ def _fir_law(ctx: Context, span: Span) -> tuple[SpanLaw, list]:
     return fir_solve(local, span), local.info["warnings"]
 
 
-def _solve_grid(ctx: Context, grid: AxisGrid, mids: AxisGrid, scale,
-                first: SpanLaw) -> SpanLaw | None:
-    """The NLP over the whole span in windows from the start point ``first``; None when IPOPT
-    fails on a window."""
-    sd0, sdd0, u0, h0 = _state_on_grid(first, grid.s)
+def _warm_start(ctx: Context, grid: AxisGrid, mids: AxisGrid, scale):
+    """Jerk-limited start point: TOPP-RA under the speed each axis's jerk allows where the
+    path's third derivative alone asks for it (``|q'''| sd^3 <= j``), then a moving average
+    over 2 a / j. Without that bound the start point runs a rotary axis through a blend at a
+    speed its jerk cannot reach: the windows after it start infeasible."""
+    j_lim = ctx.j * scale[2] * _TIGHT
+    q3 = np.maximum(np.abs(grid.q3), np.abs(grid.left[2]) if grid.left is not None else 0.0)
+    q3[:-1] = np.maximum(q3[:-1], np.abs(mids.q3))
+    q3[1:] = np.maximum(q3[1:], np.abs(mids.q3))
+    with np.errstate(divide="ignore"):
+        jerk_speed = np.min(np.cbrt(j_lim[None, :] / q3), axis=1, initial=np.inf)
+    capped = replace(grid, sdot_max=np.minimum(grid.sdot_max, jerk_speed))
+    sd = toppra_velocity(capped, ctx.v * scale[0] * _TIGHT, ctx.a * scale[1] * _TIGHT)
+    law = velocity_law(grid.s, sd)
+    check_duration(law.duration, ctx)
+    moving = np.flatnonzero(np.abs(grid.q1).max(axis=0) > 0)
+    tau = float(np.max(2 * ctx.a[moving] / ctx.j[moving])) if moving.size else ctx.period
+    smooth = moving_average_law(law, ctx.period, tau)
+    # the smoothed law's time, velocity and acceleration at the grid points (measured on the
+    # X-C circle: IPOPT from here ends at 22.45 s, from the jerk-fir law at 22.83 s)
+    return _state_on_grid(smooth, grid.s)
+
+
+
+def _solve_grid(ctx: Context, grid: AxisGrid, mids: AxisGrid, scale) -> SpanLaw | None:
+    """The NLP over the whole span in windows from :func:`_warm_start`; None when IPOPT fails
+    on a window."""
+    sd0, sdd0, u0, h0 = _warm_start(ctx, grid, mids, scale)
     n = grid.s.size - 1
     window = int(ctx.options.get("window", 200))
     keep = _kept(window)
