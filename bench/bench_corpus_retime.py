@@ -1,7 +1,7 @@
 """Retiming the real programs of the corpus: program x method, each run in its own subprocess.
 
 Run: ``python bench/bench_corpus_retime.py [--corpus DIR] [--timeout 120] [--methods ...]
-[--only SUBSTRING]``. Every program of the corpus that parses is converted
+[--only SUBSTRING] [--json ROWS] [--summary-of ROWS]``. Every program of the corpus that parses is converted
 (``trajgen.convert``, default options of the main job, nothing written) on a machine whose
 axes and strokes fit it: XYZ and XYZC on ``vmc_xyc``, A / AC on ``trt_ac``, B / BC on
 ``trt_bc``. Each (program, method) runs in a subprocess with a wall-clock budget, so one slow
@@ -14,7 +14,10 @@ finite differences of the sampled commands at the servo period (the limits each 
 promises: toppra v, a of every axis; sato v, a, j of C; the jerk-limited ones v, a, j of every
 axis; a sample counts when it exceeds a limit by more than the project's 1 % margin).
 
-The corpus is read in place (never copied). The machine is shared: wall times are noisy and
+The summary gives per method the programs converted, those with zero violations, the
+written samples per wall second over them, and the median and largest ratio of its cycle time
+to TOPP-RA's and to sato's on the programs both converted (``--summary-of`` prints it again
+from an earlier run's ``--json`` rows). The corpus is read in place (never copied). The machine is shared: wall times are noisy and
 the ratios between methods of one run are what to compare.
 """
 
@@ -166,9 +169,16 @@ def main() -> None:
     ap.add_argument("--only", default="")
     ap.add_argument("--max-samples", type=int, default=500_000_000)
     ap.add_argument("--json", type=Path, help="also write the rows as JSON lines here")
+    ap.add_argument("--summary-of", type=Path,
+                    help="only print the summary of the rows of an earlier run's --json")
     args = ap.parse_args()
+    if args.summary_of:
+        rows = [json.loads(x) for x in args.summary_of.read_text().splitlines() if x.strip()]
+        summarise(rows, list(dict.fromkeys(r["method"] for r in rows)))
+        return
     print(f"corpus {args.corpus}; timeout {args.timeout:g} s per run; 1 ms servo period; "
-          f"violations: samples over a promised limit by > {100 * (MARGIN - 1):g} %")
+          f"violations: samples over a promised limit by > {100 * (MARGIN - 1):g} %; load "
+          f"average {os.getloadavg()[0]:.2f} (1 min)")
     rows = []
     hdr = (f"{'program':38s} {'machine':8s} {'moves':>7s} {'method':13s} {'result':10s} "
            f"{'wall s':>8s} {'samples':>10s} {'smp/s':>9s} {'x RT':>6s} {'cycle s':>9s} "
@@ -212,13 +222,34 @@ def main() -> None:
     if args.json:
         args.json.write_text("".join(json.dumps(r) + "\n" for r in rows))
     print()
-    for method in args.methods:
+    summarise(rows, args.methods)
+
+
+def summarise(rows: list[dict], methods: list[str]) -> None:
+    """Per method: converted, clean, samples per wall second over the converted programs, and
+    the distribution of its cycle time over each peer's on the programs both converted."""
+    import numpy as np
+
+    print(f"load average {os.getloadavg()[0]:.2f} (1 min) at the end of the run")
+    cycle = {(r["program"], r["method"]): r["cycle_s"] for r in rows if r["result"] == "ok"}
+    for method in methods:
         mine = [r for r in rows if r["method"] == method]
         ok = [r for r in mine if r["result"] == "ok"]
         clean = [r for r in ok if r["violations"] == 0]
-        print(f"{method:13s}: {len(ok)}/{len(mine)} converted, {len(clean)} with zero "
-              f"violations, {sum(r['samples'] for r in ok):,} samples in "
-              f"{sum(r['wall_s'] for r in ok):.1f} s")
+        wall = sum(r["wall_s"] for r in ok)
+        samples = sum(r["samples"] for r in ok)
+        line = (f"{method:13s}: {len(ok)}/{len(mine)} converted, {len(clean)} with zero "
+                f"violations, {samples:,} samples in {wall:.1f} s "
+                f"({samples / wall if wall else 0:,.0f} samples/s)")
+        for peer in ("toppra", "sato"):
+            if peer == method or peer not in methods:
+                continue
+            ratios = [cycle[(r["program"], method)] / cycle[(r["program"], peer)]
+                      for r in ok if (r["program"], peer) in cycle]
+            if ratios:
+                line += (f"; cycle / {peer} median {np.median(ratios):.3f} max "
+                         f"{np.max(ratios):.3f} (n {len(ratios)})")
+        print(line)
 
 
 if __name__ == "__main__":
