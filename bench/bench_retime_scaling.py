@@ -4,7 +4,8 @@ Run: ``python bench/bench_retime_scaling.py [--moves 5000 20000] [--methods ...]
 size and method it converts the program on ``vmc_xyc`` (default blending, nothing written)
 and prints the wall time, the written samples per wall second, that figure over real time at
 1 ms ("x RT"; targets: jerk-limited >= 20, toppra and sato >= 100), the cycle time over
-TOPP-RA's of the same run, and the violations of the promised limits by differences. The last
+TOPP-RA's of the same run, and the violations of the promised limits by differences (every
+method's file is written although it leaves a limit it does not promise: toppra's jerk). The last
 column is the wall time over the smallest size's, over the ratio of sizes: 1.0 is linear.
 """
 
@@ -34,7 +35,8 @@ def main() -> None:
     v, a, j = machine.limit_arrays()
     first = {}
     for method in args.methods:     # imports and numba's compile (cached) out of the timing
-        trajgen.convert("G21 G90 G1 X1 Y1 F600\nX2 Y1.5\nM2", machine, retime=method)
+        trajgen.convert("G21 G90 G1 X1 Y1 F600\nX2 Y1.5\nM2", machine, retime=method,
+                        allow_limit_exceed=True)   # toppra leaves the jerk (not promised)
     print(f"{'moves':>7s} {'method':10s} {'wall s':>8s} {'samples':>9s} {'smp/s':>8s} "
           f"{'x RT':>6s} {'/toppra':>7s} {'viol':>5s} {'linear':>6s}")
     for n in args.moves:
@@ -42,7 +44,7 @@ def main() -> None:
         bound = None
         for method in ["toppra"] + [m for m in args.methods if m != "toppra"]:
             t0 = time.perf_counter()
-            r = trajgen.convert(text, machine, retime=method)
+            r = trajgen.convert(text, machine, retime=method, allow_limit_exceed=True)
             values = r.trajectory.values
             wall = time.perf_counter() - t0
             axes, orders = promised_limits(method, machine)
