@@ -29,7 +29,19 @@ starts from the state the previous one reached and ends no faster than the start
 when that cannot be reached), and only its first two thirds are kept, so the cost grows
 linearly with the program and the problem in memory stays the same size. The result is sampled at the servo period and checked; grid
 intervals near a sample over a limit by more than 1 % are split and the span solved again.
-"""
+
+Where it pays, and a law that never fails: every span also gets its ``jerk-fir`` law
+(:mod:`trajgen.retime.jerk_fir`: TOPP-RA, a moving average and local slowing, every limit kept
+at the servo period). On a span longer than three windows the NLP is solved only on the
+stretches where that law loses more than 2 % of TOPP-RA's velocity/acceleration-only time (a
+lower bound of every jerk-limited law; summed over a third of a window around each interval),
+each from and to the state the jerk-fir law has at its ends, exactly, and joined to it in time
+(the Heatsink_Bottom program: 185 IPOPT windows instead of 843, cycle +0.14 %); where the
+stretches cover most of the span, all of it is solved. The jerk-fir law is the span's answer
+wherever the NLP cannot do better: IPOPT does not converge on a window (a warning names the
+line; on a stretch, that stretch keeps it), the law stays over a limit after refinement, or
+the NLP's local optimum is not faster. ``info["fir_spans"]`` counts those spans,
+``info["nlp_share"]`` the share of each long span the NLP solved."""
 
 from __future__ import annotations
 
@@ -38,6 +50,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from ..errors import LimitError
 from .core import (Context, SpanLaw, check_duration, check_limits, on_grid, run_method,
                    sample_law, slowed_within)
 from .geometry import AxisGrid, axis_grid, grid_for, resolve_features
@@ -49,6 +62,10 @@ __all__ = ["retime_jerk_optimal"]
 
 _ROUNDS = 6
 _TIGHT = 0.985        # solve a hair inside the limits: the check allows 1 % over
+_OVERLAP = 1 / 3      # of a window, solved again by the next one
+_TOL = (1e-7, 1e-5, 5)  # IPOPT's tol, acceptable_tol, acceptable_iter
+_PAYS = 0.02          # where jerk-fir is within 2 % of TOPP-RA's v/a-only time, it is kept
+_FIR_GRID_DT = 0.002  # the start point's grid step (jerk-fir's default), s of motion
 
 
 def retime_jerk_optimal(path, machine, period: float, **options):
@@ -59,23 +76,35 @@ def retime_jerk_optimal(path, machine, period: float, **options):
 def _solve_span(ctx: Context, span: Span) -> SpanLaw:
     dt = ctx.options.get("grid_dt", 0.02)
     window = int(ctx.options.get("window", 200))
+    fir, fir_warnings = _fir_law(ctx, span)
     s = grid_for(ctx.path, span, ctx.machine, dt=dt, drop_stubs=True)
     s = resolve_features(ctx.path, span, ctx.sampler, s, ctx.v, ctx.a, ctx.j)
     scale = np.ones((3, ctx.v.size))   # per quantity (v, a, j) and axis: limits tightened
     law, added = None, None
+    splice = True       # first the NLP only where it pays (jerk-fir elsewhere), then all of it
     for rounds in range(_ROUNDS + 3):
         s = _padded(s, window)
         grid = _with_left(axis_grid(ctx.path, span, ctx.sampler, s), ctx, span)
         mids = axis_grid(ctx.path, span, ctx.sampler, 0.5 * (s[:-1] + s[1:]))
-        local = None
-        if law is not None and added is not None and s.size - 1 > window:
-            local = _solve_locally(ctx, grid, mids, scale, law, added, window)
-        law = local if local is not None else _solve_grid(ctx, grid, mids, scale)
+        new = _solve_where_it_pays(ctx, grid, mids, scale, fir) if splice else None
+        splice = new is not None
+        if new is None and law is not None and added is not None and s.size - 1 > window:
+            new = _solve_locally(ctx, grid, mids, scale, law, added, window)
+        law = new if new is not None else _solve_grid(ctx, grid, mids, scale)
+        if law is None:
+            return _fallback(ctx, span, (fir, fir_warnings), "IPOPT did not converge on a window")
         t, s_k, axes = sample_law(on_grid(law, ctx.period), ctx)
         worst = check_limits(axes, ctx.period, ctx.v, ctx.a, ctx.j)
         if worst is None:
             ctx.info["grid_points"] = ctx.info.get("grid_points", 0) + s.size
+            if law is fir or law.duration >= fir.duration:  # the NLP does not do better
+                return _fallback(ctx, span, (fir, fir_warnings), None)
+            if splice:                 # stretches of the law are jerk-fir's: so its warnings
+                ctx.info.setdefault("warnings", []).extend(fir_warnings)
             return law
+        if splice:         # the whole span by the NLP from now on, on the same grid
+            splice, added = False, None
+            continue
         if rounds < _ROUNDS and s.size < 200_000:
             refined = _refine(s, s_k, axes, ctx)
             added = np.setdiff1d(refined, s)
@@ -85,9 +114,169 @@ def _solve_span(ctx: Context, span: Span) -> SpanLaw:
             # it exceeds, and solve the whole span again
             scale[worst[3] - 1, worst[1]] /= worst[0] * 1.005
             added = None
-    # refinement and tightening could not: the same law slowed uniformly until it keeps them
+    # refinement and tightening could not: the same law slowed uniformly until it keeps them,
+    # or the start point where that is shorter
     ctx.info["grid_points"] = ctx.info.get("grid_points", 0) + s.size
-    return slowed_within(ctx, law, worst, line=ctx.path.line[span.first])
+    try:
+        slowed = slowed_within(ctx, law, worst, line=ctx.path.line[span.first])
+    except LimitError:
+        slowed = None
+    if slowed is None or slowed.duration > fir.duration:
+        return _fallback(ctx, span, (fir, fir_warnings),
+                         "its law stays over a limit after refinement")
+    return slowed
+
+
+def _fallback(ctx: Context, span: Span, fir: tuple, why: str | None) -> SpanLaw:
+    """The span's jerk-fir law ``fir`` (law, its warnings) instead of the NLP's (``why`` the
+    NLP failed, or None: its law is slower), counted in the info (``fir_spans``) and, on a
+    failure, a warning naming the line."""
+    fir, warnings = fir
+    ctx.info["fir_spans"] = ctx.info.get("fir_spans", 0) + 1
+    ctx.info.setdefault("warnings", []).extend(warnings)
+    if why is not None:
+        ctx.info.setdefault("warnings", []).append(
+            f"line {ctx.path.line[span.first]}: jerk-optimal: {why}; the span's jerk-fir law "
+            f"is used (every limit kept, a longer cycle)")
+    return fir
+
+
+def _solve_where_it_pays(ctx: Context, grid: AxisGrid, mids: AxisGrid, scale,
+                         fir: SpanLaw) -> SpanLaw | None:
+    """The NLP only on the stretches of a long span where the jerk-fir law ``fir`` loses more
+    than ``_PAYS`` of TOPP-RA's v/a-only time (a lower bound of every jerk-limited law), from
+    and to the state ``fir`` has there, exactly; ``fir`` itself elsewhere. None when the
+    stretches cover most of the span (the whole span is solved then) or the span is short."""
+    n = grid.s.size - 1
+    window = int(ctx.options.get("window", 200))
+    if n <= 3 * window:
+        return None
+    sd0, sdd0, u0, h0 = _state_on_grid(fir, grid.s)
+    bound = np.diff(velocity_law(grid.s, toppra_velocity(grid, ctx.v, ctx.a)).knots)
+    # the time fir loses over about a third of a window around each interval
+    width = max(window // 3, 1)
+    kernel = np.ones(width)
+    lost = np.convolve(h0 - bound, kernel, mode="same")
+    pays = np.flatnonzero(lost > _PAYS * np.convolve(bound, kernel, mode="same"))
+    if pays.size == 0:
+        return fir
+    margin = window // 6
+    gaps = np.flatnonzero(np.diff(pays) > 2 * margin + width)
+    stretches = []
+    for cluster in np.split(pays, gaps + 1):
+        lo = max(int(cluster[0]) - margin, 0)
+        hi = min(int(cluster[-1]) + 1 + margin, n)
+        if hi - lo < window:                     # one window (one solver for all of them)
+            lo = int(np.clip((lo + hi) // 2 - window // 2, 0, n - window))
+            hi = lo + window
+        if stretches and lo <= stretches[-1][1] + margin:
+            stretches[-1] = (stretches[-1][0], max(hi, stretches[-1][1]))
+        else:
+            stretches.append((lo, hi))
+    if sum(hi - lo for lo, hi in stretches) > 0.7 * n:
+        return None
+    keep = _kept(window)
+    pieces, at_time = [], 0.0
+    start_time = time.perf_counter()
+    try:
+        for lo, hi in stretches:
+            t_lo = _time_at(fir, grid.s[lo]) if lo > 0 else 0.0
+            t_hi = _time_at(fir, grid.s[hi]) if hi < n else fir.duration
+            _, v_lo, a_lo = fir.evaluate(np.array([t_lo]))
+            _, v_hi, a_hi = fir.evaluate(np.array([t_hi]))
+            state = _chain(ctx, grid, mids, scale, (sd0, sdd0, u0, h0), lo, hi, window, keep,
+                           (float(v_lo[0]), float(a_lo[0])) if lo > 0 else (0.0, 0.0),
+                           (float(v_hi[0]), float(a_hi[0])) if hi < n else None)
+            if state is None:                    # this stretch keeps its jerk-fir law
+                seg = ctx.path.segment_of(np.array([grid.s[lo]]))[0]
+                ctx.info["fir_stretches"] = ctx.info.get("fir_stretches", 0) + 1
+                ctx.info.setdefault("warnings", []).append(
+                    f"line {ctx.path.line[seg]}: jerk-optimal: IPOPT did not converge on a "
+                    f"window; the jerk-fir law is used on that stretch (every limit kept, a "
+                    f"longer cycle)")
+                continue
+            pieces.append(_cut(fir, at_time, t_lo))
+            pieces.append(_law_from_state(grid.s[lo:hi + 1], *state))
+            at_time = t_hi
+    finally:
+        ctx.info["solver_time_s"] = ctx.info.get("solver_time_s", 0.0) + \
+            time.perf_counter() - start_time
+    pieces.append(_cut(fir, at_time, fir.duration))
+    ctx.info["nlp_share"] = ctx.info.get("nlp_share", []) + [
+        sum(hi - lo for lo, hi in stretches) / n]
+    return _joined(pieces)
+
+
+def _chain(ctx, grid, mids, scale, guess, lo, hi, window, keep, start, end):
+    """The NLP on intervals lo .. hi-1 in windows of ``window`` intervals, from the state
+    ``start`` (sd, sdd) to exactly ``end`` (None: at rest); the state arrays (sd, sdd, u, h)
+    over lo .. hi, or None when a window fails."""
+    sd0, sdd0, u0, h0 = guess
+    sd, sdd = sd0[lo:hi + 1].copy(), sdd0[lo:hi + 1].copy()
+    u, h = u0[lo:hi].copy(), h0[lo:hi].copy()
+    sd[0], sdd[0] = start
+    a = lo
+    while True:
+        final = a + window >= hi
+        if final:
+            a = hi - window
+        b = a + window
+        i = a - lo
+        sol = _nlp(ctx, grid, mids, scale, a, b, (sd[i], sdd[i]),
+                   end if final else (sd0[b], sdd0[b]),
+                   (sd0[a:b + 1], sdd0[a:b + 1], u0[a:b], h0[a:b]),
+                   exact_end=final and end is not None)
+        if sol is None:
+            return None
+        upto = window if final else keep
+        sd[i:i + upto + 1], sdd[i:i + upto + 1] = sol[0][:upto + 1], sol[1][:upto + 1]
+        u[i:i + upto], h[i:i + upto] = sol[2][:upto], sol[3][:upto]
+        if final:
+            return sd, sdd, u, h
+        a += keep
+
+
+def _time_at(law: SpanLaw, s: float) -> float:
+    """The time at which ``law`` reaches the path position ``s`` (bisection in its piece)."""
+    s_k, _, _ = law.evaluate(law.knots)
+    i = int(np.clip(np.searchsorted(s_k, s, side="right") - 1, 0, law.coeffs.shape[0] - 1))
+    c = law.coeffs[i]
+    lo, hi = 0.0, float(law.knots[i + 1] - law.knots[i])
+    for _ in range(64):
+        mid = 0.5 * (lo + hi)
+        if c[0] + mid * (c[1] + mid * (c[2] + mid * c[3])) < s:
+            lo = mid
+        else:
+            hi = mid
+    return float(law.knots[i]) + 0.5 * (lo + hi)
+
+
+def _cut(law: SpanLaw, t0: float, t1: float) -> SpanLaw:
+    """``law`` between the times ``t0`` and ``t1``, its local time from 0 at ``t0``."""
+    K, C = law.knots, law.coeffs
+    if t1 <= t0:
+        return SpanLaw(np.array([0.0]), np.zeros((0, 4)))
+    i0 = int(np.clip(np.searchsorted(K, t0, side="right") - 1, 0, C.shape[0] - 1))
+    i1 = int(np.clip(np.searchsorted(K, t1, side="left") - 1, i0, C.shape[0] - 1))
+    knots = np.concatenate(([t0], K[i0 + 1:i1 + 1], [t1])) - t0
+    coeffs = C[i0:i1 + 1].copy()
+    tau = t0 - K[i0]                        # the first piece re-expanded about t0
+    c0, c1, c2, c3 = coeffs[0]
+    coeffs[0] = (c0 + tau * (c1 + tau * (c2 + tau * c3)), c1 + tau * (2 * c2 + 3 * tau * c3),
+                 c2 + 3 * tau * c3, c3)
+    return SpanLaw(knots, coeffs)
+
+
+def _joined(pieces) -> SpanLaw:
+    """Span laws one after the other in time."""
+    knots, coeffs, clock = [np.array([0.0])], [], 0.0
+    for p in pieces:
+        if p.coeffs.shape[0] == 0:
+            continue
+        knots.append(clock + p.knots[1:])
+        coeffs.append(p.coeffs)
+        clock += p.duration
+    return SpanLaw(np.concatenate(knots), np.vstack(coeffs))
 
 
 def _solve_locally(ctx, grid, mids, scale, law, added, window):
@@ -100,7 +289,7 @@ def _solve_locally(ctx, grid, mids, scale, law, added, window):
     # clusters of refined intervals closer than a third of a window go into one window
     gaps = np.flatnonzero(np.diff(at) > window // 3)
     bounds = np.split(at, gaps + 1)
-    keep = max(window * 2 // 3, 1)
+    keep = _kept(window)
     start_time = time.perf_counter()
     try:
         for cluster in bounds:
@@ -132,6 +321,11 @@ def _solve_locally(ctx, grid, mids, scale, law, added, window):
         ctx.info["solver_time_s"] = ctx.info.get("solver_time_s", 0.0) + \
             time.perf_counter() - start_time
     return _law_from_state(grid.s, sd, sdd, u, h)
+
+
+def _kept(window: int) -> int:
+    """Intervals of a window kept before the next one starts."""
+    return max(window - int(round(window * _OVERLAP)), 1)
 
 
 def _state_on_grid(law: SpanLaw, s: np.ndarray):
@@ -191,6 +385,18 @@ def _padded(s: np.ndarray, window: int) -> np.ndarray:
     return s
 
 
+def _fir_law(ctx: Context, span: Span) -> tuple[SpanLaw, list]:
+    """The span's ``jerk-fir`` law (TOPP-RA, a moving average, local slowing; every axis's v,
+    a and j kept at the servo period) and its warnings: the law of the stretches where the NLP
+    does not pay, and of the span where the NLP cannot do better (IPOPT fails, or its law is
+    slower or over a limit)."""
+    from .jerk_fir import _solve_span as fir_solve
+
+    local = replace(ctx, options={"grid_dt": _FIR_GRID_DT}, info={"warnings": []},
+                    method="jerk-fir")
+    return fir_solve(local, span), local.info["warnings"]
+
+
 def _warm_start(ctx: Context, grid: AxisGrid, mids: AxisGrid, scale):
     """Jerk-limited start point: TOPP-RA under the speed each axis's jerk allows where the
     path's third derivative alone asks for it (``|q'''| sd^3 <= j``), then a moving average
@@ -209,15 +415,19 @@ def _warm_start(ctx: Context, grid: AxisGrid, mids: AxisGrid, scale):
     moving = np.flatnonzero(np.abs(grid.q1).max(axis=0) > 0)
     tau = float(np.max(2 * ctx.a[moving] / ctx.j[moving])) if moving.size else ctx.period
     smooth = moving_average_law(law, ctx.period, tau)
-    # the smoothed law's time, velocity and acceleration at the grid points
-    return _state_on_grid(smooth, grid.s), smooth
+    # the smoothed law's time, velocity and acceleration at the grid points (measured on the
+    # X-C circle: IPOPT from here ends at 22.45 s, from the jerk-fir law at 22.83 s)
+    return _state_on_grid(smooth, grid.s)
 
 
-def _solve_grid(ctx: Context, grid: AxisGrid, mids: AxisGrid, scale) -> SpanLaw:
-    (sd0, sdd0, u0, h0), warm = _warm_start(ctx, grid, mids, scale)
+
+def _solve_grid(ctx: Context, grid: AxisGrid, mids: AxisGrid, scale) -> SpanLaw | None:
+    """The NLP over the whole span in windows from :func:`_warm_start`; None when IPOPT fails
+    on a window."""
+    sd0, sdd0, u0, h0 = _warm_start(ctx, grid, mids, scale)
     n = grid.s.size - 1
     window = int(ctx.options.get("window", 200))
-    keep = max(window * 2 // 3, 1)
+    keep = _kept(window)
     sd, sdd, u, h = sd0.copy(), sdd0.copy(), u0.copy(), h0.copy()
     start = 0
     solver_time = 0.0
@@ -233,11 +443,9 @@ def _solve_grid(ctx: Context, grid: AxisGrid, mids: AxisGrid, scale) -> SpanLaw:
         if sol is None and not last:  # the start point's state out of reach: stop there
             sol = _nlp(ctx, grid, mids, scale, start, stop, (sd[start], sdd[start]), None, guess)
         solver_time += time.perf_counter() - t0
-        if sol is None:  # IPOPT failed on a window: the jerk-limited start point for the span
-            ctx.info.setdefault("warnings", []).append(
-                "IPOPT did not converge on a span; its jerk-limited TOPP-RA start point is used")
+        if sol is None:
             ctx.info["solver_time_s"] = ctx.info.get("solver_time_s", 0.0) + solver_time
-            return warm
+            return None
         upto = stop if last else start + keep
         k = upto - start
         sd[start:upto + 1] = sol[0][:k + 1]
@@ -377,8 +585,8 @@ def _solver(n: int, m: int, max_iter: int):
             -1.0, 1.0)
     nlp = {"x": ca.vertcat(x, y, z, w), "p": p, "f": ca.sum1(w), "g": ca.vertcat(*g)}
     opts = {"ipopt.print_level": 0, "print_time": 0, "ipopt.sb": "yes",
-            "ipopt.max_iter": max_iter, "ipopt.tol": 1e-7,
-            "ipopt.acceptable_tol": 1e-5, "ipopt.acceptable_iter": 5,
+            "ipopt.max_iter": max_iter, "ipopt.tol": _TOL[0],
+            "ipopt.acceptable_tol": _TOL[1], "ipopt.acceptable_iter": _TOL[2],
             # the start point is feasible and close: begin with a small barrier there (measured
             # on CAM polylines: about 30 % fewer iterations than adaptive mu from scratch)
             "ipopt.mu_strategy": "monotone", "ipopt.mu_init": 1e-3,
