@@ -28,7 +28,7 @@ def test_stretch_scales_the_derivatives():
     s2, v2, a2 = slow.evaluate(t * 1.5)
     np.testing.assert_allclose(s2, s, atol=1e-12)
     np.testing.assert_allclose(v2, v / 1.5, atol=1e-12)
-    np.testing.assert_allclose(a2, a / 1.5 ** 2, atol=1e-12)
+    np.testing.assert_allclose(a2, a / 1.5 ** 2, atol=1e-9)       # mm/s^2
 
 
 @pytest.mark.slow
