@@ -105,6 +105,10 @@ SLOW_CASES = frozenset({
     "tests/test_report.py::test_simulate_command_on_a_compensated_file_compares_too",
     "tests/test_kinematics.py::test_urdf_agrees_with_closed_forms",
     "tests/test_programs.py::test_cli_check_with_the_default_compensation_never_prints_a_traceback",
+    "tests/test_cli_ux.py::test_header_duration_and_samples_match_the_data",
+    "tests/test_cli_ux.py::test_cli_shows_the_bar_on_a_terminal_only",
+    "tests/test_options.py::test_header_round_trip_every_strategy[optimal]",
+    "tests/test_kinematics.py::test_shipped_parallel_machines_cover_their_workspace",
     "tests/test_prewarp.py::test_the_optimal_measure_is_the_simulated_contour_error"
     "[sato_xyc-sato_xc_circle]",
 })
