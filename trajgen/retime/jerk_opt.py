@@ -228,12 +228,18 @@ def _chain(ctx, grid, mids, scale, guess, lo, hi, window, keep, start, end):
                    exact_end=final and end is not None)
         if sol is None:
             return None
-        upto = window if final else keep
-        sd[i:i + upto + 1], sdd[i:i + upto + 1] = sol[0][:upto + 1], sol[1][:upto + 1]
-        u[i:i + upto], h[i:i + upto] = sol[2][:upto], sol[3][:upto]
+        _take(sol, (sd, sdd, u, h), i, window if final else keep)
         if final:
             return sd, sdd, u, h
         a += keep
+
+
+def _take(sol, state, i: int, upto: int) -> None:
+    """Copy a window's solution into ``state`` (sd, sdd, u, h) from interval ``i`` on: its
+    first ``upto`` intervals and their end points."""
+    sd, sdd, u, h = state
+    sd[i:i + upto + 1], sdd[i:i + upto + 1] = sol[0][:upto + 1], sol[1][:upto + 1]
+    u[i:i + upto], h[i:i + upto] = sol[2][:upto], sol[3][:upto]
 
 
 def _time_at(law: SpanLaw, s: float) -> float:
@@ -311,9 +317,7 @@ def _solve_locally(ctx, grid, mids, scale, law, added, window):
                            exact_end=final)
                 if sol is None:
                     return None
-                upto = window if final else keep
-                sd[a:a + upto + 1], sdd[a:a + upto + 1] = sol[0][:upto + 1], sol[1][:upto + 1]
-                u[a:a + upto], h[a:a + upto] = sol[2][:upto], sol[3][:upto]
+                _take(sol, (sd, sdd, u, h), a, window if final else keep)
                 if final:
                     break
                 a += keep
@@ -447,11 +451,7 @@ def _solve_grid(ctx: Context, grid: AxisGrid, mids: AxisGrid, scale) -> SpanLaw 
             ctx.info["solver_time_s"] = ctx.info.get("solver_time_s", 0.0) + solver_time
             return None
         upto = stop if last else start + keep
-        k = upto - start
-        sd[start:upto + 1] = sol[0][:k + 1]
-        sdd[start:upto + 1] = sol[1][:k + 1]
-        u[start:upto] = sol[2][:k]
-        h[start:upto] = sol[3][:k]
+        _take(sol, (sd, sdd, u, h), start, upto - start)
         start = upto
     ctx.info["solver_time_s"] = ctx.info.get("solver_time_s", 0.0) + solver_time
     return _law_from_state(grid.s, sd, sdd, u, h)
