@@ -93,8 +93,9 @@ STRATEGIES: dict[str, StrategySpec] = {
 }
 
 #: the strategy of a plain ``convert`` on a machine with servo models, and its options there.
-#: Measured with bench/bench_compensation.py (2026-12-15): ``inverse`` cuts the contour error
-#: of the same law by 98-99 % RMS but only 70-89 % max on four of the five shipped toolpaths
+#: Measured with bench/bench_compensation.py (2026-12-15, stop 16, the default law with its
+#: jerk headroom): ``inverse`` cuts the contour error of the same law by 95-99 % RMS but only
+#: 73-85 % max on three of the five shipped toolpaths
 #: (its residual is the friction glitch at a reversal, which a band-limited inverse cannot
 #: cancel); ``optimal`` solving only the windows whose predicted error exceeds 1 um reaches
 #: 95 % max / 99 % RMS on the X-C circle for a few seconds more than ``inverse``
