@@ -91,3 +91,22 @@ def test_cli_check_over_the_corpus_never_prints_a_traceback():
         checked += len(files)
     assert checked == len(programs())
     assert len(named) <= checked - 3      # several programs pass the check, not all refused
+
+
+@pytest.mark.slow
+def test_jerk_fir_slows_a_feed_held_excess_locally():
+    """Heatsink_Bottom.tap on vmc_xyc: three spans had their excess at a point the feed holds
+    (the axis limits step 3 lowers do not slow it); their rounds stalled, and each span was
+    then slowed whole ("slowed 1.0135x there", cycle 1655.59 s). With the speed bound lowered
+    once a round stalls: no span slowed whole, every limit kept, 1652.49 s."""
+    from trajgen.retime.core import check_limits
+
+    found = sorted(CORPUS.rglob("Heatsink_Bottom.tap"))
+    if not found:
+        pytest.skip("Heatsink_Bottom.tap is not in this corpus")
+    r = trajgen.convert(found[0], MACHINES / "vmc_xyc.toml", compensate="none")
+    assert not [w for w in r.warnings if "slowed" in w], r.warnings
+    v, a, j = r.machine.limit_arrays()
+    # in memory the commands are in internal units (mm, rad), as the limits
+    assert check_limits(r.trajectory.values, r.options.period, v, a, j) is None
+    assert r.summary["duration_s"] < 1654.0

@@ -81,12 +81,15 @@ def fir_span(ctx: Context, span: Span, axes: np.ndarray, jerk_bound: bool = Fals
                         np.minimum(grid.sdot_max, cap))
     half = 6 if reach_s is None else max(6, int(np.ceil(reach_s / dt)))
     slow = np.ones(s.size)                 # per grid point: factor on the limits of step 1
-    worst = None
+    held = np.ones(s.size)                 # and on its speed bound, once a round stalls
+    worst, before = None, None
     for _ in range(_ROUNDS):
+        bounded = grid if np.all(held == 1.0) else AxisGrid(
+            grid.s, grid.q, grid.q1, grid.q2, grid.q3, grid.sdot_max / held)
         if not np.any(np.isfinite(grid.q1[:, axes]) & (np.abs(grid.q1[:, axes]) > 0)):
-            sd = toppra_velocity(_feed_only(grid), free, free)   # C does not move: the feed
+            sd = toppra_velocity(_feed_only(bounded), free, free)  # C does not move: the feed
         else:
-            sd = toppra_velocity(grid, v_lim, a_lim, scale_points=slow)
+            sd = toppra_velocity(bounded, v_lim, a_lim, scale_points=slow)
         law = velocity_law(s, sd)
         check_duration(law.duration, ctx)
         law = moving_average_law(law, T, tau)
@@ -94,13 +97,9 @@ def fir_span(ctx: Context, span: Span, axes: np.ndarray, jerk_bound: bool = Fals
         worst = check_limits(values, T, ctx.v, ctx.a, ctx.j, axes=axes, margin=1.0)
         if worst is None:
             break
-        # lower the limits of step 1 around every sample that exceeds one. A sample held at
-        # the feed (or at the jerk bound of its curvature) is not slowed by this: such a span
-        # runs its 30 rounds unchanged and is then slowed whole. Measured 2026-12-15: dividing
-        # the speed bound by the factor too cut Heatsink_Bottom.tap from 23.9 to 11.2 s, but it
-        # changed the default's laws (X-C circle 27.46 -> 29.74 s once its jerk headroom is
-        # reserved, the PMM rabbit's contour cut 91.9 -> 86.8 %): reverted, to be redone with
-        # the compensation figures re-measured
+        # lower the limits of step 1 around every sample that exceeds one; a sample held at the
+        # feed (or at the jerk bound of its curvature) is not slowed by the limits: when a round
+        # changes nothing, its speed bound is lowered too (see _stalled)
         if local_factor:   # each stretch by its own excess (cube root: jerk ~ speed^3)
             bad, ratio = _bad_samples(values, T, ctx, axes, ratios=True)
             where = s_k[np.clip(bad, 0, s_k.size - 1)]
@@ -110,6 +109,9 @@ def fir_span(ctx: Context, span: Span, axes: np.ndarray, jerk_bound: bool = Fals
             np.maximum.at(factor, near.ravel(), np.repeat(
                 np.minimum(ratio, 2.0) ** (1 / 3) * 1.02, near.shape[1]))
             slow *= factor
+            if _stalled(before, worst, bad):
+                held *= factor
+            before = (worst[0], bad.size)
             continue
         bad = _bad_samples(values, T, ctx, axes)
         where = s_k[np.clip(bad, 0, s_k.size - 1)]
@@ -121,6 +123,17 @@ def fir_span(ctx: Context, span: Span, axes: np.ndarray, jerk_bound: bool = Fals
     if worst is not None:      # the rounds did not get there: slowed uniformly until they do
         law = slowed_within(ctx, law, worst, axes=axes, line=ctx.path.line[span.first])
     return law
+
+
+def _stalled(before, worst, bad) -> bool:
+    """The round left the same worst excess on as many samples as the round before: the
+    excess is where the axis limits do not hold the speed (the feed, the curvature's jerk
+    bound). Measured 2026-12-15: such spans ran all 30 rounds unchanged and were then slowed
+    whole (Heatsink_Bottom.tap on vmc_xyc, three spans); only then is the speed bound lowered,
+    so a span that converges keeps the law it had (the default's compensation figures rest on
+    those laws)."""
+    return before is not None and before[1] == bad.size and abs(before[0] - worst[0]) <= (
+        1e-9 * worst[0])
 
 
 def _feed_within_window(grid, tau):
