@@ -311,8 +311,11 @@ def convert(program, machine=None, options: ConvertOptions | None = None, *, run
         measured = None
         if adjust and scale == 1.0 and not opts.timing_limits:
             # jerk reserved by retiming on reduced jerk limits before any stretch
+            def timed(limits: dict) -> ConvertOptions:
+                return build(**{**opts.model_dump(), "timing_limits": limits})
+
             def timed_on(limits: dict):
-                slower = retimed(ref, mach, build(**{**opts.model_dump(), "timing_limits": limits}))
+                slower = retimed(ref, mach, timed(limits))
                 check_samples(prog, slower.law_at(1.0), opts.max_samples)
                 return slower
 
@@ -320,7 +323,7 @@ def convert(program, machine=None, options: ConvertOptions | None = None, *, run
                                 share=SIZED_SHARE if sizer is not None else 1.0)
             if jerk.timing_limits:
                 ref, reserved_jerk = jerk.ref, jerk.timing_limits
-                opts = build(**{**opts.model_dump(), "timing_limits": jerk.timing_limits})
+                opts = timed(jerk.timing_limits)
             rounds = [(1.0, {3: max(r.values())}) for _, r in jerk.rounds if r]
             measured = jerk.measured
         if sizer is not None and adjust and scale == 1.0:

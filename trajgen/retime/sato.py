@@ -99,7 +99,9 @@ def fir_span(ctx: Context, span: Span, axes: np.ndarray, jerk_bound: bool = Fals
             break
         # lower the limits of step 1 around every sample that exceeds one; a sample held at the
         # feed (or at the jerk bound of its curvature) is not slowed by the limits: when a round
-        # changes nothing, its speed bound is lowered too (see _stalled)
+        # changes nothing, its speed bound is lowered too (see _stalled). Only for local
+        # factors (jerk-fir): Sato's own rounds stall on the X-C circle too, but its law with
+        # the bound lowered ran backwards by 4e-8 rad at its end (tried 2026-12-15, not kept)
         if local_factor:   # each stretch by its own excess (cube root: jerk ~ speed^3)
             bad, ratio = _bad_samples(values, T, ctx, axes, ratios=True)
             where = s_k[np.clip(bad, 0, s_k.size - 1)]
