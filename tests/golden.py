@@ -7,17 +7,23 @@ moved from 1e-7 to 1e-9, as a newer casadi could ship, changes every jerk-optima
 hash lines of every golden; both invite a blanket ``--update-golden`` that would also hide a
 real change. So:
 
-* ``TOLERANCES`` per method, on every value (mm, deg) and on the duration (s):
+* ``TOLERANCES`` per method, on every value (mm, deg) and on the duration (s). The goldens
+  were written on an AVX-512 machine; the figures below were measured against them on an AVX2
+  one (AMD EPYC, 2026-12-23), where numpy's transcendental functions (SVML there, libm here)
+  and the BLAS kernels round differently in the last digit and the solvers carry it on:
 
-  - ``feed`` and ``sato`` are closed forms evaluated in float64 (the feed law, Sato's
-    acceleration process): the only freedom is the last printed digit (1e-9) when numpy's
-    libm rounds one ulp differently, so 2e-9 mm / deg and the duration to 1e-9 s;
-  - ``jerk-optimal`` stops IPOPT at ``tol`` 1e-7: measured against ``tol`` 1e-9 (the change
-    that made every text golden fail) the commands moved by at most 3.4e-6 (deg, on C of the
-    X-C circle; 1.4e-6 mm on the PMM) and no duration changed; allowed 1e-4 mm / deg (0.1 um,
-    30 times that) and the duration to 0.05 % (one 10 ms sample in 20 s);
-  - ``toppra`` solves one LP per grid point (seidel): a numpy/scipy build changes the spline
-    of the path derivatives in its last digits; the same allowance as jerk-optimal.
+  - ``feed`` is a closed form evaluated in float64: identical on both, 2e-9 (the last printed
+    digit) and the duration to 1e-9 s;
+  - ``sato`` runs TOPP-RA's reachability passes and the rounds of its step 3 on sampled
+    commands: up to 1.2e-6 mm (the PMM rabbit's limbs) and 4.4e-7 deg (C of the X-C circle),
+    no duration changed; allowed 1e-5 mm / deg (10 nm) and the duration to 1e-9 s;
+  - ``jerk-optimal`` stops IPOPT at ``tol`` 1e-7 on a non-convex problem with flat
+    directions: the other CPU moved the X-C circle's C by 6.2e-4 deg and X by 1.4e-4 mm, the
+    PMM's limbs by up to 8.5e-5 mm, no duration (IPOPT's ``tol`` 1e-7 -> 1e-9 moved them by
+    3.4e-6 at most); allowed 2e-3 mm / deg (2 um) and the duration to 0.05 % (one 10 ms sample
+    in 20 s);
+  - ``toppra`` solves one LP per grid point (seidel): up to 3.1e-7 mm on the PMM rabbit on the
+    other CPU; allowed 1e-4 mm / deg and the duration to 0.05 %.
 
   A real change of a law (a limit, a grid, a blend) moves the commands by far more (a limit
   cut by 10 % changes the ellipse's duration by several %).
@@ -41,9 +47,9 @@ import numpy as np
 #: per method: (values, mm or deg; duration, relative; duration, absolute s)
 TOLERANCES = {
     "feed": (2e-9, 0.0, 1e-9),
-    "sato": (2e-9, 0.0, 1e-9),
+    "sato": (1e-5, 0.0, 1e-9),
     "toppra": (1e-4, 5e-4, 0.0),
-    "jerk-optimal": (1e-4, 5e-4, 0.0),
+    "jerk-optimal": (2e-3, 5e-4, 0.0),
 }
 #: header fields expected to change without the commands changing
 IGNORED = {"trajgen_version", "machine_sha256"}

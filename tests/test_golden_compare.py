@@ -48,9 +48,14 @@ def test_closed_forms_are_tight_solvers_looser():
     bad = golden.differences(FEED, _nudge(FEED, 500, 1, 1e-8), "feed")
     assert bad and bad[0].startswith("column X: row 501: ")
     assert golden.differences(FEED, _nudge(FEED, 500, 1, 1e-9), "feed") == []
-    # jerk-optimal: what another IPOPT tolerance moves (3.4e-6) passes, 0.2 um does not
-    assert golden.differences(JERK, _nudge(JERK, 700, 4, 3.4e-6), "jerk-optimal") == []
-    bad = golden.differences(JERK, _nudge(JERK, 700, 4, 2e-4), "jerk-optimal")
+    # sato: another CPU's last digits carried through its rounds (4.4e-7 deg) pass, 0.1 um not
+    SATO = (GOLDEN / "sato_xc_circle.sato.csv").read_text()
+    assert golden.differences(SATO, _nudge(SATO, 900, 4, 4.4e-7), "sato") == []
+    bad = golden.differences(SATO, _nudge(SATO, 900, 4, 1e-4), "sato")
+    assert bad and bad[0].startswith("column C: row 901: ")
+    # jerk-optimal: what another CPU moves (6.2e-4 deg) passes, 5 um does not
+    assert golden.differences(JERK, _nudge(JERK, 700, 4, 6.2e-4), "jerk-optimal") == []
+    bad = golden.differences(JERK, _nudge(JERK, 700, 4, 5e-3), "jerk-optimal")
     assert bad and bad[0].startswith("column C: row 701: ")
 
 

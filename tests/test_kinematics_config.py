@@ -5,6 +5,7 @@ their configs with the same geometry as before the configs were typed."""
 
 from __future__ import annotations
 
+import ast
 import copy
 import json
 import tomllib
@@ -55,16 +56,36 @@ SHIPPED = sorted(p.stem for p in MACHINES.glob("*.toml"))
 @pytest.mark.parametrize("name", SHIPPED)
 def test_every_shipped_machine_has_the_geometry_it_had_before_the_typed_config(name):
     """kinematics_reference.json holds IK and FK of 8 poses per machine (float.hex) and the
-    model's describe(), written by the hand-validated from_config (commit d8f7ff0). Here they
-    were bit-identical; the tolerance only lets another libm's last digit pass."""
+    model's describe(), written by the hand-validated from_config (commit d8f7ff0). On the CPU
+    that wrote them they were bit-identical; the tolerances let another CPU's last digits pass
+    (numpy's AVX-512 builds take SVML's sin / cos, an AVX2 machine libm's: pmm_ring's base
+    normal 2.13e-16 against 2.22e-16). The robot's IK is Newton's, stopped at its tip tolerance
+    (``TOL_MM`` 1e-10 mm): there an ulp moves the wrist angle by up to 3e-11 rad, so its axes
+    are compared to 1e-9."""
     ref = json.loads(REFERENCE.read_text())[name]
     model = load_machine(MACHINES / f"{name}.toml").kinematics
     _, Q, F = geometry(model)
-    assert repr(model.describe()) == ref["describe"]
+    _assert_same_description(model.describe(), ast.literal_eval(ref["describe"]))
     want_q = np.array([float.fromhex(x) for x in ref["axes"]]).reshape(Q.shape)
     want_f = np.array([float.fromhex(x) for x in ref["poses"]]).reshape(F.shape)
-    np.testing.assert_allclose(Q, want_q, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(Q, want_q, rtol=0, atol=1e-9 if model.type == "robot" else 1e-12)
     np.testing.assert_allclose(F, want_f, rtol=0, atol=1e-12)
+
+
+def _assert_same_description(got, want, where="describe()"):
+    """Equal structure and strings; numbers equal to 1e-12."""
+    if isinstance(want, dict):
+        assert isinstance(got, dict) and set(got) == set(want), where
+        for key in want:
+            _assert_same_description(got[key], want[key], f"{where}[{key!r}]")
+    elif isinstance(want, (list, tuple)):
+        assert isinstance(got, (list, tuple)) and len(got) == len(want), where
+        for k, (g, w) in enumerate(zip(got, want)):
+            _assert_same_description(g, w, f"{where}[{k}]")
+    elif isinstance(want, float) or isinstance(got, float):
+        assert abs(float(got) - float(want)) <= 1e-12, (where, got, want)
+    else:
+        assert got == want, (where, got, want)
 
 
 @pytest.mark.parametrize("name", SHIPPED)
