@@ -8,9 +8,11 @@ hash lines of every golden; both invite a blanket ``--update-golden`` that would
 real change. So:
 
 * ``TOLERANCES`` per method, on every value (mm, deg) and on the duration (s). The goldens
-  were written on an AVX-512 machine; the figures below were measured against them on an AVX2
-  one (AMD EPYC, 2026-12-23), where numpy's transcendental functions (SVML there, libm here)
-  and the BLAS kernels round differently in the last digit and the solvers carry it on:
+  were written on an earlier machine (its CPU not recorded); the figures below were measured
+  against them on another (AMD EPYC, AVX2 without AVX-512, 2026-12-23), where the same
+  versions of every package gave last digits that differ (numpy dispatches its transcendental
+  functions and OpenBLAS its kernels by CPU: SVML on AVX-512, libm here) and the retimers carry
+  them on:
 
   - ``feed`` is a closed form evaluated in float64: identical on both, 2e-9 (the last printed
     digit) and the duration to 1e-9 s;

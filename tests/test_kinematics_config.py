@@ -58,8 +58,8 @@ def test_every_shipped_machine_has_the_geometry_it_had_before_the_typed_config(n
     """kinematics_reference.json holds IK and FK of 8 poses per machine (float.hex) and the
     model's describe(), written by the hand-validated from_config (commit d8f7ff0). On the CPU
     that wrote them they were bit-identical; the tolerances let another CPU's last digits pass
-    (numpy's AVX-512 builds take SVML's sin / cos, an AVX2 machine libm's: pmm_ring's base
-    normal 2.13e-16 against 2.22e-16). The robot's IK is Newton's, stopped at its tip tolerance
+    (numpy dispatches sin / cos by CPU: on an AVX2 EPYC pmm_ring's base normal has 2.22e-16
+    where the reference has 2.13e-16). The robot's IK is Newton's, stopped at its tip tolerance
     (``TOL_MM`` 1e-10 mm): there an ulp moves the wrist angle by up to 3e-11 rad, so its axes
     are compared to 1e-9."""
     ref = json.loads(REFERENCE.read_text())[name]
