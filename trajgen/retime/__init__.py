@@ -51,7 +51,8 @@ class GridOptions(MethodOptions):
 
 class SatoOptions(GridOptions):
     sato_axes: tuple[str, ...] | None = Field(
-        None, description="the axes the process limits (default C, or every axis without C)")
+        None, description="the axes the process limits (default C where it moves, every axis "
+                          "on a span where it does not and on a machine without C)")
 
 
 class JerkFirOptions(GridOptions):

@@ -20,8 +20,11 @@ tool path is not changed, only its timing). Here:
    adds jerk the moving average does not see), the C limits used in 1 are lowered near there
    and 1-2 are done again.
 
-It limits C only; the summary shows the peaks it leaves on the other axes. On a machine
-without a C axis it limits every axis the same way.
+It limits C only on the spans where C moves; the summary shows the peaks it leaves on the other
+axes there. On a span where C does not move (a 3-axis program on a machine with a C table), and
+on a machine without a C axis, it limits every axis the same way: limiting C alone there would
+limit nothing but the feed (the corpus's 3D_Chips.ngc on ``vmc_xyc``: a 0.70 s law for 38 s of
+TOPP-RA's, X 4e5 times over its jerk; every axis: 507.9 s within every limit).
 """
 
 from __future__ import annotations
@@ -44,14 +47,29 @@ def retime_sato(path, machine, period: float, **options):
     return run_method(path, machine, period, "sato", _solve_span, **options)
 
 
-def _limited_axes(machine, options) -> np.ndarray:
-    names = options.get("sato_axes") or (["C"] if "C" in machine.axis_names
+def _limited_axes(machine, options, c_moves: bool = True) -> np.ndarray:
+    """The axes the process limits: ``sato_axes`` if given, else C where it moves (``c_moves``),
+    else every axis."""
+    names = options.get("sato_axes") or (["C"] if "C" in machine.axis_names and c_moves
                                          else list(machine.axis_names))
     return np.array([machine.axis_names.index(n) for n in names])
 
 
 def _solve_span(ctx: Context, span: Span) -> SpanLaw:
-    return fir_span(ctx, span, _limited_axes(ctx.machine, ctx.options))
+    return fir_span(ctx, span, _limited_axes(ctx.machine, ctx.options, _c_moves(ctx, span)))
+
+
+def _c_moves(ctx: Context, span: Span) -> bool:
+    """Whether the machine's C axis moves on the span (at the ends and the middle of each
+    segment: a segment that turns C and back still moves it at its middle)."""
+    if "C" not in ctx.machine.axis_names:
+        return False
+    c = ctx.machine.axis_names.index("C")
+    k = np.arange(span.first, span.last + 1)
+    path = ctx.path
+    mid = ctx.sampler.axes(path.s0[k] + 0.5 * path.length[k], k)[:, c]
+    ends = np.concatenate([ctx.sampler.start_axes[k, c], ctx.sampler.end_axes[k, c], mid])
+    return bool(np.ptp(ends) > 1e-9)           # rad: below it, kinematics rounding
 
 
 def fir_span(ctx: Context, span: Span, axes: np.ndarray, jerk_bound: bool = False,
