@@ -4,7 +4,8 @@ Run: ``python bench/bench_corpus_retime.py [--corpus DIR] [--timeout 120] [--met
 [--only SUBSTRING] [--json ROWS] [--summary-of ROWS]``. Every program of the corpus that parses is converted
 (``trajgen.convert``, default options of the main job, nothing written) on a machine whose
 axes and strokes fit it: XYZ and XYZC on ``vmc_xyc``, A / AC on ``trt_ac``, B / BC on
-``trt_bc``. Each (program, method) runs in a subprocess with a wall-clock budget, so one slow
+``trt_bc``; a program that leaves that machine's stroke runs again on the same machine with its
+linear strokes widened to fit (the row says ``strokes +-N mm``; limits unchanged). Each (program, method) runs in a subprocess with a wall-clock budget, so one slow
 program does not stall the matrix. Per run it prints the result (ok, the error's first line,
 or TIMEOUT), the wall time of the conversion (parse excluded), the written samples per wall
 second (and that figure over the 1 kHz real-time rate: "x RT"), the cycle time against
@@ -111,17 +112,29 @@ def _violations(commands, mach, period, method) -> tuple[int, float]:
 
 
 def _child_run(path: str, machine: str, method: str, max_samples: int) -> dict:
-    from trajgen import convert
+    from trajgen import LimitError, convert
     from trajgen.gcode import parse
     from trajgen.machine import load_machine
     from trajgen._resources import data_path
 
     prog = parse(Path(path))
     mach = load_machine(data_path("machines", machine + ".toml"))
+    widened = None
     t0 = time.perf_counter()
     # the limits a method does not promise (toppra's jerk, sato's axes other than C) are
     # written anyway: the violations of those it promises are counted here, independently
-    res = convert(prog, mach, retime=method, max_samples=max_samples, allow_limit_exceed=True)
+    try:
+        res = convert(prog, mach, retime=method, max_samples=max_samples,
+                      allow_limit_exceed=True)
+    except LimitError as exc:
+        if exc.quantity != "position":
+            raise
+        # a program made for a larger machine (or in another frame): the same machine with
+        # its linear strokes widened to fit, the time spent on the refused run not counted
+        mach, widened = _widened(prog, mach)
+        t0 = time.perf_counter()
+        res = convert(prog, mach, retime=method, max_samples=max_samples,
+                      allow_limit_exceed=True)
     n = 0
     for t, _ in res.commands.chunks(1 << 18):   # what a writer does, without the file
         n += len(t)
@@ -130,7 +143,20 @@ def _child_run(path: str, machine: str, method: str, max_samples: int) -> dict:
     return {"result": "ok", "wall_s": wall, "samples": n, "cycle_s": res.time_law.duration,
             "violations": count, "worst_ratio": worst,
             "rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
-            "warnings": len(res.warnings)}
+            "warnings": len(res.warnings), "strokes_widened_mm": widened}
+
+
+def _widened(prog, mach):
+    """``mach`` with every linear axis's stroke symmetric about 0 and twice the program's
+    largest linear coordinate plus 1 m (room for a rotary table's turn), and that half-stroke
+    (mm)."""
+    import numpy as np
+
+    reach = float(np.nanmax(np.abs(np.vstack([prog.start[:, :3], prog.end[:, :3]]))))
+    half = float(np.ceil(2 * reach + 1000.0))
+    linear = [n for n in mach.axis_names if mach.axes[n].in_file_units()["units"] == "mm"]
+    return mach.with_limits({f"{n}.{k}": v for n in linear
+                             for k, v in (("min", -half), ("max", half))}), half
 
 
 def child(argv: list[str]) -> None:
@@ -209,8 +235,11 @@ def main() -> None:
             ok = r["result"] == "ok"
             sps = r["samples"] / r["wall_s"] if ok and r["wall_s"] > 0 else None
             ratio = r["cycle_s"] / bound if ok and bound else None
+            result = "ok" if ok else r["result"]
+            if ok and r.get("strokes_widened_mm"):
+                result = f"ok (strokes +-{r['strokes_widened_mm']:g} mm)"
             print(f"{name:38s} {probe['machine']:8s} {probe['moves']:7d} {method:13s} "
-                  f"{('ok' if ok else r['result'])[:60]:10s} "
+                  f"{result[:60]:10s} "
                   f"{r.get('wall_s', float('nan')):8.2f} "
                   f"{r.get('samples', 0):10d} {sps or 0:9.0f} {(sps or 0) / 1000:6.1f} "
                   f"{r.get('cycle_s', float('nan')):9.2f} "
