@@ -18,7 +18,9 @@ real change. So:
     digit) and the duration to 1e-9 s;
   - ``sato`` runs TOPP-RA's reachability passes and the rounds of its step 3 on sampled
     commands: up to 1.2e-6 mm (the PMM rabbit's limbs) and 4.4e-7 deg (C of the X-C circle),
-    no duration changed; allowed 1e-5 mm / deg (10 nm) and the duration to 1e-9 s;
+    and with one BLAS thread (``OMP_NUM_THREADS=1``: OpenBLAS splits its products by thread)
+    up to 1.5e-5 mm on the rabbit; no duration changed; allowed 1e-4 mm / deg (0.1 um) and
+    the duration to 1e-9 s;
   - ``jerk-optimal`` stops IPOPT at ``tol`` 1e-7 on a non-convex problem with flat
     directions: the other CPU moved the X-C circle's C by 6.2e-4 deg and X by 1.4e-4 mm, the
     PMM's limbs by up to 8.5e-5 mm, no duration (IPOPT's ``tol`` 1e-7 -> 1e-9 moved them by
@@ -49,7 +51,7 @@ import numpy as np
 #: per method: (values, mm or deg; duration, relative; duration, absolute s)
 TOLERANCES = {
     "feed": (2e-9, 0.0, 1e-9),
-    "sato": (1e-5, 0.0, 1e-9),
+    "sato": (1e-4, 0.0, 1e-9),
     "toppra": (1e-4, 5e-4, 0.0),
     "jerk-optimal": (2e-3, 5e-4, 0.0),
 }

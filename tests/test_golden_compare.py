@@ -48,10 +48,11 @@ def test_closed_forms_are_tight_solvers_looser():
     bad = golden.differences(FEED, _nudge(FEED, 500, 1, 1e-8), "feed")
     assert bad and bad[0].startswith("column X: row 501: ")
     assert golden.differences(FEED, _nudge(FEED, 500, 1, 1e-9), "feed") == []
-    # sato: another CPU's last digits carried through its rounds (4.4e-7 deg) pass, 0.1 um not
+    # sato: another CPU's or BLAS thread count's last digits carried through its rounds
+    # (1.5e-5 mm) pass, 0.3 um does not
     SATO = (GOLDEN / "sato_xc_circle.sato.csv").read_text()
-    assert golden.differences(SATO, _nudge(SATO, 900, 4, 4.4e-7), "sato") == []
-    bad = golden.differences(SATO, _nudge(SATO, 900, 4, 1e-4), "sato")
+    assert golden.differences(SATO, _nudge(SATO, 900, 4, 1.5e-5), "sato") == []
+    bad = golden.differences(SATO, _nudge(SATO, 900, 4, 3e-4), "sato")
     assert bad and bad[0].startswith("column C: row 901: ")
     # jerk-optimal: what another CPU moves (6.2e-4 deg) passes, 5 um does not
     assert golden.differences(JERK, _nudge(JERK, 700, 4, 6.2e-4), "jerk-optimal") == []
