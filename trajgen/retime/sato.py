@@ -80,6 +80,13 @@ def fir_span(ctx: Context, span: Span, axes: np.ndarray, jerk_bound: bool = Fals
         grid = AxisGrid(grid.s, grid.q, grid.q1, grid.q2, grid.q3,
                         np.minimum(grid.sdot_max, cap))
     half = 6 if reach_s is None else max(6, int(np.ceil(reach_s / dt)))
+    moves = np.any(np.isfinite(grid.q1[:, axes]) & (np.abs(grid.q1[:, axes]) > 0))
+    if local_factor and moves and s.size >= LOCAL_MIN:
+        law, worst = _windowed_rounds(ctx, grid, axes, v_lim, a_lim, tau, half)
+        ctx.info["sato_tau_s"] = tau
+        if worst is not None:
+            law = slowed_within(ctx, law, worst, axes=axes, line=ctx.path.line[span.first])
+        return law
     slow = np.ones(s.size)                 # per grid point: factor on the limits of step 1
     held = np.ones(s.size)                 # and on its speed bound, once a round stalls
     worst, before = None, None
@@ -197,3 +204,259 @@ def _bad_samples(values, T, ctx, axes, ratios=False):
     if ratios:
         return np.concatenate(bad), np.concatenate(over)
     return np.concatenate(bad)
+
+
+#: grid points from which a span's rounds of step 3 are windowed (:func:`_windowed_rounds`);
+#: below it every round is a whole-span pass (the longest span of the shipped toolpaths has
+#: 60,161 points: their laws are the whole-span rounds')
+LOCAL_MIN = 64_000
+
+
+def _windowed_rounds(ctx: Context, grid: AxisGrid, axes, v_lim, a_lim, tau: float, half: int):
+    """Step 3 with local factors on a long span, each round's cost in proportion to what it
+    changed. Returns ``(law, worst)`` (``worst`` None when every limit holds).
+
+    The first round is the whole-span one. After it, TOPP-RA's path velocity differs from the
+    previous round's only on some stretches of the grid (it merges with it again wherever the
+    lowered limits stop mattering); each such stretch, padded, is a window. A window's speeds
+    are lowered by a smooth bump (at most a fraction of a period over the window's duration)
+    so that the time it adds is a whole number of servo periods: after it, the law is the
+    previous one delayed by whole periods, so its samples, their moving average and their axis
+    commands are the previous round's, moved (copied, not recomputed), and only the samples
+    the windows reach are sampled, averaged and checked again. Once no sample exceeds a limit,
+    every sample of the span is sampled and checked once more from the assembled average."""
+    T = ctx.period
+    s = grid.s
+    N = s.size
+    w = max(int(round(tau / T)), 1)
+    pad = max(4 * half, 25)
+    slow, held, lam = np.ones(N), np.ones(N), np.ones(N)
+    raw, before, state = None, None, None
+    rounds = 0
+    final = False
+    while True:
+        if rounds == _ROUNDS:
+            break
+        rounds += 1
+        bounded = grid if np.all(held == 1.0) else AxisGrid(
+            grid.s, grid.q, grid.q1, grid.q2, grid.q3, grid.sdot_max / held)
+        new = toppra_velocity(bounded, v_lim, a_lim, scale_points=slow)
+        if raw is None:
+            state = _whole(ctx, s, new, w)
+            bad = _excess(state[3], T, ctx, axes)
+        else:
+            changed = np.flatnonzero(new != raw)
+            if changed.size:
+                lam, state, bad = _windowed(ctx, s, new, raw, lam, state, bad, w, pad, axes)
+        raw = new
+        check_duration(state[0][-1], ctx)
+        if not bad[0].size:      # the assembled commands, every sample, once more
+            state = (*state[:3], ctx.sampler.axes(state[2]))
+            bad = _excess(state[3], T, ctx, axes)
+            if not bad[0].size:
+                final = True
+                break
+        k, order, ratio = bad
+        worst = float(ratio.max())
+        where = state[2][np.clip(k + order // 2, 0, state[2].size - 1)]
+        idx = np.clip(np.searchsorted(s, where), 0, N - 1)
+        near = np.clip(idx[:, None] + np.arange(-half, half + 1)[None, :], 0, N - 1)
+        factor = np.ones(N)
+        np.maximum.at(factor, near.ravel(), np.repeat(
+            np.minimum(ratio, 2.0) ** (1 / 3) * 1.02, near.shape[1]))
+        slow *= factor
+        if _stalled(before, (worst,), k):
+            held *= factor
+        before = (worst, k.size)
+    A = state[2][2:-2]
+    t_avg = np.arange(A.size) * T
+    v = np.gradient(A, t_avg) if A.size > 1 else np.zeros(1)
+    v[0] = v[-1] = 0.0
+    law = hermite_law(t_avg, A, np.maximum(v, 0.0))
+    if final:
+        return law, None
+    _, _, values = _sampled(law, ctx.sampler)
+    return law, check_limits(values, T, ctx.v, ctx.a, ctx.j, axes=axes, margin=1.0)
+
+
+def _whole(ctx, s, sd, w):
+    """``(knots, S, P, Q)`` of the path velocity ``sd``: the knots of its law, its positions at
+    the servo period ``S``, their moving average over ``w`` periods with two rest samples at
+    each end ``P`` (as :func:`moving_average_law` and :func:`_sampled` make them) and the axis
+    commands there ``Q``."""
+    T = ctx.period
+    law = velocity_law(s, sd)
+    n = int(np.ceil(law.duration / T - 1e-9))
+    S, _, _ = law.evaluate(np.arange(n + 1) * T)
+    padded = np.concatenate([np.full(w - 1, S[0]), S, np.full(w - 1, S[-1])])
+    cum = np.concatenate(([0.0], np.cumsum(padded)))
+    A = (cum[w:] - cum[:-w]) / w
+    P = np.concatenate([[A[0]] * 2, A, [A[-1]] * 2])
+    return law.knots, S, P, ctx.sampler.axes(P)
+
+
+def _excess(values, T, ctx, axes, offset=0, touch=None):
+    """Every difference over a limit: ``(k, order, ratio)``, ``k`` the first row of the
+    difference (plus ``offset``); with ``touch = (lo, hi)`` only those that use a row in
+    ``lo .. hi``. The same figures as :func:`_bad_samples`."""
+    ks, orders, ratios = [], [], []
+    for order, lim in ((1, ctx.v), (2, ctx.a), (3, ctx.j)):
+        r = (np.abs(np.diff(values[:, axes], n=order, axis=0)) / T ** order
+             / lim[axes]).max(axis=1)
+        k = np.flatnonzero(r > 1.0)
+        if touch is not None:
+            k = k[(k + offset + order >= touch[0]) & (k + offset <= touch[1])]
+        ks.append(k + offset)
+        orders.append(np.full(k.size, order))
+        ratios.append(r[k])
+    return np.concatenate(ks), np.concatenate(orders), np.concatenate(ratios)
+
+
+def _ranges(starts, ends):
+    """``arange(starts[j], ends[j] + 1)`` for every j, concatenated, and each element's j."""
+    lens = ends - starts + 1
+    which = np.repeat(np.arange(lens.size), lens)
+    idx = np.arange(int(lens.sum())) + np.repeat(starts - (np.cumsum(lens) - lens), lens)
+    return idx, which
+
+
+def _whole_periods(s, sd, knots_old, ga, gb, T):
+    """Per grid point, the factor (1 outside the windows ``ga[j] .. gb[j]``, a bump
+    ``1 - eps_j sin^2`` inside) on the path velocity ``sd`` that makes each window last its
+    duration in ``knots_old`` plus a whole number of periods ``T``; None when a window would
+    need more than half its speed (a window shorter than a period: not seen on the corpus)."""
+    idx, which = _ranges(ga, gb)
+    inner = np.ones(idx.size, dtype=bool)          # points that start an interval
+    inner[np.cumsum(gb - ga + 1) - 1] = False
+    ds = np.where(inner, s[np.minimum(idx + 1, s.size - 1)] - s[idx], 0.0)
+    bump = np.sin(np.pi * (s[idx] - s[ga][which]) / (s[gb] - s[ga])[which]) ** 2
+    seg = sd[idx]
+
+    def durations(eps, slope=False):
+        v = seg * (1 - eps[which] * bump)
+        nxt = np.append(v[1:], 0.0)
+        d = np.where(inner, 2 * ds / np.maximum(v + nxt, 1e-300), 0.0)
+        if not slope:
+            return np.bincount(which, d, minlength=ga.size)
+        vb = seg * bump
+        dd = np.where(inner, d * (vb + np.append(vb[1:], 0.0)) / np.maximum(v + nxt, 1e-300),
+                      0.0)
+        return np.bincount(which, d, minlength=ga.size), np.bincount(which, dd,
+                                                                     minlength=ga.size)
+
+    d0 = durations(np.zeros(ga.size))
+    d_old = knots_old[gb] - knots_old[ga]
+    target = d_old + np.ceil((d0 - d_old) / T) * T
+    todo = target - d0 > 1e-12 * np.maximum(d0, T)
+    eps = np.zeros(ga.size)
+    for _ in range(12):      # Newton on a convex increasing d(eps): from its right after one
+        d, dd = durations(eps, slope=True)
+        eps = np.where(todo, eps - (d - target) / np.maximum(dd, 1e-300), 0.0)
+        if np.any(eps < 0) or np.any(eps > 0.5):
+            return None
+    hi = eps
+    factor = np.ones(s.size)
+    factor[idx] = 1 - np.where(todo, hi, 0.0)[which] * bump
+    return factor
+
+
+def _merged(ranges, gap):
+    """``[start, end, off]`` ranges in order, those closer than ``gap`` joined (the later's
+    ``off``)."""
+    out = []
+    for r in ranges:
+        if out and r[0] <= out[-1][1] + gap:
+            out[-1] = [out[-1][0], max(out[-1][1], r[1]), r[2]]
+        else:
+            out.append(list(r))
+    return out
+
+
+def _windowed(ctx, s, new, raw, lam, state, bad, w, pad, axes):
+    """One windowed round (see :func:`_windowed_rounds`): ``(lam, state, bad)`` after TOPP-RA
+    moved from ``raw`` to ``new``; the whole-span state when a window cannot be kept to whole
+    periods."""
+    T = ctx.period
+    N = s.size
+    knots_old, S_old, P_old, Q_old = state
+    changed = np.flatnonzero(new != raw)
+    cut = np.flatnonzero(np.diff(changed) > 2 * pad + 2)
+    ga = np.maximum(np.concatenate(([changed[0]], changed[cut + 1])) - pad - 1, 0)
+    gb = np.minimum(np.concatenate((changed[cut], [changed[-1]])) + pad + 1, N - 1)
+    inner = gb < N - 1                 # a window at the span's end has no law after it to keep
+    factor = np.ones(N)
+    if np.any(inner):
+        factor = _whole_periods(s, new * lam, knots_old, ga[inner], gb[inner], T)
+        if factor is None:
+            return lam, *_whole_bad(ctx, s, new * lam, w, axes)
+    lam = lam * factor
+    law = velocity_law(s, new * lam)
+    t_new = law.knots
+    n_old, n_new = S_old.size - 1, int(np.ceil(law.duration / T - 1e-9))
+    # the samples each window reaches (new indexing), and by how many periods it delays the rest
+    k0 = np.maximum(np.floor(t_new[ga] / T).astype(int) - 1, 0)
+    k1 = np.minimum(np.ceil(t_new[gb] / T).astype(int) + 1, n_new)
+    shift = (t_new[gb] - knots_old[gb]) / T
+    off = np.round(shift).astype(int)
+    if np.any(np.abs(shift - off)[inner] > 1e-7):
+        return lam, *_whole_bad(ctx, s, new * lam, w, axes)
+    ranges = _merged([[a, b, (o if i else None)] for a, b, o, i in zip(k0, k1, off, inner)], 1)
+    if ranges[-1][2] is not None and n_new != n_old + ranges[-1][2]:
+        ranges[-1][2] = None
+    if ranges[-1][2] is None:
+        ranges[-1][1] = n_new
+    # S: moved by whole periods between the windows, the new law evaluated in them
+    S = np.empty(n_new + 1)
+    at, o = 0, 0
+    for a, b, o_next in ranges:
+        S[at:a] = S_old[at - o:a - o]
+        at, o = b + 1, o_next
+    if at <= n_new:
+        S[at:] = S_old[at - o:]
+    kk, _ = _ranges(np.array([r[0] for r in ranges]), np.array([r[1] for r in ranges]))
+    S[kk] = law.evaluate(kk * T)[0]
+    # P (the average, with its rest rows) and Q: recomputed on the rows the windows reach
+    rows_n = n_new + w + 4
+    rr = _merged([[a + 2, rows_n - 1 if o is None else b + w + 1, o] for a, b, o in ranges], 7)
+    P, Q = np.empty(rows_n), np.empty((rows_n, Q_old.shape[1]))
+    gaps = []                                  # (first, end, off): new rows from old - off
+    at, o = 0, 0
+    for a, b, o_next in rr:
+        if a > at:
+            gaps.append((at, a, o))
+        at, o = b + 1, o_next
+    if at < rows_n:
+        gaps.append((at, rows_n, o))
+    for a, b, o in gaps:
+        P[a:b], Q[a:b] = P_old[a - o:b - o], Q_old[a - o:b - o]
+    r0, r1 = np.array([r[0] for r in rr]), np.array([r[1] for r in rr])
+    rows, which = _ranges(r0, r1)
+    m = np.clip(rows - 2, 0, n_new + w - 1)
+    # the average of S over w periods (held at its ends), as in moving_average_law
+    csum = np.concatenate(([0.0], np.cumsum(S - S[0])))
+    body = csum[np.minimum(m, n_new) + 1] - csum[np.maximum(m - w + 1, 0)]
+    P[rows] = S[0] + (body + np.maximum(m - n_new, 0) * (S[n_new] - S[0])) / w
+    Q[rows] = ctx.sampler.axes(P[rows])
+    # the differences that use a recomputed row, checked; the others are the old ones, moved
+    idx, wh = _ranges(np.maximum(r0 - 3, 0), np.minimum(r1 + 3, rows_n - 1))
+    V = Q[idx][:, axes]
+    found = []
+    for order, lim in ((1, ctx.v), (2, ctx.a), (3, ctx.j)):
+        r = (np.abs(np.diff(V, n=order, axis=0)) / T ** order / lim[axes]).max(axis=1)
+        k = idx[:-order]
+        use = ((idx[order:] - k) == order) & (k + order >= r0[wh[:-order]]) \
+            & (k <= r1[wh[:-order]]) & (r > 1.0)
+        found.append((k[use], np.full(int(use.sum()), order), r[use]))
+    g_first = np.array([g[0] - g[2] for g in gaps])
+    g_end = np.array([g[1] - g[2] for g in gaps])
+    g_off = np.array([g[2] for g in gaps])
+    g = np.searchsorted(g_first, bad[0], side="right") - 1
+    keep = (g >= 0) & (bad[0] + bad[1] < g_end[np.maximum(g, 0)])
+    moved = (bad[0][keep] + g_off[g[keep]], bad[1][keep], bad[2][keep])
+    bad = tuple(np.concatenate([moved[i]] + [f[i] for f in found]) for i in range(3))
+    return lam, (t_new, S, P, Q), bad
+
+
+def _whole_bad(ctx, s, sd, w, axes):
+    state = _whole(ctx, s, sd, w)
+    return state, _excess(state[3], ctx.period, ctx, axes)
