@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["reach_velocity"]
+__all__ = ["reach_velocity", "reach_terms", "reach_stretch"]
 
 
 def reach_velocity(s: np.ndarray, q1: np.ndarray, q2: np.ndarray, xmax: np.ndarray,
@@ -48,6 +48,23 @@ def reach_velocity(s: np.ndarray, q1: np.ndarray, q2: np.ndarray, xmax: np.ndarr
     a : ndarray (m,)
         Acceleration limits (finite, > 0).
     """
+    X, terms = reach_terms(s, q1, q2, xmax, a)
+    X[0] = X[-1] = 0.0
+    if terms is None:     # the feed alone, no acceleration limit: x is the bound itself
+        return X
+    bb, cb, bf, cf = terms
+    passes = _compiled()
+    if passes is not None:
+        K = passes[0](X, bb, cb, 0.0)
+        return passes[1](K, bf, cf, 0.0)
+    return _forward(_backward(X, bb, cb, 0.0), bf, cf, 0.0)
+
+
+def reach_terms(s, q1, q2, xmax, a):
+    """``(X, (bb, cb, bf, cf))`` of :func:`reach_velocity` (the bound on ``x`` at each point
+    and the backward and forward passes' terms of each interval; None for them without a
+    limited axis), before the ends are set to rest. Every term is of its point and the next,
+    so those of a stretch of a grid (with the point after it) are the whole grid's there."""
     n = s.size
     ds = np.diff(s)
     X = np.array(xmax, dtype=float)
@@ -88,27 +105,38 @@ def reach_velocity(s: np.ndarray, q1: np.ndarray, q2: np.ndarray, xmax: np.ndarr
             X[:-1] = np.minimum(X[:-1], np.where(neg, b[:-1] / -np.where(neg, c[:-1], -1.0),
                                                  np.inf).min(axis=1))
     X = np.maximum(np.nan_to_num(X, nan=0.0, posinf=1e300), 0.0)
-    X[0] = X[-1] = 0.0
-    if not m:             # the feed alone, no acceleration limit: x is the bound itself
-        return X
+    if not m:
+        return X, None
     big = 1e300           # a term that never binds
     bf = np.where(np.isfinite(b[:-1]), b[:-1], big)
     cf = np.where(np.isfinite(b[:-1]), c[:-1], 0.0)
     back = np.isfinite(b[:-1]) & (c[:-1] > 0)
     bb = np.where(back, b[:-1], big)
     cb = np.where(back, c[:-1], 1.0)
+    return X, tuple(np.ascontiguousarray(t) for t in (bb, cb, bf, cf))
+
+
+def reach_stretch(X, terms, k_end: float, x_start: float):
+    """The two passes over a stretch of a grid: ``X`` (M,) and the ``terms`` of its M - 1
+    intervals (slices of :func:`reach_terms`' of the whole grid), from ``K = k_end`` at its
+    last point and ``x = x_start`` at its first. Returns ``(K, x)`` (M,): the whole grid's
+    there when its K at the first point and its x at the last are the whole grid's (a stretch
+    between points where the solution did not change; the caller checks)."""
+    bb, cb, bf, cf = terms
     passes = _compiled()
     if passes is not None:
-        K = passes[0](X, np.ascontiguousarray(bb), np.ascontiguousarray(cb))
-        return passes[1](K, np.ascontiguousarray(bf), np.ascontiguousarray(cf))
-    return _forward(_backward(X, bb, cb), bf, cf)
+        K = passes[0](X, bb, cb, k_end)
+        return K, passes[1](K, bf, cf, x_start)
+    K = _backward(X, bb, cb, k_end)
+    return K, _forward(K, bf, cf, x_start)
 
 
-def _backward(X, bb, cb):
-    """Controllable sets' upper ends K (backward pass); plain loops that numba compiles."""
+def _backward(X, bb, cb, end):
+    """Controllable sets' upper ends K (backward pass) from ``end`` at the last point; plain
+    loops that numba compiles."""
     n = X.size
     K = np.zeros(n)
-    nxt = 0.0
+    nxt = end
     for i in range(n - 2, -1, -1):
         best = X[i]
         for k in range(bb.shape[1]):
@@ -119,15 +147,17 @@ def _backward(X, bb, cb):
             best = 0.0
         K[i] = best
         nxt = best
-    K[n - 1] = 0.0
+    K[n - 1] = end
     return K
 
 
-def _forward(K, bf, cf):
-    """The greedy largest reachable x within K (forward pass); plain loops numba compiles."""
+def _forward(K, bf, cf, start):
+    """The greedy largest reachable x within K (forward pass) from ``start`` at the first
+    point; plain loops numba compiles."""
     n = K.size
     x = np.zeros(n)
-    cur = 0.0
+    x[0] = start
+    cur = start
     for i in range(n - 1):
         best = K[i + 1]
         for k in range(bf.shape[1]):

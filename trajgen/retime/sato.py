@@ -28,10 +28,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import RetimeError
 from .core import (Context, SpanLaw, check_duration, check_limits, hermite_law, run_method,
                    slowed_within)
 from .geometry import AxisGrid, axis_grid, grid_for
 from .spans import Span
+from .reach import reach_stretch, reach_terms
 from .toppra_ import toppra_velocity, velocity_law
 
 __all__ = ["retime_sato", "moving_average_law", "fir_span"]
@@ -210,6 +212,7 @@ def _bad_samples(values, T, ctx, axes, ratios=False):
 #: below it every round is a whole-span pass (the longest span of the shipped toolpaths has
 #: 60,161 points: their laws are the whole-span rounds')
 LOCAL_MIN = 64_000
+_CAP = 8.0
 
 
 def _windowed_rounds(ctx: Context, grid: AxisGrid, axes, v_lim, a_lim, tau: float, half: int):
@@ -232,15 +235,15 @@ def _windowed_rounds(ctx: Context, grid: AxisGrid, axes, v_lim, a_lim, tau: floa
     pad = max(4 * half, 25)
     slow, held, lam = np.ones(N), np.ones(N), np.ones(N)
     raw, before, state = None, None, None
+    topp = _StretchedTopp(grid, v_lim, a_lim)
+    touched = None               # the grid points whose limits the last round lowered
     rounds = 0
     final = False
     while True:
         if rounds == _ROUNDS:
             break
         rounds += 1
-        bounded = grid if np.all(held == 1.0) else AxisGrid(
-            grid.s, grid.q, grid.q1, grid.q2, grid.q3, grid.sdot_max / held)
-        new = toppra_velocity(bounded, v_lim, a_lim, scale_points=slow)
+        new = topp.solve(slow, held, touched)
         if raw is None:
             state = _whole(ctx, s, new, w)
             bad = _excess(state[3], T, ctx, axes)
@@ -263,11 +266,12 @@ def _windowed_rounds(ctx: Context, grid: AxisGrid, axes, v_lim, a_lim, tau: floa
         near = np.clip(idx[:, None] + np.arange(-half, half + 1)[None, :], 0, N - 1)
         factor = np.ones(N)
         np.maximum.at(factor, near.ravel(), np.repeat(
-            np.minimum(ratio, 2.0) ** (1 / 3) * 1.02, near.shape[1]))
+            np.minimum(ratio, _CAP) ** (1 / 3) * 1.02, near.shape[1]))
         slow *= factor
         if _stalled(before, (worst,), k):
             held *= factor
         before = (worst, k.size)
+        touched = np.flatnonzero(factor > 1.0)
     A = state[2][2:-2]
     t_avg = np.arange(A.size) * T
     v = np.gradient(A, t_avg) if A.size > 1 else np.zeros(1)
@@ -460,3 +464,115 @@ def _windowed(ctx, s, new, raw, lam, state, bad, w, pad, axes):
 def _whole_bad(ctx, s, sd, w, axes):
     state = _whole(ctx, s, sd, w)
     return state, _excess(state[3], ctx.period, ctx, axes)
+
+
+class _StretchedTopp:
+    """:func:`~trajgen.retime.toppra_.toppra_velocity` on one grid (jerk-fir's limits, its
+    factors per point) solved again only on the stretches where the factors changed.
+
+    TOPP-RA's backward pass carries a change to the left until its controllable set meets
+    the previous one again, the forward pass to the right until the velocity does; a stretch
+    around the changed points, solved from the previous round's set at its end and velocity
+    at its start, is therefore the whole grid's solution there when its set at its start and
+    its velocity at its end are the previous round's (same terms, same arithmetic: the same
+    numbers); a stretch that does not meet them grows until it does (at worst, the grid)."""
+
+    margin = 32
+
+    def __init__(self, grid: AxisGrid, v, a):
+        s = grid.s
+        L = float(s[-1] - s[0])
+        keep = np.concatenate(([True], np.diff(s) > 1e-12 * max(L, 1.0)))
+        if not keep[-1]:
+            keep[np.flatnonzero(keep)[-1]] = False
+            keep[-1] = True
+        self.grid, self.v, self.a = grid, v, a
+        self.kept = np.flatnonzero(keep)
+        self.back = np.cumsum(keep) - 1
+        q1, q2 = grid.q1, grid.q2
+        self.moving = np.flatnonzero(((np.abs(q1) + np.abs(q2)).max(axis=0) > 0)
+                                     & np.isfinite(a))
+        self.K = self.x = None
+
+    def _inputs(self, idx, slow, held):
+        """toppra_velocity's inputs at the kept points ``idx``."""
+        g, pts = self.grid, self.kept[idx]
+        k = slow[pts][:, None] ** 2
+        q1, q2 = g.q1[pts] * k, g.q2[pts] * k
+        with np.errstate(divide="ignore"):
+            xmax = np.min((self.v[None, :] / np.abs(q1)) ** 2, axis=1, initial=np.inf)
+        xmax = np.minimum(xmax, (g.sdot_max[pts] / held[pts]) ** 2)
+        m = self.moving
+        return g.s[pts], q1[:, m], q2[:, m], xmax, self.a[m]
+
+    def solve(self, slow, held, touched):
+        """Path velocity at every grid point (toppra_velocity's) with the limits lowered by
+        ``slow`` and the speed bound by ``held``; ``touched``: the grid points where they
+        changed since the last call (None: solve the whole grid)."""
+        n = self.kept.size
+        if self.K is None or touched is None:
+            X, terms = reach_terms(*self._inputs(np.arange(n), slow, held))
+            X[0] = X[-1] = 0.0
+            self.K, self.x = reach_stretch(X, terms, 0.0, 0.0)
+        elif touched.size:
+            pts = np.unique(self.back[touched])
+            cut = np.flatnonzero(np.diff(pts) > 2 * self.margin)
+            wins = [[max(a - self.margin, 0), min(b + self.margin, n - 1)] for a, b in zip(
+                np.concatenate(([pts[0]], pts[cut + 1])), np.concatenate((pts[cut], [pts[-1]])))]
+            solved = {}
+            while True:
+                todo = [w for w in wins if tuple(w) not in solved]
+                if not todo:
+                    break
+                for (ga, gb), (K, x) in zip(todo, self._stretches(todo, slow, held)):
+                    solved[(ga, gb)] = (K, x)
+                grown = []
+                for ga, gb in wins:
+                    K, x = solved[(ga, gb)]
+                    left = ga > 0 and K[0] != self.K[ga]
+                    right = gb < n - 1 and x[-1] != self.x[gb]
+                    step = max(gb - ga, self.margin)
+                    grown.append([max(ga - step, 0) if left else ga,
+                                  min(gb + step, n - 1) if right else gb])
+                wins = []
+                for w in grown:               # stretches that grew into each other: one
+                    if wins and w[0] <= wins[-1][1] + 1:
+                        wins[-1][1] = max(wins[-1][1], w[1])
+                    else:
+                        wins.append(w)
+            K, x = self.K.copy(), self.x.copy()
+            for ga, gb in wins:
+                K[ga:gb + 1], x[ga:gb + 1] = solved[(ga, gb)]
+            self.K, self.x = K, x
+        if np.any(~np.isfinite(self.x)):
+            raise RetimeError("TOPP-RA found no parameterization of the span")
+        sd = np.sqrt(np.maximum(self.x, 0.0))[self.back]
+        sd[0] = sd[-1] = 0.0
+        return sd
+
+    def _stretches(self, wins, slow, held):
+        """(K, x) on each stretch ``[ga, gb]`` from the previous round's K at ``gb`` and x at
+        ``ga``: the terms of all of them in one vectorised pass (each with the point after
+        it, whose own terms are not used)."""
+        n = self.kept.size
+        ga = np.array([w[0] for w in wins])
+        gb = np.array([w[1] for w in wins])
+        hi = np.minimum(gb + 1, n - 1)
+        idx, _ = _ranges(ga, hi)
+        with np.errstate(all="ignore"):     # the terms across two stretches are not used
+            X, terms = reach_terms(*self._inputs(idx, slow, held))
+        if np.any(gb == n - 1):
+            X[np.flatnonzero(idx == n - 1)] = 0.0
+        if np.any(ga == 0):
+            X[np.flatnonzero(idx == 0)] = 0.0
+        out, at = [], 0
+        for a, b, h in zip(ga, gb, hi):
+            M = b - a + 1
+            sl = slice(at, at + M)
+            part = tuple(t[at:at + M - 1] for t in terms)
+            out.append(reach_stretch(np.ascontiguousarray(X[sl]),
+                                     tuple(np.ascontiguousarray(t) for t in part),
+                                     self.K[b] if b < n - 1 else 0.0,
+                                     self.x[a] if a > 0 else 0.0))
+            at += h - a + 1
+        return out
