@@ -92,13 +92,17 @@ def fir_span(ctx: Context, span: Span, axes: np.ndarray, jerk_bound: bool = Fals
     slow = np.ones(s.size)                 # per grid point: factor on the limits of step 1
     held = np.ones(s.size)                 # and on its speed bound, once a round stalls
     worst, before = None, None
+    # TOPP-RA solved again, each round, only where the round lowered the limits (the same
+    # numbers as the whole span's: _StretchedTopp)
+    topp = _StretchedTopp(grid, v_lim, a_lim) if moves else None
+    touched = None
     for _ in range(_ROUNDS):
-        bounded = grid if np.all(held == 1.0) else AxisGrid(
-            grid.s, grid.q, grid.q1, grid.q2, grid.q3, grid.sdot_max / held)
-        if not np.any(np.isfinite(grid.q1[:, axes]) & (np.abs(grid.q1[:, axes]) > 0)):
-            sd = toppra_velocity(_feed_only(bounded), free, free)  # C does not move: the feed
+        if topp is None:        # C does not move: the feed
+            bounded = grid if np.all(held == 1.0) else AxisGrid(
+                grid.s, grid.q, grid.q1, grid.q2, grid.q3, grid.sdot_max / held)
+            sd = toppra_velocity(_feed_only(bounded), free, free)
         else:
-            sd = toppra_velocity(bounded, v_lim, a_lim, scale_points=slow)
+            sd = topp.solve(slow, held, touched)
         law = velocity_law(s, sd)
         check_duration(law.duration, ctx)
         law = moving_average_law(law, T, tau)
@@ -123,6 +127,7 @@ def fir_span(ctx: Context, span: Span, axes: np.ndarray, jerk_bound: bool = Fals
             if _stalled(before, worst, bad):
                 held *= factor
             before = (worst[0], bad.size)
+            touched = np.flatnonzero(factor > 1.0)
             continue
         bad = _bad_samples(values, T, ctx, axes)
         where = s_k[np.clip(bad, 0, s_k.size - 1)]
@@ -130,6 +135,7 @@ def fir_span(ctx: Context, span: Span, axes: np.ndarray, jerk_bound: bool = Fals
         near = np.unique(np.clip(idx[:, None] + np.arange(-half, half + 1)[None, :], 0,
                                  s.size - 1))
         slow[near] *= min(worst[0], 2.0) ** (1 / 3) * 1.02
+        touched = near
     ctx.info["sato_tau_s"] = tau
     if worst is not None:      # the rounds did not get there: slowed uniformly until they do
         law = slowed_within(ctx, law, worst, axes=axes, line=ctx.path.line[span.first])
@@ -212,7 +218,8 @@ def _bad_samples(values, T, ctx, axes, ratios=False):
 #: below it every round is a whole-span pass (the longest span of the shipped toolpaths has
 #: 60,161 points: their laws are the whole-span rounds')
 LOCAL_MIN = 64_000
-_CAP = 8.0
+_CAP = 2.0
+_WINDOWED_ROUNDS = 60
 
 
 def _windowed_rounds(ctx: Context, grid: AxisGrid, axes, v_lim, a_lim, tau: float, half: int):
@@ -240,7 +247,7 @@ def _windowed_rounds(ctx: Context, grid: AxisGrid, axes, v_lim, a_lim, tau: floa
     rounds = 0
     final = False
     while True:
-        if rounds == _ROUNDS:
+        if rounds == _WINDOWED_ROUNDS:
             break
         rounds += 1
         new = topp.solve(slow, held, touched)
@@ -440,7 +447,8 @@ def _windowed(ctx, s, new, raw, lam, state, bad, w, pad, axes):
     csum = np.concatenate(([0.0], np.cumsum(S - S[0])))
     body = csum[np.minimum(m, n_new) + 1] - csum[np.maximum(m - w + 1, 0)]
     P[rows] = S[0] + (body + np.maximum(m - n_new, 0) * (S[n_new] - S[0])) / w
-    Q[rows] = ctx.sampler.axes(P[rows])
+    for a, b in zip(r0, r1):     # each stretch alone: a rotary axis is unwrapped along it
+        Q[a:b + 1] = ctx.sampler.axes(P[a:b + 1])
     # the differences that use a recomputed row, checked; the others are the old ones, moved
     idx, wh = _ranges(np.maximum(r0 - 3, 0), np.minimum(r1 + 3, rows_n - 1))
     V = Q[idx][:, axes]
