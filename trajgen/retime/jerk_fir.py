@@ -15,8 +15,11 @@ curvature at constant speed):
    uniformly in time until it does not (:func:`trajgen.retime.core.slowed_within`).
 
 A span of one straight move (in joint space too) is moved by Ruckig instead, time-optimal
-under the limits (the feed as each axis's velocity limit). Each round is a few linear passes over the span's grid (no solver), so the cost is linear in
-the program. The cycle time is TOPP-RA's plus about ``tau`` per stop and what step 3 lowers.
+under the limits (the feed as each axis's velocity limit). Each round is a few linear passes
+(no solver): TOPP-RA again only around the points whose limits it lowered, and the moving
+average, sampling and check over the span; on a span of ``sato.LOCAL_MIN`` grid points or
+more (the corpus's largest programs), after the first round, only over what the round changed
+(:func:`trajgen.retime.sato._windowed_rounds`). The cost is linear in the program. The cycle time is TOPP-RA's plus about ``tau`` per stop and what step 3 lowers.
 """
 
 from __future__ import annotations

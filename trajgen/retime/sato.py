@@ -18,7 +18,13 @@ tool path is not changed, only its timing). Here:
    average never exceeds the programmed feed);
 3. the result is checked at the servo period; where C still exceeds a limit (path curvature
    adds jerk the moving average does not see), the C limits used in 1 are lowered near there
-   and 1-2 are done again.
+   and 1-2 are done again. TOPP-RA is solved again only on the stretches around the lowered
+   points, from the previous round's solution at their ends (the same numbers as a whole-span
+   solve: :class:`_StretchedTopp`); the moving average, the sampling and the check are of
+   the whole span (every round's law is the one a whole-span round makes), except for
+   jerk-fir on a span of ``LOCAL_MIN`` grid points or more, whose rounds after the first are
+   windowed (:func:`_windowed_rounds`: only what a round changed is averaged, sampled and
+   checked again, and the whole span once more at the end).
 
 It limits C only; the summary shows the peaks it leaves on the other axes. On a machine
 without a C axis it limits every axis the same way.
@@ -218,7 +224,8 @@ def _bad_samples(values, T, ctx, axes, ratios=False):
 #: below it every round is a whole-span pass (the longest span of the shipped toolpaths has
 #: 60,161 points: their laws are the whole-span rounds')
 LOCAL_MIN = 64_000
-_CAP = 2.0
+#: windowed rounds at most (each costs what it changes; 30 left wiggler-9's first span, of
+#: 39,314 moves, to be slowed 1.08x whole, 60 converge)
 _WINDOWED_ROUNDS = 60
 
 
@@ -234,7 +241,14 @@ def _windowed_rounds(ctx: Context, grid: AxisGrid, axes, v_lim, a_lim, tau: floa
     previous one delayed by whole periods, so its samples, their moving average and their axis
     commands are the previous round's, moved (copied, not recomputed), and only the samples
     the windows reach are sampled, averaged and checked again. Once no sample exceeds a limit,
-    every sample of the span is sampled and checked once more from the assembled average."""
+    every sample of the span is sampled and checked once more from the assembled average.
+
+    The law is not the whole-span rounds' (the bumps; and a whole-span round moves the rest of
+    the span by a fraction of a period, which shifts every sample and leaves new excesses of
+    1-3 % elsewhere, the next round's work): measured, a CAM polyline of 3,000 moves 12.48 s
+    windowed against 12.83 s whole-span (slowed whole after 30 rounds), the gentle wave with
+    three bumps of tests/test_retime_fir_windows.py 14.125 against 14.127 s. Hence the
+    threshold ``LOCAL_MIN``, above every shipped toolpath's spans."""
     T = ctx.period
     s = grid.s
     N = s.size
@@ -273,7 +287,7 @@ def _windowed_rounds(ctx: Context, grid: AxisGrid, axes, v_lim, a_lim, tau: floa
         near = np.clip(idx[:, None] + np.arange(-half, half + 1)[None, :], 0, N - 1)
         factor = np.ones(N)
         np.maximum.at(factor, near.ravel(), np.repeat(
-            np.minimum(ratio, _CAP) ** (1 / 3) * 1.02, near.shape[1]))
+            np.minimum(ratio, 2.0) ** (1 / 3) * 1.02, near.shape[1]))
         slow *= factor
         if _stalled(before, (worst,), k):
             held *= factor
