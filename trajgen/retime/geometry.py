@@ -20,7 +20,8 @@ import numpy as np
 from ..path import SEG_BLEND, Path
 from .spans import Span
 
-__all__ = ["AxisGrid", "axis_grid", "grid_for", "resolve_features"]
+__all__ = ["AxisGrid", "axis_grid", "raw_axis_grid", "cleaned", "merged", "grid_for",
+           "resolve_features"]
 
 
 @dataclass(frozen=True)
@@ -77,6 +78,14 @@ def axis_grid(path: Path, span: Span, sampler, s: np.ndarray, before: float = 0.
 
     ``before`` > 0 takes them from the segment that holds ``s - before``: the limits from the
     left at a join, where the third derivative jumps (a quintic blend's peaks at its ends)."""
+    return cleaned(raw_axis_grid(path, span, sampler, s, before))
+
+
+def raw_axis_grid(path: Path, span: Span, sampler, s: np.ndarray, before: float = 0.0):
+    """:func:`axis_grid` before its differencing noise is set to zero: ``(grid, floors)``,
+    ``floors`` the three (N, m) rounding floors of the derivatives. Every row is of its own
+    point only (the rotary axes as the kinematics unwraps them along ``s``), so the rows of
+    two grids merge (:func:`merged`) into the rows of the grid of both."""
     seg = np.clip(path.segment_of(np.maximum(s - before, span.s0)), span.first, span.last)
     lo = path.s0[seg]
     hi = path.s0[seg] + path.length[seg]
@@ -94,9 +103,7 @@ def axis_grid(path: Path, span: Span, sampler, s: np.ndarray, before: float = 0.
     # make TOPP-RA's LP lose its way. Per axis: a rotary axis in rad next to linear axes at
     # hundreds of mm would otherwise lose its real jerk (a blend's C at 0.015 rad/mm^3)
     rounding = 4 * np.finfo(float).eps * (np.abs(Q[0]) + np.abs(s)[:, None] * np.abs(q1))
-    for order, d in ((1, q1), (2, q2), (3, q3)):
-        scale = np.abs(d).max(axis=0, keepdims=True)
-        d[(np.abs(d) < 1e-7 * scale) | (np.abs(d) < rounding / hh ** order)] = 0.0
+    floors = tuple(rounding / hh ** order for order in (1, 2, 3))
     q = sampler.axes(s, seg)
     (_, dp) = path.evaluate(s, 1, segment=seg)
     rotary = path.rotary_only[seg]
@@ -107,7 +114,33 @@ def axis_grid(path: Path, span: Span, sampler, s: np.ndarray, before: float = 0.
     before = np.clip(path.segment_of(s_before), span.first, span.last)
     feed = np.fmin(path.feed_at(s, seg), path.feed_at(s_before, before))
     sdot_max = np.where(np.isfinite(feed) & (speed > 0), feed / np.maximum(speed, 1e-300), np.inf)
-    return AxisGrid(s=s, q=q, q1=q1, q2=q2, q3=q3, sdot_max=sdot_max)
+    return AxisGrid(s=s, q=q, q1=q1, q2=q2, q3=q3, sdot_max=sdot_max), floors
+
+
+def cleaned(raw) -> AxisGrid:
+    """The grid of :func:`raw_axis_grid` with its differencing noise set to zero (below the
+    rounding floor, or below 1e-7 of the axis's largest value on the grid)."""
+    grid, floors = raw
+    out = []
+    for d, floor in zip((grid.q1, grid.q2, grid.q3), floors):
+        d = d.copy()
+        scale = np.abs(d).max(axis=0, keepdims=True)
+        d[(np.abs(d) < 1e-7 * scale) | (np.abs(d) < floor)] = 0.0
+        out.append(d)
+    return AxisGrid(grid.s, grid.q, *out, grid.sdot_max)
+
+
+def merged(a, b):
+    """The rows of two :func:`raw_axis_grid` answers on disjoint points, in the order of s."""
+    (ga, fa), (gb, fb) = a, b
+    order = np.argsort(np.concatenate([ga.s, gb.s]), kind="stable")
+
+    def cat(x, y):
+        return np.concatenate([x, y])[order]
+
+    grid = AxisGrid(cat(ga.s, gb.s), cat(ga.q, gb.q), cat(ga.q1, gb.q1), cat(ga.q2, gb.q2),
+                    cat(ga.q3, gb.q3), cat(ga.sdot_max, gb.sdot_max))
+    return grid, tuple(cat(x, y) for x, y in zip(fa, fb))
 
 
 def resolve_features(path: Path, span: Span, sampler, s: np.ndarray, v, a, j,

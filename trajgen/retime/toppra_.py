@@ -23,13 +23,19 @@ import numpy as np
 from ..errors import RetimeError
 from .core import (Context, SpanLaw, check_limits, on_grid, run_method, sample_law,
                    slowed_within)
-from .geometry import AxisGrid, axis_grid, grid_for
+from .geometry import AxisGrid, cleaned, grid_for, merged, raw_axis_grid
 from .reach import reach_velocity
 from .spans import Span
 
 __all__ = ["retime_toppra", "toppra_span", "toppra_velocity"]
 
 _ROUNDS = 12
+#: grid points from which a refinement computes the axis derivatives of its new points only
+#: (the rows of the others are the same numbers with a kinematics that maps each point alone,
+#: as XYZ / XYC do; a 5-axis table unwraps C along the points given, so its last digits may
+#: differ): above every shipped toolpath's grid (at most 60,161 points), like jerk-fir's
+#: windowed rounds
+_LOCAL_MIN = 64_000
 
 
 def retime_toppra(path, machine, period: float, **options):
@@ -48,8 +54,14 @@ def toppra_span(ctx: Context, span: Span, s: np.ndarray, scale: float = 1.0):
     """TOPP-RA on ``span`` from the grid ``s``, refined until the sampled command is within
     the velocity and acceleration limits. Returns ``(SpanLaw, AxisGrid)``."""
     tighten = np.ones(ctx.v.size)
+    raw = None
     for _ in range(_ROUNDS + 4):
-        grid = axis_grid(ctx.path, span, ctx.sampler, s)
+        if raw is None or raw[0].s.size < _LOCAL_MIN:
+            raw = raw_axis_grid(ctx.path, span, ctx.sampler, s)
+        elif raw[0].s.size != s.size:    # refined: the new points' rows only, merged
+            fresh = s[~np.isin(s, raw[0].s)]
+            raw = merged(raw, raw_axis_grid(ctx.path, span, ctx.sampler, fresh))
+        grid = cleaned(raw)
         sd = toppra_velocity(grid, ctx.v * tighten * scale, ctx.a * tighten * scale ** 2)
         law = velocity_law(s, sd)
         worst, where = _violations(ctx, law)
