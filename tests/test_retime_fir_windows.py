@@ -74,3 +74,66 @@ def test_windowed_rounds_keep_the_limits_and_the_cycle_of_whole_span_rounds(monk
     # excess everywhere (a dense CAM polyline): windows over half the span, limits kept
     _, rounds = _convert(monkeypatch, cam_program(3000), local_min=1000)
     assert len(rounds) >= 3
+
+
+def _long_span(program):
+    """The blended path of ``program`` on the VMC, its longest feed span and the sampler."""
+    from trajgen.resolve import resolve_machine
+    from trajgen.retime import METHODS
+    from trajgen.retime.spans import split_spans
+    from trajgen.sampling import Sampler
+    from trajgen.stages.blend import blend
+    from trajgen.stages.plan import plan
+
+    mach = resolve_machine(VMC)
+    _, path = plan(program, mach, period=1e-3, chord_tol=0.5e-3, max_samples=10 ** 8)
+    path, _ = blend(path, METHODS["jerk-fir"], None, None, mach)
+    span = max((sp for sp in split_spans(path) if not sp.rapid), key=lambda sp: sp.length)
+    return mach, path, span, Sampler(path, mach)
+
+
+def test_topp_solved_on_stretches_is_the_whole_span_solution(monkeypatch):
+    """_StretchedTopp against toppra_velocity on the whole grid, round after round of limits
+    lowered at a few places: the same numbers, bit for bit (the rounds' laws rest on it).
+    Stretches start one point around the changes, so most must grow to meet the previous
+    solution again."""
+    monkeypatch.setattr(sato._StretchedTopp, "margin", 1)
+    from trajgen.retime.geometry import AxisGrid, axis_grid, grid_for
+    from trajgen.retime.toppra_ import toppra_velocity
+
+    mach, path, span, sampler = _long_span(cam_program(600))
+    s = grid_for(path, span, mach, dt=0.002, drop_stubs=True)
+    grid = axis_grid(path, span, sampler, s)
+    v, a, _ = mach.limit_arrays()
+    topp = sato._StretchedTopp(grid, v, a)
+    slow, held = np.ones(s.size), np.ones(s.size)
+    rng = np.random.default_rng(1)
+    touched = None
+    for k in range(6):
+        sd = topp.solve(slow, held, touched)
+        bounded = AxisGrid(grid.s, grid.q, grid.q1, grid.q2, grid.q3, grid.sdot_max / held)
+        assert np.array_equal(sd, toppra_velocity(bounded, v, a, scale_points=slow)), k
+        touched = np.unique(np.clip(rng.integers(0, s.size, 5)[:, None]
+                                    + np.arange(-6, 7)[None, :], 0, s.size - 1))
+        slow[touched] *= 1.3
+        if k % 2:
+            held[touched] *= 1.1
+    assert touched.size < 0.2 * s.size          # stretches, not the span
+
+
+def test_merged_grid_rows_are_the_whole_grid():
+    """toppra_span's refinement on a long grid: the rows of the new points merged into the
+    old grid's are axis_grid's on the refined grid, bit for bit (XYC maps each point alone)."""
+    from trajgen.retime.geometry import axis_grid, cleaned, grid_for, merged, raw_axis_grid
+    from trajgen.retime.toppra_ import _refine
+
+    mach, path, span, sampler = _long_span(cam_program(600))
+    s = grid_for(path, span, mach, dt=0.002, drop_stubs=True)
+    s2 = _refine(s, s[::97])
+    fresh = s2[~np.isin(s2, s)]
+    assert 0 < fresh.size < s2.size
+    got = cleaned(merged(raw_axis_grid(path, span, sampler, s),
+                         raw_axis_grid(path, span, sampler, fresh)))
+    want = axis_grid(path, span, sampler, s2)
+    for name in ("s", "q", "q1", "q2", "q3", "sdot_max"):
+        assert np.array_equal(getattr(got, name), getattr(want, name)), name
