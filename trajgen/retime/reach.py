@@ -24,6 +24,13 @@ the feed, ``a_k / |q''_k|`` of an axis with ``q'_k = 0``, the pairwise ``L(x) <=
 in every set, so a parameterization always exists. The two passes are plain Python loops over
 the grid, compiled by numba when it is installed (about 20 ns a point; plain Python loops,
 about 2 us a point, otherwise).
+
+Every term is of one point and its interval to the next, and the backward pass carries a
+change to the left only until ``K`` meets its old value, the forward pass to the right until
+``x`` does: :func:`reach_terms` and :func:`reach_stretch` solve a stretch of a grid from the
+``K`` at its end and the ``x`` at its start, which is the whole grid's solution there when the
+stretch's ``K`` at its start and ``x`` at its end come out as the whole grid's (step 3 of
+:mod:`trajgen.retime.sato` re-solves only around the limits it lowered that way).
 """
 
 from __future__ import annotations
