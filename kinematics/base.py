@@ -61,6 +61,11 @@ class Kinematics(ABC):
         """The model of a validated config (file units converted: deg -> rad)."""
         raise NotImplementedError(f"{cls.__name__} has no config")
 
+    #: True when :meth:`inverse` maps each pose alone, bit for bit whatever else is in the
+    #: call (no guess, no unwrapping along the poses, no blocked products): the axes of a
+    #: grid may then be computed in parts and merged
+    pointwise: bool = False
+
     @abstractmethod
     def inverse(self, poses: np.ndarray, guess: np.ndarray | None = None) -> np.ndarray:
         """Machine axes (n, m) for poses (n, k)."""

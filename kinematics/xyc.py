@@ -46,6 +46,7 @@ class XYC(Kinematics):
     """
 
     type = "xyc"
+    pointwise = True            # closed form, pose by pose
     axis_names = ("X", "Y", "Z", "C")
     axis_units = ("mm", "mm", "mm", "rad")
     pose_names = ("x", "y", "z", "c")

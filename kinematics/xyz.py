@@ -22,6 +22,7 @@ class XYZ(Kinematics):
     """Machine axes X Y Z (mm) equal to the tool point x y z."""
 
     type = "xyz"
+    pointwise = True            # closed form, pose by pose
     axis_names = ("X", "Y", "Z")
     axis_units = ("mm", "mm", "mm")
     pose_names = ("x", "y", "z")

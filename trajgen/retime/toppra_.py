@@ -31,10 +31,11 @@ __all__ = ["retime_toppra", "toppra_span", "toppra_velocity"]
 
 _ROUNDS = 12
 #: grid points from which a refinement computes the axis derivatives of its new points only
-#: (the rows of the others are the same numbers with a kinematics that maps each point alone,
-#: as XYZ / XYC do; a 5-axis table unwraps C along the points given, so its last digits may
+#: on any machine (a 5-axis table unwraps C along the points given, so its last digits may
 #: differ): above every shipped toolpath's grid (at most 60,161 points), like jerk-fir's
-#: windowed rounds
+#: windowed rounds. With a kinematics that maps each point alone (``pointwise``: XYZ, XYC) the
+#: rows of the other points are the same numbers, so there it is done on every grid (bit for
+#: bit the same law; stellabee1.ngc on vmc_xyc: 12 refinements a span)
 _LOCAL_MIN = 64_000
 
 
@@ -55,8 +56,9 @@ def toppra_span(ctx: Context, span: Span, s: np.ndarray, scale: float = 1.0):
     the velocity and acceleration limits. Returns ``(SpanLaw, AxisGrid)``."""
     tighten = np.ones(ctx.v.size)
     raw = None
+    in_parts = ctx.machine.kinematics.pointwise
     for _ in range(_ROUNDS + 4):
-        if raw is None or raw[0].s.size < _LOCAL_MIN:
+        if raw is None or (raw[0].s.size < _LOCAL_MIN and not in_parts):
             raw = raw_axis_grid(ctx.path, span, ctx.sampler, s)
         elif raw[0].s.size != s.size:    # refined: the new points' rows only, merged
             fresh = s[~np.isin(s, raw[0].s)]
