@@ -35,13 +35,21 @@ Where it pays, and a law that never fails: every span also gets its ``jerk-fir``
 at the servo period). On a span longer than three windows the NLP is solved only on the
 stretches where that law loses more than 2 % of TOPP-RA's velocity/acceleration-only time (a
 lower bound of every jerk-limited law; summed over a third of a window around each interval),
-each from and to the state the jerk-fir law has at its ends, exactly, and joined to it in time
-(the Heatsink_Bottom program: 185 IPOPT windows instead of 843, cycle +0.14 %); where the
-stretches cover most of the span, all of it is solved. The jerk-fir law is the span's answer
-wherever the NLP cannot do better: IPOPT does not converge on a window (a warning names the
-line; on a stretch, that stretch keeps it), the law stays over a limit after refinement, or
-the NLP's local optimum is not faster. ``info["fir_spans"]`` counts those spans,
-``info["nlp_share"]`` the share of each long span the NLP solved."""
+each from and to the state the jerk-fir law has at its ends, exactly, and joined to it in time.
+A deterministic budget bounds the cost: at most one IPOPT window per 4,000 ms of the span's
+jerk-fir law (``_BUDGET``; at least 8, ``_LEAST``: a span up to about 1,100 intervals is solved
+whole), none where that law is over 8 % slower than the bound on the span (``_ALWAYS``: the
+Sato X-C circle and ellipse); over it, only where jerk-fir loses twice, four times ... as much,
+and of those the stretches that win the most time per window (the 8,000-move CAM polyline: 14
+windows instead of 47, cycle 83.97 s instead of 83.85 s; jerk-fir's 85.06 s). The spliced law
+is checked at the servo period; a stretch near a sample over a limit keeps its jerk-fir law.
+Where the stretches cover most of the span and the whole span fits the budget, all of it is
+solved. The jerk-fir law is the span's answer wherever the NLP cannot do better: IPOPT
+does not converge on a window (a warning names the line; on a stretch, that stretch keeps it),
+the law stays over a limit after refinement, or the NLP's local optimum is not faster.
+``info["fir_spans"]`` counts those spans, ``info["fir_stretches"]`` the stretches given back,
+``info["nlp_windows"]`` the windows the stretches cost, ``info["nlp_share"]`` the share of
+each long span the NLP solved."""
 
 from __future__ import annotations
 
@@ -51,8 +59,8 @@ from dataclasses import replace
 import numpy as np
 
 from ..errors import LimitError
-from .core import (Context, SpanLaw, check_duration, check_limits, on_grid, run_method,
-                   sample_law, slowed_within)
+from .core import (LIMIT_MARGIN, Context, SpanLaw, check_duration, check_limits, on_grid,
+                   run_method, sample_law, slowed_within)
 from .geometry import AxisGrid, axis_grid, grid_for, resolve_features
 from .sato import moving_average_law
 from .spans import Span
@@ -65,6 +73,9 @@ _TIGHT = 0.985        # solve a hair inside the limits: the check allows 1 % ove
 _OVERLAP = 1 / 3      # of a window, solved again by the next one
 _TOL = (1e-7, 1e-5, 5)  # IPOPT's tol, acceptable_tol, acceptable_iter
 _PAYS = 0.02          # where jerk-fir is within 2 % of TOPP-RA's v/a-only time, it is kept
+_BUDGET = 4000        # ms of a long span's jerk-fir law per NLP window it may solve,
+_LEAST = 8            # (at least 8: a span of up to 1,130 intervals is solved whole)
+_ALWAYS = 0.08        # unless that law is over 8 % slower than the bound on the span
 _FIR_GRID_DT = 0.002  # the start point's grid step (jerk-fir's default), s of motion
 
 
@@ -86,9 +97,18 @@ def _solve_span(ctx: Context, span: Span) -> SpanLaw:
         s = _padded(s, window)
         grid = _with_left(axis_grid(ctx.path, span, ctx.sampler, s), ctx, span)
         mids = axis_grid(ctx.path, span, ctx.sampler, 0.5 * (s[:-1] + s[1:]))
-        new = _solve_where_it_pays(ctx, grid, mids, scale, fir) if splice else None
-        splice = new is not None
-        if new is None and law is not None and added is not None and s.size - 1 > window:
+        if splice:      # checked there: a stretch over a limit keeps its jerk-fir law
+            spliced = _solve_where_it_pays(ctx, grid, mids, scale, fir)
+            splice = False
+            if spliced is not None:
+                ctx.info["grid_points"] = ctx.info.get("grid_points", 0) + s.size
+                if spliced is fir or spliced.duration >= fir.duration:
+                    return _fallback(ctx, span, (fir, fir_warnings), None)
+                # stretches of the law are jerk-fir's: so its warnings
+                ctx.info.setdefault("warnings", []).extend(fir_warnings)
+                return spliced
+        new = None
+        if law is not None and added is not None and s.size - 1 > window:
             new = _solve_locally(ctx, grid, mids, scale, law, added, window)
         law = new if new is not None else _solve_grid(ctx, grid, mids, scale)
         if law is None:
@@ -97,14 +117,9 @@ def _solve_span(ctx: Context, span: Span) -> SpanLaw:
         worst = check_limits(axes, ctx.period, ctx.v, ctx.a, ctx.j)
         if worst is None:
             ctx.info["grid_points"] = ctx.info.get("grid_points", 0) + s.size
-            if law is fir or law.duration >= fir.duration:  # the NLP does not do better
+            if law.duration >= fir.duration:  # the NLP does not do better
                 return _fallback(ctx, span, (fir, fir_warnings), None)
-            if splice:                 # stretches of the law are jerk-fir's: so its warnings
-                ctx.info.setdefault("warnings", []).extend(fir_warnings)
             return law
-        if splice:         # the whole span by the NLP from now on, on the same grid
-            splice, added = False, None
-            continue
         if rounds < _ROUNDS and s.size < 200_000:
             refined = _refine(s, s_k, axes, ctx)
             added = np.setdiff1d(refined, s)
@@ -145,8 +160,11 @@ def _solve_where_it_pays(ctx: Context, grid: AxisGrid, mids: AxisGrid, scale,
                          fir: SpanLaw) -> SpanLaw | None:
     """The NLP only on the stretches of a long span where the jerk-fir law ``fir`` loses more
     than ``_PAYS`` of TOPP-RA's v/a-only time (a lower bound of every jerk-limited law), from
-    and to the state ``fir`` has there, exactly; ``fir`` itself elsewhere. None when the
-    stretches cover most of the span (the whole span is solved then) or the span is short."""
+    and to the state ``fir`` has there, exactly; ``fir`` itself elsewhere. At most one window
+    per ``_BUDGET`` samples of ``fir`` (at least one): the stretches that win the most time
+    per window first. The result is checked at the servo period; a stretch near a sample over
+    a limit keeps its jerk-fir law. None when the span is short, or when the stretches cover
+    most of it and the whole span fits the budget (the whole span is solved then)."""
     n = grid.s.size - 1
     window = int(ctx.options.get("window", 200))
     if n <= 3 * window:
@@ -157,26 +175,26 @@ def _solve_where_it_pays(ctx: Context, grid: AxisGrid, mids: AxisGrid, scale,
     width = max(window // 3, 1)
     kernel = np.ones(width)
     lost = np.convolve(h0 - bound, kernel, mode="same")
-    pays = np.flatnonzero(lost > _PAYS * np.convolve(bound, kernel, mode="same"))
-    if pays.size == 0:
-        return fir
-    margin = window // 6
-    gaps = np.flatnonzero(np.diff(pays) > 2 * margin + width)
-    stretches = []
-    for cluster in np.split(pays, gaps + 1):
-        lo = max(int(cluster[0]) - margin, 0)
-        hi = min(int(cluster[-1]) + 1 + margin, n)
-        if hi - lo < window:                     # one window (one solver for all of them)
-            lo = int(np.clip((lo + hi) // 2 - window // 2, 0, n - window))
-            hi = lo + window
-        if stretches and lo <= stretches[-1][1] + margin:
-            stretches[-1] = (stretches[-1][0], max(hi, stretches[-1][1]))
-        else:
-            stretches.append((lo, hi))
-    if sum(hi - lo for lo, hi in stretches) > 0.7 * n:
-        return None
+    base = np.convolve(bound, kernel, mode="same")
     keep = _kept(window)
-    pieces, at_time = [], 0.0
+    budget = max(int(fir.duration * 1e3) // _BUDGET, _LEAST)
+    stretches = _stretches(lost > _PAYS * base, n, window)
+    if not stretches:
+        return fir
+    if fir.duration > (1 + _ALWAYS) * bound.sum():     # jerk-fir far from the bound
+        budget = n
+    if sum(hi - lo for lo, hi in stretches) > 0.7 * n and _windows(n, window, keep) <= budget:
+        return None
+    # over budget: only where fir loses more (the share doubled until they fit), then the
+    # stretches that win the most (fir's time over the bound) per window
+    pays = _PAYS
+    while sum(_windows(hi - lo, window, keep) for lo, hi in stretches) > budget and pays < 64:
+        pays *= 2
+        stretches = _stretches(lost > pays * base, n, window) or stretches
+    stretches = _best(stretches, h0 - bound, window, budget)
+    ctx.info["nlp_windows"] = ctx.info.get("nlp_windows", 0) + sum(
+        _windows(hi - lo, window, keep) for lo, hi in stretches)
+    solved = []                                   # (lo, hi, t_lo, t_hi, the NLP's law)
     start_time = time.perf_counter()
     try:
         for lo, hi in stretches:
@@ -188,23 +206,106 @@ def _solve_where_it_pays(ctx: Context, grid: AxisGrid, mids: AxisGrid, scale,
                            (float(v_lo[0]), float(a_lo[0])) if lo > 0 else (0.0, 0.0),
                            (float(v_hi[0]), float(a_hi[0])) if hi < n else None)
             if state is None:                    # this stretch keeps its jerk-fir law
-                seg = ctx.path.segment_of(np.array([grid.s[lo]]))[0]
-                ctx.info["fir_stretches"] = ctx.info.get("fir_stretches", 0) + 1
-                ctx.info.setdefault("warnings", []).append(
-                    f"line {ctx.path.line[seg]}: jerk-optimal: IPOPT did not converge on a "
-                    f"window; the jerk-fir law is used on that stretch (every limit kept, a "
-                    f"longer cycle)")
+                _stretch_kept(ctx, grid, lo, "IPOPT did not converge on a window")
                 continue
-            pieces.append(_cut(fir, at_time, t_lo))
-            pieces.append(_law_from_state(grid.s[lo:hi + 1], *state))
-            at_time = t_hi
+            solved.append((lo, hi, t_lo, t_hi, _law_from_state(grid.s[lo:hi + 1], *state)))
     finally:
         ctx.info["solver_time_s"] = ctx.info.get("solver_time_s", 0.0) + \
             time.perf_counter() - start_time
+    while solved:
+        law, at = _spliced(fir, solved)
+        t, _, axes = sample_law(on_grid(law, ctx.period), ctx)
+        bad = _over(axes, ctx)
+        if bad.size == 0:
+            ctx.info["nlp_share"] = ctx.info.get("nlp_share", []) + [
+                sum(hi - lo for lo, hi, *_ in solved) / n]
+            return law
+        # the stretches near a sample over a limit (three periods each side) keep jerk-fir's
+        scale_t = law.duration / on_grid(law, ctx.period).duration
+        when = t[np.clip(bad, 0, t.size - 1)] * scale_t
+        over = {k for k, (t0, t1) in enumerate(at)
+                if np.any((when >= t0 - 3 * ctx.period) & (when <= t1 + 3 * ctx.period))}
+        for k in sorted(over):
+            _stretch_kept(ctx, grid, solved[k][0], "its law exceeds a limit at the servo period")
+        solved = [sol for k, sol in enumerate(solved) if k not in over]
+    return fir
+
+
+def _stretches(pays: np.ndarray, n: int, window: int) -> list:
+    """The stretches (first, end interval) around the intervals where ``pays``: a sixth of a
+    window of margin each side, at least a window long, those closer than that joined."""
+    at = np.flatnonzero(pays)
+    if at.size == 0:
+        return []
+    width = max(window // 3, 1)
+    margin = window // 6
+    gaps = np.flatnonzero(np.diff(at) > 2 * margin + width)
+    stretches = []
+    for cluster in np.split(at, gaps + 1):
+        lo = max(int(cluster[0]) - margin, 0)
+        hi = min(int(cluster[-1]) + 1 + margin, n)
+        if hi - lo < window:                     # one window (one solver for all of them)
+            lo = int(np.clip((lo + hi) // 2 - window // 2, 0, n - window))
+            hi = lo + window
+        if stretches and lo <= stretches[-1][1] + margin:
+            stretches[-1] = (stretches[-1][0], max(hi, stretches[-1][1]))
+        else:
+            stretches.append((lo, hi))
+    return stretches
+
+
+def _best(stretches: list, lost: np.ndarray, window: int, budget: int) -> list:
+    """Of ``stretches`` (first, end interval), those that win the most time per window they
+    cost (``lost``: what the start point takes over the bound on each interval, s) and fit in
+    ``budget`` windows together, in path order."""
+    keep = _kept(window)
+    gain = np.array([np.sum(lost[lo:hi]) for lo, hi in stretches])
+    cost = np.array([_windows(hi - lo, window, keep) for lo, hi in stretches])
+    chosen, spent = [], 0
+    for k in np.argsort(-gain / cost, kind="stable"):
+        if spent + cost[k] <= budget:
+            chosen.append(int(k))
+            spent += int(cost[k])
+    return [stretches[k] for k in sorted(chosen)]
+
+
+def _windows(intervals: int, window: int, keep: int) -> int:
+    """The windows a chain over ``intervals`` intervals solves."""
+    return 1 if intervals <= window else 1 + int(np.ceil((intervals - window) / keep))
+
+
+def _stretch_kept(ctx: Context, grid: AxisGrid, lo: int, why: str) -> None:
+    """Count and say that the stretch from grid interval ``lo`` keeps its jerk-fir law."""
+    seg = ctx.path.segment_of(np.array([grid.s[lo]]))[0]
+    ctx.info["fir_stretches"] = ctx.info.get("fir_stretches", 0) + 1
+    ctx.info.setdefault("warnings", []).append(
+        f"line {ctx.path.line[seg]}: jerk-optimal: {why}; the jerk-fir law is used on that "
+        f"stretch (every limit kept, a longer cycle)")
+
+
+def _spliced(fir: SpanLaw, solved):
+    """``fir`` with the NLP's laws of the stretches ``solved`` (lo, hi, t_lo, t_hi, law: fir's
+    times at the stretch's ends) in their place, and each stretch's (start, end) time in it."""
+    pieces, at, at_time, clock = [], [], 0.0, 0.0
+    for *_, t_lo, t_hi, sol in solved:
+        cut = _cut(fir, at_time, t_lo)
+        clock += cut.duration
+        pieces += [cut, sol]
+        at.append((clock, clock + sol.duration))
+        clock += sol.duration
+        at_time = t_hi
     pieces.append(_cut(fir, at_time, fir.duration))
-    ctx.info["nlp_share"] = ctx.info.get("nlp_share", []) + [
-        sum(hi - lo for lo, hi in stretches) / n]
-    return _joined(pieces)
+    return _joined(pieces), at
+
+
+def _over(axes: np.ndarray, ctx: Context) -> np.ndarray:
+    """Indices of the samples ``axes`` (rows at the servo period) where a difference exceeds
+    a limit by more than the check's margin."""
+    bad = []
+    for order, lim in ((1, ctx.v), (2, ctx.a), (3, ctx.j)):
+        d = np.abs(np.diff(axes, n=order, axis=0)) / ctx.period ** order
+        bad.append(np.flatnonzero(np.any(d > lim * LIMIT_MARGIN, axis=1)) + order // 2)
+    return np.unique(np.concatenate(bad))
 
 
 def _chain(ctx, grid, mids, scale, guess, lo, hi, window, keep, start, end):
