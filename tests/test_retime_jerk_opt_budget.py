@@ -3,9 +3,9 @@ most first, and a stretch whose law leaves a limit keeps jerk-fir's.
 
 On a span longer than three windows IPOPT solves at most one window per ``_BUDGET`` ms
 of the span's jerk-fir law (at least ``_LEAST``; no limit where that law is far from the
-bound), where that law loses the most time to TOPP-RA's v/a-only bound; the spliced law is checked at the servo period and a stretch near a
-sample over a limit is given back to jerk-fir. Limits are checked independently, by
-differences of the written file.
+bound), where that law loses the most time to TOPP-RA's v/a-only bound; the spliced law is
+checked at the servo period and a stretch near a sample over a limit is given back to
+jerk-fir. Limits are checked independently, by differences of the written file.
 """
 
 from __future__ import annotations
@@ -32,15 +32,17 @@ PROGRAM = cam_polyline(200)
 
 
 @functools.lru_cache(maxsize=None)
-def converted(method: str, budget: int | None = None, always: float = jerk_opt._ALWAYS):
+def converted(method: str, budget: int | None = None, always: float = jerk_opt._ALWAYS,
+              far_max: int = jerk_opt._FAR_MAX):
     """``budget``: ``jerk_opt._BUDGET``, ms of jerk-fir's law per NLP window (no floor);
-    ``always``: ``jerk_opt._ALWAYS``."""
+    ``always``, ``far_max``: ``jerk_opt._ALWAYS``, ``_FAR_MAX``."""
     if budget is None:
         return trajgen.convert(PROGRAM, MACHINE, retime=method, compensate="none")
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(jerk_opt, "_BUDGET", budget)
         mp.setattr(jerk_opt, "_LEAST", 1)
         mp.setattr(jerk_opt, "_ALWAYS", always)
+        mp.setattr(jerk_opt, "_FAR_MAX", far_max)
         return trajgen.convert(PROGRAM, MACHINE, retime=method, compensate="none")
 
 
@@ -71,6 +73,9 @@ def test_no_budget_where_jerk_fir_is_far_from_the_bound():
     far = converted("jerk-optimal", samples, always=0.005).time_law.info["nlp_windows"]
     near = converted("jerk-optimal", samples, always=0.5).time_law.info["nlp_windows"]
     assert far == unlimited > near == 1, (far, unlimited, near)
+    # but a span longer than _FAR_MAX windows keeps its budget (this one: 1,390 intervals)
+    long = converted("jerk-optimal", samples, always=0.005, far_max=6).time_law.info
+    assert long["nlp_windows"] == 1, long
 
 
 def test_a_stretch_over_a_limit_keeps_the_jerk_fir_law(tmp_path, monkeypatch):

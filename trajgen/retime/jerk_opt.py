@@ -38,14 +38,15 @@ lower bound of every jerk-limited law; summed over a third of a window around ea
 each from and to the state the jerk-fir law has at its ends, exactly, and joined to it in time.
 A deterministic budget bounds the cost: at most one IPOPT window per 4,000 ms of the span's
 jerk-fir law (``_BUDGET``; at least 8, ``_LEAST``: a span up to about 1,100 intervals is solved
-whole), none where that law is over 8 % slower than the bound on the span (``_ALWAYS``: the
-Sato X-C circle and ellipse); over it, only where jerk-fir loses twice, four times ... as much,
-and of those the stretches that win the most time per window (the 8,000-move CAM polyline: 14
-windows instead of 47, cycle 83.97 s instead of 83.85 s; jerk-fir's 85.06 s). The spliced law
-is checked at the servo period; a stretch near a sample over a limit keeps its jerk-fir law.
-Where the stretches cover most of the span and the whole span fits the budget, all of it is
-solved. The jerk-fir law is the span's answer wherever the NLP cannot do better: IPOPT
-does not converge on a window (a warning names the line; on a stretch, that stretch keeps it),
+whole), none where that law is over 8 % slower than the bound on a span of at most 100 windows
+(``_ALWAYS``, ``_FAR_MAX``: the Sato X-C circle and ellipse; stellabee1.ngc's span of 390k
+intervals would take 2,900 windows); over it, only where jerk-fir loses twice, four times ...
+as much, and of those the stretches that win the most time per window (the 8,000-move CAM
+polyline: 14 windows instead of 47, cycle 83.97 s instead of 83.85 s; jerk-fir's 85.06 s).
+The spliced law is checked at the servo period; a stretch near a sample over a limit keeps its
+jerk-fir law. Where the stretches cover most of the span and the whole span fits the budget,
+all of it is solved. The jerk-fir law is the span's answer wherever the NLP cannot do better:
+IPOPT does not converge on a window (a warning names the line; on a stretch, that stretch keeps it),
 the law stays over a limit after refinement, or the NLP's local optimum is not faster.
 ``info["fir_spans"]`` counts those spans, ``info["fir_stretches"]`` the stretches given back,
 ``info["nlp_windows"]`` the windows the stretches cost, ``info["nlp_share"]`` the share of
@@ -76,6 +77,7 @@ _PAYS = 0.02          # where jerk-fir is within 2 % of TOPP-RA's v/a-only time,
 _BUDGET = 4000        # ms of a long span's jerk-fir law per NLP window it may solve,
 _LEAST = 8            # (at least 8: a span of up to 1,130 intervals is solved whole)
 _ALWAYS = 0.08        # unless that law is over 8 % slower than the bound on the span
+_FAR_MAX = 100        # and the span at most 100 windows long (stellabee1.ngc: one of 390k)
 _FIR_GRID_DT = 0.002  # the start point's grid step (jerk-fir's default), s of motion
 
 
@@ -181,8 +183,8 @@ def _solve_where_it_pays(ctx: Context, grid: AxisGrid, mids: AxisGrid, scale,
     stretches = _stretches(lost > _PAYS * base, n, window)
     if not stretches:
         return fir
-    if fir.duration > (1 + _ALWAYS) * bound.sum():     # jerk-fir far from the bound
-        budget = n
+    if fir.duration > (1 + _ALWAYS) * bound.sum() and n <= _FAR_MAX * window:
+        budget = n                         # jerk-fir far from the bound on a span not too long
     if sum(hi - lo for lo, hi in stretches) > 0.7 * n and _windows(n, window, keep) <= budget:
         return None
     # over budget: only where fir loses more (the share doubled until they fit), then the
