@@ -108,3 +108,13 @@ def test_the_stretches_that_win_the_most_per_window_come_first():
     assert jerk_opt._best(stretches, lost, 200, 6) == [(400, 600), (800, 1400)]
     assert jerk_opt._best(stretches, lost, 200, 7) == stretches
     assert jerk_opt._windows(600, 200, jerk_opt._kept(200)) == 5
+
+
+def test_a_sample_over_a_limit_away_from_every_stretch_gives_the_jerk_fir_law(monkeypatch):
+    # a sample over a limit in the middle of the span, between the two stretches (at its
+    # ends): no stretch to give back, so the span's jerk-fir law (once, no endless re-check)
+    monkeypatch.setattr(jerk_opt, "_over", lambda axes, ctx: np.array([axes.shape[0] // 2]))
+    r = trajgen.convert(PROGRAM, MACHINE, retime="jerk-optimal", compensate="none")
+    assert r.time_law.info["fir_spans"] == 1, r.time_law.info
+    assert r.time_law.duration == pytest.approx(converted("jerk-fir").time_law.duration,
+                                                rel=1e-12)

@@ -227,6 +227,8 @@ def _solve_where_it_pays(ctx: Context, grid: AxisGrid, mids: AxisGrid, scale,
         when = t[np.clip(bad, 0, t.size - 1)] * scale_t
         over = {k for k, (t0, t1) in enumerate(at)
                 if np.any((when >= t0 - 3 * ctx.period) & (when <= t1 + 3 * ctx.period))}
+        if not over:           # away from every stretch: the jerk-fir law alone (checked)
+            break
         for k in sorted(over):
             _stretch_kept(ctx, grid, solved[k][0], "its law exceeds a limit at the servo period")
         solved = [sol for k, sol in enumerate(solved) if k not in over]
