@@ -128,8 +128,11 @@ def test_batch_on_a_loopback_cluster_sharing_no_files(cluster, tmp_path):
         shutil.copy(MACHINES / name, root / name)
     lib = root / "lib"
     lib.mkdir()
+    # a sixth of the ellipse: the URDF machine's IK is pinocchio's, row by row (the whole
+    # ellipse took 23 s a conversion here), and what the inputs hold does not matter
+    head = toolpath("sato_ellipse").read_text().splitlines()[:170]
     for k in range(6):
-        shutil.copy(toolpath("sato_ellipse"), lib / f"p{k}.nc")
+        (lib / f"p{k}.nc").write_text("\n".join(head + ["M2", ""]))
     (lib / "p9_poison.nc").write_text("(POISON)\nG21 G90 G1 X1 Y1 F600\nM2\n")
     out = root / "out"
     cmd = [EXE, "batch", str(lib), "-o", str(out), "-m", str(root / "xyc_urdf.toml"),
