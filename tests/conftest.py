@@ -5,7 +5,13 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-import pytest
+# one BLAS thread per test process (before numpy is imported, here and in every subprocess a
+# test starts): xdist already runs a process per core, so OpenBLAS's own threads only
+# oversubscribe them, and the results do not depend on the machine's core count
+for _name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_name, "1")
+
+import pytest  # noqa: E402
 from hypothesis import settings
 
 # CI runs the same examples every time (a red run must be repeatable, and a random blow-up

@@ -32,7 +32,7 @@ def test_stretch_scales_the_derivatives():
 
 
 @pytest.mark.slow
-def test_headroom_converges_on_the_xc_circle():
+def test_headroom_converges_on_the_xc_circle(monkeypatch):
     """The X-C circle pre-warped on the full limits exceeds C's jerk. The pipeline retimes on
     a reduced jerk first (the header records the limits, the commands keep every limit, the
     cycle is shorter than the stretch alone gives); the stretch loop alone, from the full
@@ -40,6 +40,17 @@ def test_headroom_converges_on_the_xc_circle():
     own jerk, c^-3)."""
     # jerk-optimal's law, at the limits (the default jerk-fir's has room on this circle: its
     # first round is within them already, 0.985)
+    import trajgen.pipeline
+
+    built = []            # the reference convert builds first: the retimer's law, full limits
+
+    real = trajgen.pipeline.reference
+
+    def reference_spy(*args, **kwargs):
+        built.append(real(*args, **kwargs))
+        return built[-1]
+
+    monkeypatch.setattr(trajgen.pipeline, "reference", reference_spy)
     r = trajgen.convert(toolpath("sato_xc_circle"), retime="jerk-optimal", compensate="inverse",
                         period=0.002)
     rounds = r.summary["headroom_rounds"]
@@ -56,13 +67,14 @@ def test_headroom_converges_on_the_xc_circle():
     assert np.ptp(shares) < 1e-3                  # rounded to 4 digits
     assert ConvertOptions.from_metadata(r.metadata).timing_limits == timed
     assert r.summary["time_scale"] < 1.1           # the stretch takes what is left, if any
-    # the stretch loop alone, from the retimer's law on the full limits
+    # the stretch loop alone, from the retimer's law on the full limits (the reference the
+    # conversion built before it reserved any headroom: solved once, not again here)
     from trajgen.stages.compensate import compensate
-    from trajgen.stages.reference import reference
     from trajgen.stages.sample import sample
 
-    options = r.options.model_copy(update={"time_scale": 1.0, "timing_limits": {}})
-    ref = reference(toolpath("sato_xc_circle"), machine, options, compensating=True)
+    assert len(built) == 1
+    ref = built[0]
+    assert ref.law_at(1.0).duration < r.summary["duration_s"]
 
     def run(law):
         whole = sample(ref.path, law, machine, {}, whole=True)
