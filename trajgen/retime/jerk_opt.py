@@ -63,7 +63,7 @@ from ..errors import LimitError
 from .core import (LIMIT_MARGIN, Context, SpanLaw, check_duration, check_limits, on_grid,
                    run_method, sample_law, slowed_within)
 from .geometry import AxisGrid, axis_grid, grid_for, resolve_features
-from .sato import moving_average_law
+from .sato import _bad_samples, moving_average_law
 from .spans import Span
 from .toppra_ import toppra_velocity, velocity_law
 
@@ -305,11 +305,8 @@ def _spliced(fir: SpanLaw, solved):
 def _over(axes: np.ndarray, ctx: Context) -> np.ndarray:
     """Indices of the samples ``axes`` (rows at the servo period) where a difference exceeds
     a limit by more than the check's margin."""
-    bad = []
-    for order, lim in ((1, ctx.v), (2, ctx.a), (3, ctx.j)):
-        d = np.abs(np.diff(axes, n=order, axis=0)) / ctx.period ** order
-        bad.append(np.flatnonzero(np.any(d > lim * LIMIT_MARGIN, axis=1)) + order // 2)
-    return np.unique(np.concatenate(bad))
+    every = np.arange(axes.shape[1])
+    return np.unique(_bad_samples(axes, ctx.period, ctx, every, margin=LIMIT_MARGIN))
 
 
 def _chain(ctx, grid, mids, scale, guess, lo, hi, window, keep, start, end):

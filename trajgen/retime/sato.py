@@ -224,13 +224,14 @@ def _sampled(law: SpanLaw, sampler):
     return t, s, sampler.axes(s)
 
 
-def _bad_samples(values, T, ctx, axes, ratios=False):
-    """Samples over a limit (and, with ``ratios``, by how much: value / limit)."""
+def _bad_samples(values, T, ctx, axes, ratios=False, margin=1.0):
+    """Samples over a limit times ``margin`` (and, with ``ratios``, by how much: value /
+    limit)."""
     bad, over = [], []
     for order, lim in ((1, ctx.v), (2, ctx.a), (3, ctx.j)):
         r = (np.abs(np.diff(values[:, axes], n=order, axis=0)) / T ** order
              / lim[axes]).max(axis=1)
-        k = np.flatnonzero(r > 1.0)
+        k = np.flatnonzero(r > margin)
         bad.append(k + order // 2)
         over.append(r[k])
     if ratios:
